@@ -1,0 +1,75 @@
+"""visalign_opt: visual mask-panel alignment on an actuation-redundant 4PPR parallel stage.
+
+Light names (pose, stage kinematics, misalignment, errors) import eagerly; the vision,
+control, simulation and loop layers load on first use, so ``import visalign_opt`` stays
+cheap and does not pull in OpenCV or CasADi.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from ._version import __version__
+from .exceptions import (
+    AlignmentFailed,
+    AllocationInfeasible,
+    CalibrationError,
+    ControlError,
+    InputError,
+    KinematicsError,
+    MarkNotFound,
+    MisalignmentError,
+    ParameterError,
+    SimulationError,
+    StageGeometryError,
+    StrokeError,
+    TrajectoryInfeasible,
+    VisalignError,
+    VisionError,
+)
+from .pose import Pose2D
+from .stage import Limb, Stage, misalignment, misalignment_paper, paper_stage
+
+_LAZY = {
+    "align": "visalign_opt.loop",
+    "AlignmentResult": "visalign_opt.loop",
+    "vision": "visalign_opt.vision",
+    "control": "visalign_opt.control",
+    "sim": "visalign_opt.sim",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        module = importlib.import_module(_LAZY[name])
+        return module if module.__name__.endswith(name) else getattr(module, name)
+    raise AttributeError(f"module 'visalign_opt' has no attribute {name!r}")
+
+
+__all__ = [
+    "AlignmentFailed",
+    "AlignmentResult",
+    "AllocationInfeasible",
+    "CalibrationError",
+    "ControlError",
+    "InputError",
+    "KinematicsError",
+    "Limb",
+    "MarkNotFound",
+    "MisalignmentError",
+    "ParameterError",
+    "Pose2D",
+    "SimulationError",
+    "Stage",
+    "StageGeometryError",
+    "StrokeError",
+    "TrajectoryInfeasible",
+    "VisalignError",
+    "VisionError",
+    "__version__",
+    "align",
+    "misalignment",
+    "misalignment_paper",
+    "paper_stage",
+]

@@ -1,0 +1,81 @@
+"""The ``visalign`` command.
+
+Each subcommand lives in ``visalign_opt.commands.<name>`` with ``configure(parser)`` and
+``run(args) -> int``; a subcommand whose module is not part of this build answers
+"not available yet" with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+from types import ModuleType
+
+from ._version import __version__
+from .exceptions import VisalignError
+
+#: subcommand -> one-line help
+COMMANDS: dict[str, str] = {
+    "demo": "align the default simulated scenario and write demo_report/",
+    "detect": "find the ring and cross centres in an image file",
+    "align": "run one look-and-move alignment on the simulated stage",
+    "compare": "compare 3-axis and 4-axis control on the same scenarios",
+    "bench": "run a benchmark: kinematics, vision, plant, qp or trajectory",
+}
+
+
+def _load(name: str) -> ModuleType | None:
+    module_name = f"{__package__}.commands.{name}"
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name == module_name:
+            return None
+        raise
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(
+        prog="visalign",
+        description="Visual mask-panel alignment on a redundant 4PPR stage (simulated or real).")
+    parser.add_argument("--version", action="version", version=f"visalign {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, help_text in COMMANDS.items():
+        module = _load(name)
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if module is None:
+            p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+            p.set_defaults(_run=_not_available(name))
+        else:
+            module.configure(p)
+            p.set_defaults(_run=module.run)
+    return parser
+
+
+def _not_available(name: str):  # noqa: ANN202 - a small closure
+    def run(args: argparse.Namespace) -> int:
+        print(f"visalign {name}: not available yet in visalign {__version__}", file=sys.stderr)
+        return 2
+
+    return run
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``visalign`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except VisalignError as err:
+        print(f"visalign {args.command}: error: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the ``visalign`` CLI, one module each (``configure`` + ``run``)."""

@@ -1,0 +1,82 @@
+"""Default physical parameters of the simulated 4PPR ballscrew stage (DESIGN §5).
+
+The paper gives none; these are documented assumptions for a 150 mm stage, all overridable:
+``PlantParams(friction_coulomb=10.0)`` or ``dataclasses.replace(params, ...)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from .._validate import positive
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Physical parameters of the stage plant. SI units throughout.
+
+    Attributes:
+        h: base and platform side [m].
+        stroke: active-joint stroke |q| ≤ stroke before the hard stop [m].
+        platform_mass: platform + mask [kg].
+        platform_inertia: I_z [kg·m²]; None means m h² / 6.
+        carriage_mass: per-axis moving mass incl. reflected rotor inertia [kg].
+        force_limit: motor force saturation per axis [N].
+        limb_stiffness: limb axial stiffness [N/m] (20 N/µm).
+        limb_damping_ratio: damping ratio of the limb spring with the carriage mass [-].
+        friction_coulomb: Coulomb (kinetic) friction per axis [N].
+        friction_static: static (breakaway, Stribeck peak) friction per axis [N].
+        stribeck_velocity: Stribeck velocity [m/s].
+        friction_viscous: viscous friction [N·s/m].
+        backlash: total backlash dead-zone width per limb [m].
+        encoder_resolution: encoder quantum [m].
+        hard_stop_stiffness: stiffness of the end stops beyond the stroke [N/m].
+        powered: which axes (U, V, W, X) have a powered motor; X off is the 3-axis stage.
+    """
+
+    h: float = 0.15
+    stroke: float = 3e-3
+    platform_mass: float = 8.0
+    platform_inertia: float | None = None
+    carriage_mass: float = 3.0
+    force_limit: float = 200.0
+    limb_stiffness: float = 20e6
+    limb_damping_ratio: float = 0.05
+    friction_coulomb: float = 5.0
+    friction_static: float = 7.0
+    stribeck_velocity: float = 1e-4
+    friction_viscous: float = 50.0
+    backlash: float = 0.0
+    encoder_resolution: float = 1e-7
+    hard_stop_stiffness: float = 1e8
+    powered: tuple[bool, bool, bool, bool] = (True, True, True, True)
+
+    def __post_init__(self) -> None:
+        zero_ok = {"backlash", "friction_coulomb", "friction_static", "friction_viscous",
+                   "limb_damping_ratio", "encoder_resolution"}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "powered" or value is None:
+                continue
+            positive(value, f.name, allow_zero=f.name in zero_ok)
+        if self.friction_static < self.friction_coulomb:
+            from ..exceptions import ParameterError
+
+            raise ParameterError("friction_static must be >= friction_coulomb",
+                                 name="friction_static", value=self.friction_static)
+        if len(self.powered) != 4:
+            from ..exceptions import ParameterError
+
+            raise ParameterError("powered must have 4 entries (U, V, W, X)", name="powered")
+
+    @property
+    def inertia(self) -> float:
+        """Platform rotational inertia I_z [kg·m²]."""
+        if self.platform_inertia is not None:
+            return self.platform_inertia
+        return self.platform_mass * self.h**2 / 6.0
+
+    @classmethod
+    def three_axis(cls, **overrides: object) -> PlantParams:
+        """The paper's configuration: X unpowered (back-driven; friction and inertia remain)."""
+        return cls(powered=(True, True, True, False), **overrides)  # type: ignore[arg-type]
