@@ -9,6 +9,9 @@ import importlib
 from typing import Any
 
 _LAZY = {
+    "Reference": "reference",
+    "TrajectorySample": "reference",
+    "HoldReference": "reference",
     "RedundantAllocator": "allocation",
     "AllocationResult": "allocation",
     "TrajectoryPlanner": "trajectory",
