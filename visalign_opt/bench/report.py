@@ -51,7 +51,7 @@ def summary_us(samples_s: np.ndarray) -> dict[str, float]:
 
 def markdown_table(rows: Sequence[dict[str, Any]], columns: Sequence[str],
                    headers: Sequence[str] | None = None) -> str:
-    """Render ``rows`` (dicts) as a Markdown table of ``columns``; floats get 4 significant digits."""
+    """Render ``rows`` (dicts) as a Markdown table of ``columns``; floats to 4 digits."""
     heads = list(headers or columns)
 
     def fmt(v: Any) -> str:

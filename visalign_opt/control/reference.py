@@ -57,7 +57,8 @@ class Reference(Protocol):
 class HoldReference:
     """A constant pose held forever (duration 0)."""
 
-    def __init__(self, stage: Stage, pose: Pose2D = Pose2D()) -> None:
+    def __init__(self, stage: Stage, pose: Pose2D | None = None) -> None:
+        pose = Pose2D() if pose is None else pose
         q = stage.inverse(pose)
         zeros3, zeros4 = np.zeros(3), np.zeros(stage.n_limbs)
         self._sample = TrajectorySample(0.0, pose, zeros3, zeros3, q, zeros4, zeros4, zeros4)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from .params import PlantParams
+from .params import PlantParams as PlantParams
 
 _LAZY = {
     "StagePlant": "plant",

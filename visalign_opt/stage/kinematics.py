@@ -80,6 +80,7 @@ class Stage:
         home_q0 = self._alpha - ab
         self.q0 = home_q0 if q0 is None else as_array(q0, "q0", (len(limbs),)).copy()
         self._k = ab + self.q0  # q = A t + c α + s β − k
+        self._ik_matrix = np.column_stack((self._axes, self._alpha, self._beta))  # (L, 4)
         if np.linalg.matrix_rank(self.jacobian(Pose2D())) < 3:
             raise StageGeometryError("stage Jacobian is rank deficient at home (singular)")
 
@@ -118,30 +119,36 @@ class Stage:
         Raises:
             StrokeError: a joint is beyond the stroke (unless ``check=False``).
         """
-        p = _pose_array(pose)
-        if p.ndim == 1:
-            c, s = math.cos(p[2]), math.sin(p[2])
-            q = self._axes @ p[:2] + c * self._alpha + s * self._beta - self._k
+        if isinstance(pose, Pose2D):  # hot path: one small matmul
+            q = self._ik_matrix @ np.array(
+                (pose.x, pose.y, math.cos(pose.phi), math.sin(pose.phi))) - self._k
         else:
-            q = (p[:, :2] @ self._axes.T + np.outer(np.cos(p[:, 2]), self._alpha)
-                 + np.outer(np.sin(p[:, 2]), self._beta) - self._k)
-        if check:
+            p = _pose_array(pose)
+            if p.ndim == 1:
+                q = self._ik_matrix @ np.array((p[0], p[1], math.cos(p[2]), math.sin(p[2])))
+                q -= self._k
+            else:
+                q = (p[:, :2] @ self._axes.T + np.outer(np.cos(p[:, 2]), self._alpha)
+                     + np.outer(np.sin(p[:, 2]), self._beta) - self._k)
+        if check and (q.max() > self.stroke or q.min() < -self.stroke):
             self.check_stroke(q)
         return q
 
     def jacobian(self, pose: object) -> np.ndarray:
         """dq/dp: shape (L, 3) with rows [aᵢᵀ, aᵢᵀ R′(φ) rᵢ]; (N, L, 3) for (N, 3) poses."""
-        p = _pose_array(pose)
-        if p.ndim == 1:
-            c, s = math.cos(p[2]), math.sin(p[2])
-            jac = np.empty((self.n_limbs, 3))
-            jac[:, :2] = self._axes
-            jac[:, 2] = c * self._beta - s * self._alpha
-            return jac
-        jac = np.empty((p.shape[0], self.n_limbs, 3))
-        jac[:, :, :2] = self._axes
-        jac[:, :, 2] = (np.outer(np.cos(p[:, 2]), self._beta)
-                        - np.outer(np.sin(p[:, 2]), self._alpha))
+        if isinstance(pose, Pose2D):
+            phi = pose.phi
+        else:
+            p = _pose_array(pose)
+            if p.ndim == 2:
+                jac = np.empty((p.shape[0], self.n_limbs, 3))
+                jac[:, :, :2] = self._axes
+                jac[:, :, 2] = (np.outer(np.cos(p[:, 2]), self._beta)
+                                - np.outer(np.sin(p[:, 2]), self._alpha))
+                return jac
+            phi = p[2]
+        jac = self._ik_matrix[:, :3].copy()
+        jac[:, 2] = math.cos(phi) * self._beta - math.sin(phi) * self._alpha
         return jac
 
     def internal_mode(self, pose: object = None) -> np.ndarray:
