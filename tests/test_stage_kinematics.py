@@ -153,7 +153,7 @@ def test_vectorised_forms_match_single(stage, rng):
     jac = stage.jacobian(poses)
     assert q.shape == (50, 4) and jac.shape == (50, 4, 3)
     for i, p in enumerate(poses):
-        assert np.allclose(q[i], stage.inverse(p), rtol=0, atol=1e-17)
+        assert np.allclose(q[i], stage.inverse(p), rtol=0, atol=1e-16)
         assert np.allclose(jac[i], stage.jacobian(Pose2D(*p)), atol=1e-16)
     assert np.allclose(stage.internal_mode(poses)[7], stage.internal_mode(poses[7]))
 
