@@ -66,7 +66,9 @@ def _not_available(name: str):  # noqa: ANN202 - a small closure
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``visalign`` console script; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra and getattr(args, "_run", None) is not None and not hasattr(args, "rest"):
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if args.command is None:
         parser.print_help()
         return 2

@@ -128,8 +128,11 @@ class Stage:
                 q = self._ik_matrix @ np.array((p[0], p[1], math.cos(p[2]), math.sin(p[2])))
                 q -= self._k
             else:
-                q = (p[:, :2] @ self._axes.T + np.outer(np.cos(p[:, 2]), self._alpha)
-                     + np.outer(np.sin(p[:, 2]), self._beta) - self._k)
+                feats = np.empty((p.shape[0], 4))  # (x, y, cos φ, sin φ) per pose
+                feats[:, :2] = p[:, :2]
+                np.cos(p[:, 2], out=feats[:, 2])
+                np.sin(p[:, 2], out=feats[:, 3])
+                q = feats @ self._ik_matrix.T - self._k
         if check and (q.max() > self.stroke or q.min() < -self.stroke):
             self.check_stroke(q)
         return q
@@ -163,15 +166,19 @@ class Stage:
             return np.array([self._null4(j) for j in jac])
         return self._null4(jac)
 
-    @staticmethod
-    def _null4(jac: np.ndarray) -> np.ndarray:
-        """Null vector of a (4, 3) matrix's transpose via signed 3x3 minors."""
-        n = np.array([(-1) ** i * np.linalg.det(np.delete(jac, i, axis=0)) for i in range(4)])
-        norm = float(np.linalg.norm(n))
+    _MINORS = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+    _MINOR_SIGNS = np.array([1.0, -1.0, 1.0, -1.0])
+
+    @classmethod
+    def _null4(cls, jac: np.ndarray) -> np.ndarray:
+        """Null vector of a (4, 3) matrix's transpose via its signed 3x3 minors."""
+        n = cls._MINOR_SIGNS * np.linalg.det(jac[cls._MINORS])
+        norm = math.sqrt(float(n @ n))
         if norm < 1e-15:
             raise StageGeometryError("Jacobian is singular: internal mode is not unique")
         n /= norm
-        return n if n[0] > 0 or (n[0] == 0 and n[np.nonzero(n)[0][0]] > 0) else -n
+        lead = n[np.flatnonzero(np.abs(n) > 1e-12)[0]]
+        return n if lead > 0 else -n
 
     # -- strokes -----------------------------------------------------------------------
     def stroke_excess(self, q: object) -> np.ndarray:

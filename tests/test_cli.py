@@ -1,0 +1,50 @@
+"""The visalign command: help, version, dispatch and the not-available path."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from visalign_opt import __version__
+from visalign_opt.cli import COMMANDS, main
+
+
+def test_version(capsys):
+    """--version prints the package version."""
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert __version__ in capsys.readouterr().out
+
+
+def test_help_lists_every_command(capsys):
+    """--help names every subcommand."""
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    for name in COMMANDS:
+        assert name in out
+
+
+def test_no_command_prints_help_and_fails(capsys):
+    """Without a subcommand the usage is printed and the exit status is non-zero."""
+    assert main([]) != 0
+    assert "usage" in capsys.readouterr().out
+
+
+def test_missing_subcommand_module_says_not_available(monkeypatch, capsys):
+    """A subcommand whose module is absent answers 'not available yet' with exit 2."""
+    import visalign_opt.cli as cli
+
+    monkeypatch.setitem(cli.COMMANDS, "frobnicate", "not built")
+    assert main(["frobnicate", "--anything"]) == 2
+    assert "not available yet" in capsys.readouterr().err
+
+
+def test_console_script_runs():
+    """The installed entry point runs as a subprocess."""
+    out = subprocess.run([sys.executable, "-m", "visalign_opt.cli", "--version"],
+                         capture_output=True, text=True, check=True)
+    assert __version__ in out.stdout
