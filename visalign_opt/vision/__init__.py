@@ -1,0 +1,37 @@
+"""Vision front end: the marks, synthetic frames, mark detection and camera calibration.
+
+Names load lazily so that ``import visalign_opt.vision`` does not import OpenCV until a
+detector or the renderer is used.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_LAZY = {
+    "MarkSpec": "marks",
+    "render_marks": "render",
+    "RenderTruth": "render",
+    "coverage": "render",
+    "overlap_case": "render",
+    "NOMINAL": "render",
+    "HARSH": "render",
+    "Camera": "camera",
+    "CameraCalibration": "camera",
+    "calibrate_camera": "camera",
+    "calibrate_cameras": "camera",
+    "detect_marks": "detect",
+    "detect_marks_strict": "detect",
+    "MarkDetection": "detect",
+    "METHODS": "detect",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = sorted(_LAZY)

@@ -1,0 +1,443 @@
+"""Synthetic camera frames of the ring and cross marks, with ground truth.
+
+Marks are drawn by exact area coverage: each pixel's value is the fraction of its square
+covered by the mark, computed in closed form for the ring (difference of two discs) and by
+polygon clipping for the cross, only in a thin window around each edge (pixels farther than
+half a pixel diagonal from every edge are fully in or out). Then, in this order: the mark
+levels, dust, the illumination field (gradient and vignetting, multiplicative), Gaussian blur,
+Gaussian noise and quantisation.
+
+Grey levels are given on the 8-bit scale (0..255) whatever the output dtype: uint16 frames are
+the same levels times 257, float frames the levels divided by 255 (not quantised).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numba
+import numpy as np
+
+from .._validate import as_array, positive
+from ..exceptions import InputError, ParameterError
+from .marks import MarkSpec
+
+HALF_DIAG = 0.7072  # half a pixel diagonal [px], slightly rounded up
+
+#: keyword presets for :func:`render_marks` (the benchmark's nominal and harsh conditions)
+NOMINAL = {"gradient": (0.25, 0.10), "vignetting": 0.10, "blur_sigma": 1.0, "noise_sigma": 6.0}
+HARSH = {"gradient": (0.60, 0.25), "vignetting": 0.25, "blur_sigma": 1.3, "noise_sigma": 10.0}
+
+_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
+
+
+@dataclass(frozen=True)
+class RenderTruth:
+    """Ground truth of a rendered frame.
+
+    Attributes:
+        circle: true ring centre (x, y) [px], or None when the ring was not drawn.
+        cross: true cross centre (x, y) [px], or None when the cross was not drawn.
+        cross_angle: true cross angle [rad], reduced to [0, π/2).
+        case: ``"separate"``, ``"in_hole"``, ``"touching"`` or ``"single"`` (one mark only)
+            or ``"none"``.
+        shape: image shape (H, W).
+    """
+
+    circle: tuple[float, float] | None
+    cross: tuple[float, float] | None
+    cross_angle: float
+    case: str
+    shape: tuple[int, int]
+
+
+# ---------------------------------------------------------------------------------------------
+# exact coverage kernels
+
+
+@numba.njit(cache=True)
+def _prim(u: float, r: float) -> float:
+    """∫_0^u sqrt(r² - t²) dt for |u| <= r."""
+    s = math.sqrt(max(r * r - u * u, 0.0))
+    return 0.5 * (u * s + r * r * math.asin(min(max(u / r, -1.0), 1.0)))
+
+
+@numba.njit(cache=True)
+def _disc_corner(x: float, y: float, r: float) -> float:
+    """Area of the disc of radius r at the origin inside {u <= x, v <= y}."""
+    xc = min(max(x, -r), r)
+    yc = min(max(y, -r), r)
+    w = math.sqrt(max(r * r - yc * yc, 0.0))
+    xm = min(max(xc, -w), w)
+    mid = yc * (xm + w) + _prim(xm, r) - _prim(-w, r)
+    if yc < 0.0:
+        return mid
+    left = 2.0 * (_prim(min(xc, -w), r) - _prim(-r, r))
+    right = 2.0 * (_prim(max(xc, w), r) - _prim(w, r))
+    return left + mid + right
+
+
+@numba.njit(cache=True)
+def _disc_pixel(x0: float, y0: float, r: float) -> float:
+    """Area of the disc of radius r at the origin inside the unit square [x0, x0+1]x[y0, y0+1]."""
+    x1 = x0 + 1.0
+    y1 = y0 + 1.0
+    return (_disc_corner(x1, y1, r) - _disc_corner(x0, y1, r) - _disc_corner(x1, y0, r)
+            + _disc_corner(x0, y0, r))
+
+
+@numba.njit(cache=True)
+def _ring_window(out: np.ndarray, i0: int, j0: int, cx: float, cy: float, r_in: float,
+                 r_out: float) -> None:
+    """Write the ring's coverage into ``out`` (a window whose pixel [0, 0] is (i0, j0))."""
+    h, w = out.shape
+    for a in range(h):
+        y = i0 + a - cy
+        for b in range(w):
+            x = j0 + b - cx
+            d = math.sqrt(x * x + y * y)
+            if d <= r_in - HALF_DIAG or d >= r_out + HALF_DIAG:
+                out[a, b] = 0.0
+            elif r_in + HALF_DIAG <= d <= r_out - HALF_DIAG:
+                out[a, b] = 1.0
+            else:
+                v = 0.0
+                if d > r_out - HALF_DIAG:
+                    v += _disc_pixel(x - 0.5, y - 0.5, r_out)
+                else:
+                    v += 1.0
+                if d < r_in + HALF_DIAG:
+                    v -= _disc_pixel(x - 0.5, y - 0.5, r_in)
+                out[a, b] = min(max(v, 0.0), 1.0)
+
+
+@numba.njit(cache=True)
+def _clip_area(px: np.ndarray, py: np.ndarray, n: int, x0: float, y0: float) -> float:
+    """Area of a convex polygon (n vertices, counter-clockwise or not) inside a unit square."""
+    ax = np.empty(16)
+    ay = np.empty(16)
+    bx = np.empty(16)
+    by = np.empty(16)
+    for k in range(n):
+        ax[k] = px[k]
+        ay[k] = py[k]
+    m = n
+    for edge in range(4):
+        cnt = 0
+        for k in range(m):
+            sx, sy = ax[k], ay[k]
+            ex, ey = ax[(k + 1) % m], ay[(k + 1) % m]
+            if edge == 0:
+                ds, de = sx - x0, ex - x0
+            elif edge == 1:
+                ds, de = x0 + 1.0 - sx, x0 + 1.0 - ex
+            elif edge == 2:
+                ds, de = sy - y0, ey - y0
+            else:
+                ds, de = y0 + 1.0 - sy, y0 + 1.0 - ey
+            if ds >= 0.0:
+                bx[cnt] = sx
+                by[cnt] = sy
+                cnt += 1
+            if (ds >= 0.0) != (de >= 0.0):
+                t = ds / (ds - de)
+                bx[cnt] = sx + t * (ex - sx)
+                by[cnt] = sy + t * (ey - sy)
+                cnt += 1
+        m = cnt
+        if m == 0:
+            return 0.0
+        for k in range(m):
+            ax[k] = bx[k]
+            ay[k] = by[k]
+    area = 0.0
+    for k in range(m):
+        area += ax[k] * ay[(k + 1) % m] - ax[(k + 1) % m] * ay[k]
+    return abs(0.5 * area)
+
+
+@numba.njit(cache=True)
+def _rect_pixel(u: float, v: float, hu: float, hv: float, corners_x: np.ndarray,
+                corners_y: np.ndarray, x0: float, y0: float) -> float:
+    """Coverage of a unit pixel by a rectangle; (u, v) = pixel centre in the rectangle frame."""
+    if abs(u) <= hu - HALF_DIAG and abs(v) <= hv - HALF_DIAG:
+        return 1.0
+    if abs(u) >= hu + HALF_DIAG or abs(v) >= hv + HALF_DIAG:
+        return 0.0
+    return _clip_area(corners_x, corners_y, 4, x0, y0)
+
+
+@numba.njit(cache=True)
+def _cross_window(out: np.ndarray, i0: int, j0: int, cx: float, cy: float, ang: float,
+                  half_len: float, half_wid: float) -> None:
+    """Write the cross's coverage into ``out`` (a window whose pixel [0, 0] is (i0, j0))."""
+    c = math.cos(ang)
+    s = math.sin(ang)
+    # corners of bar A (along (c, s)), bar B (along (-s, c)) and their common square
+    sgn_u = np.array([1.0, -1.0, -1.0, 1.0])
+    sgn_v = np.array([1.0, 1.0, -1.0, -1.0])
+    ax = np.empty(4)
+    ay = np.empty(4)
+    bx = np.empty(4)
+    by = np.empty(4)
+    qx = np.empty(4)
+    qy = np.empty(4)
+    for k in range(4):
+        ua, va = sgn_u[k] * half_len, sgn_v[k] * half_wid
+        ax[k] = cx + ua * c - va * s
+        ay[k] = cy + ua * s + va * c
+        ub, vb = sgn_u[k] * half_wid, sgn_v[k] * half_len
+        bx[k] = cx + ub * c - vb * s
+        by[k] = cy + ub * s + vb * c
+        uq, vq = sgn_u[k] * half_wid, sgn_v[k] * half_wid
+        qx[k] = cx + uq * c - vq * s
+        qy[k] = cy + uq * s + vq * c
+    h, w = out.shape
+    for a in range(h):
+        y = i0 + a
+        for b in range(w):
+            x = j0 + b
+            dx = x - cx
+            dy = y - cy
+            u = dx * c + dy * s
+            v = -dx * s + dy * c
+            va = _rect_pixel(u, v, half_len, half_wid, ax, ay, x - 0.5, y - 0.5)
+            vb = _rect_pixel(u, v, half_wid, half_len, bx, by, x - 0.5, y - 0.5)
+            if va > 0.0 and vb > 0.0:
+                vq = _rect_pixel(u, v, half_wid, half_wid, qx, qy, x - 0.5, y - 0.5)
+            else:
+                vq = 0.0
+            out[a, b] = min(max(va + vb - vq, 0.0), 1.0)
+
+
+def _window(center: tuple[float, float], radius: float, shape: tuple[int, int]):
+    """Clip the square of half-size ``radius`` around ``center`` to the frame; None if empty."""
+    h, w = shape
+    j0 = max(int(math.floor(center[0] - radius)), 0)
+    j1 = min(int(math.ceil(center[0] + radius)) + 1, w)
+    i0 = max(int(math.floor(center[1] - radius)), 0)
+    i1 = min(int(math.ceil(center[1] + radius)) + 1, h)
+    if i0 >= i1 or j0 >= j1:
+        return None
+    return i0, i1, j0, j1
+
+
+def coverage(spec: MarkSpec, *, circle: tuple[float, float] | None = None,
+             cross: tuple[float, float] | None = None, cross_angle: float = 0.0,
+             shape: tuple[int, int] = (480, 640)) -> tuple[np.ndarray, np.ndarray]:
+    """Exact area coverage of each pixel by the ring and by the cross.
+
+    Args:
+        spec: the marks' geometry.
+        circle: ring centre (x, y) [px] or None.
+        cross: cross centre (x, y) [px] or None.
+        cross_angle: cross rotation [rad], counter-clockwise on screen is negative y (image
+            axes: x right, y down; the first bar points along (cos a, sin a)).
+        shape: (H, W) of the frame.
+
+    Returns:
+        (ring, cross) float64 arrays of shape ``shape`` with values in [0, 1].
+    """
+    shape = _shape(shape)
+    ring = np.zeros(shape)
+    crs = np.zeros(shape)
+    if circle is not None:
+        c = _point(circle, "circle")
+        win = _window(c, spec.ring_outer_radius + 1.0, shape)
+        if win is not None:
+            i0, i1, j0, j1 = win
+            _ring_window(ring[i0:i1, j0:j1], i0, j0, c[0], c[1], spec.ring_inner_radius,
+                         spec.ring_outer_radius)
+    if cross is not None:
+        c = _point(cross, "cross")
+        ang = float(cross_angle)
+        if not math.isfinite(ang):
+            raise InputError(f"cross_angle must be finite, got {cross_angle!r}",
+                             name="cross_angle")
+        win = _window(c, spec.cross_extent + 1.0, shape)
+        if win is not None:
+            i0, i1, j0, j1 = win
+            _cross_window(crs[i0:i1, j0:j1], i0, j0, c[0], c[1], ang, 0.5 * spec.cross_length,
+                          0.5 * spec.cross_width)
+    return ring, crs
+
+
+def illumination(shape: tuple[int, int], gradient: float | tuple[float, float] = 0.0,
+                 vignetting: float = 0.0) -> np.ndarray:
+    """Multiplicative illumination field, 1 at the frame centre.
+
+    Args:
+        shape: (H, W).
+        gradient: relative change of brightness across the full width (and height, when a pair
+            (gx, gy) is given); 0.3 means the right edge is 30 % brighter than the left.
+        vignetting: relative fall-off at the frame corners (quadratic in the radius).
+
+    Returns:
+        float32 array of shape ``shape``.
+    """
+    g = (float(gradient), 0.0) if np.ndim(gradient) == 0 else as_array(gradient, "gradient", (2,))
+    return _illumination(tuple(shape), float(g[0]), float(g[1]), float(vignetting))
+
+
+@functools.lru_cache(maxsize=16)
+def _illumination(shape: tuple[int, int], gx: float, gy: float, vignetting: float) -> np.ndarray:
+    h, w = shape
+    x = (np.arange(w, dtype=np.float32) - 0.5 * (w - 1)) / w
+    y = (np.arange(h, dtype=np.float32) - 0.5 * (h - 1)) / h
+    field = 1.0 + gx * x[None, :] + gy * y[:, None]
+    if vignetting:
+        r2 = (x[None, :] ** 2 * w * w + y[:, None] ** 2 * h * h) / (0.25 * (w * w + h * h))
+        field = field * (1.0 - vignetting * r2)
+    out = np.ascontiguousarray(field, dtype=np.float32)
+    out.flags.writeable = False
+    return out
+
+
+def render_marks(
+    spec: MarkSpec,
+    *,
+    circle: tuple[float, float] | None = None,
+    cross: tuple[float, float] | None = None,
+    cross_angle: float = 0.0,
+    shape: tuple[int, int] = (480, 640),
+    gradient: float | tuple[float, float] = 0.0,
+    vignetting: float = 0.0,
+    blur_sigma: float = 1.0,
+    noise_sigma: float = 0.0,
+    dust: int = 0,
+    dtype: Any = np.uint8,
+    rng: np.random.Generator | int | None = None,
+    background: float | None = None,
+    foreground: float | None = None,
+) -> tuple[np.ndarray, RenderTruth]:
+    """Render one camera frame of the marks.
+
+    Args:
+        spec: marks' geometry and polarity.
+        circle: ring centre (x, y) [px], or None for no ring.
+        cross: cross centre (x, y) [px], or None for no cross.
+        cross_angle: cross angle [rad] (first bar along (cos a, sin a) in image axes).
+        shape: (H, W) [px].
+        gradient: illumination gradient, see :func:`illumination`.
+        vignetting: illumination fall-off at the corners, see :func:`illumination`.
+        blur_sigma: Gaussian optical blur [px] (0 for none).
+        noise_sigma: additive Gaussian noise [8-bit grey levels].
+        dust: number of small soft dark blobs scattered over the frame.
+        dtype: uint8, uint16, float32 or float64 (see the module docstring for scales).
+        rng: a Generator or seed for the noise and dust (a fresh one when None).
+        background: background level [8-bit grey levels]; default 200 (dark marks) or 40.
+        foreground: mark level [8-bit grey levels]; default 40 (dark marks) or 200.
+
+    Returns:
+        (image, truth): the frame, shape ``shape`` and the requested dtype, and its
+        :class:`RenderTruth`.
+    """
+    shape = _shape(shape)
+    dt = np.dtype(dtype)
+    if dt.type not in _DTYPES:
+        raise InputError(f"dtype must be uint8, uint16, float32 or float64, got {dt}",
+                         name="dtype")
+    blur_sigma = positive(blur_sigma, "blur_sigma", allow_zero=True)
+    noise_sigma = positive(noise_sigma, "noise_sigma", allow_zero=True)
+    vignetting = float(vignetting)
+    if not 0.0 <= vignetting < 1.0:
+        raise ParameterError(f"vignetting must be in [0, 1), got {vignetting}", name="vignetting",
+                             value=vignetting)
+    if int(dust) < 0:
+        raise ParameterError(f"dust must be >= 0, got {dust}", name="dust", value=dust)
+    if not isinstance(rng, np.random.Generator):
+        rng = np.random.default_rng(rng)
+    bg = (200.0 if spec.dark else 40.0) if background is None else float(background)
+    fg = (40.0 if spec.dark else 200.0) if foreground is None else float(foreground)
+
+    ring, crs = coverage(spec, circle=circle, cross=cross, cross_angle=cross_angle, shape=shape)
+    union = ring + crs - ring * crs  # exact except at the few pixels crossed by both edges
+    img = np.float32(fg - bg) * union.astype(np.float32) + np.float32(bg)
+    if dust:
+        img *= _dust_field(shape, int(dust), rng)
+    if gradient or vignetting:
+        img *= illumination(shape, gradient, vignetting)
+    if blur_sigma > 0:
+        img = cv2.GaussianBlur(img, (0, 0), blur_sigma, borderType=cv2.BORDER_REPLICATE)
+    if noise_sigma > 0:
+        img += np.float32(noise_sigma) * rng.standard_normal(size=shape, dtype=np.float32)
+    truth = RenderTruth(
+        circle=None if circle is None else _point(circle, "circle"),
+        cross=None if cross is None else _point(cross, "cross"),
+        cross_angle=float(cross_angle) % (0.5 * math.pi),
+        case=overlap_case(spec, circle, cross, cross_angle),
+        shape=shape,
+    )
+    return _quantise(img, dt), truth
+
+
+def overlap_case(spec: MarkSpec, circle: tuple[float, float] | None,
+                 cross: tuple[float, float] | None, cross_angle: float = 0.0) -> str:
+    """Which of the three overlap cases a ring and a cross are in.
+
+    Returns:
+        ``"separate"`` (the cross lies outside the ring's outer disc), ``"in_hole"`` (the
+        cross lies inside the hole), ``"touching"`` (the cross meets the ring band),
+        ``"single"`` when only one mark is given, ``"none"`` when neither.
+    """
+    if circle is None or cross is None:
+        return "none" if circle is None and cross is None else "single"
+    c = np.asarray(circle, dtype=float)
+    p = np.asarray(cross, dtype=float)
+    ca, sa = math.cos(cross_angle), math.sin(cross_angle)
+    hl, hw = 0.5 * spec.cross_length, 0.5 * spec.cross_width
+    d = c - p
+    u, v = d[0] * ca + d[1] * sa, -d[0] * sa + d[1] * ca
+    # distance from the ring centre to each bar (rectangles in the cross frame)
+    near = min(math.hypot(max(abs(u) - hl, 0.0), max(abs(v) - hw, 0.0)),
+               math.hypot(max(abs(u) - hw, 0.0), max(abs(v) - hl, 0.0)))
+    corners = [(sl * hl, sw * hw) for sl in (-1, 1) for sw in (-1, 1)]
+    corners += [(b, a) for a, b in corners]
+    far = max(math.hypot(u - cu, v - cv) for cu, cv in corners)
+    if far < spec.ring_inner_radius:
+        return "in_hole"
+    if near > spec.ring_outer_radius:
+        return "separate"
+    return "touching"
+
+
+def _dust_field(shape: tuple[int, int], n: int, rng: np.random.Generator) -> np.ndarray:
+    """A multiplicative field with ``n`` soft dark blobs of radius 1.5-4 px."""
+    h, w = shape
+    field = np.ones(shape, dtype=np.float32)
+    for _ in range(n):
+        x, y = rng.uniform(0, w), rng.uniform(0, h)
+        rad = rng.uniform(1.5, 4.0)
+        depth = rng.uniform(0.3, 0.8)
+        win = _window((x, y), 3 * rad, shape)
+        if win is None:
+            continue
+        i0, i1, j0, j1 = win
+        yy, xx = np.mgrid[i0:i1, j0:j1]
+        blob = np.exp(-((xx - x) ** 2 + (yy - y) ** 2) / (2 * (0.6 * rad) ** 2))
+        field[i0:i1, j0:j1] *= (1.0 - depth * blob).astype(np.float32)
+    return field
+
+
+def _quantise(img: np.ndarray, dt: np.dtype) -> np.ndarray:
+    if dt == np.uint8:
+        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    if dt == np.uint16:
+        return np.clip(np.rint(img * 257.0), 0, 65535).astype(np.uint16)
+    return (img / 255.0).astype(dt)
+
+
+def _shape(shape: Any) -> tuple[int, int]:
+    arr = as_array(shape, "shape", (2,))
+    if np.any(arr < 1) or np.any(arr != np.round(arr)):
+        raise InputError(f"shape must be two positive integers, got {shape!r}", name="shape")
+    return int(arr[0]), int(arr[1])
+
+
+def _point(p: Any, name: str) -> tuple[float, float]:
+    arr = as_array(p, name, (2,))
+    return float(arr[0]), float(arr[1])
