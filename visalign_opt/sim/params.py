@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+import numpy as np
+
 from .._validate import positive
 
 
@@ -31,6 +33,7 @@ class PlantParams:
         backlash: total backlash dead-zone width per limb [m].
         encoder_resolution: encoder quantum [m].
         hard_stop_stiffness: stiffness of the end stops beyond the stroke [N/m].
+        hard_stop_damping_ratio: damping ratio of the end stop with the carriage mass [-].
         powered: which axes (U, V, W, X) have a powered motor; X off is the 3-axis stage.
     """
 
@@ -49,11 +52,12 @@ class PlantParams:
     backlash: float = 0.0
     encoder_resolution: float = 1e-7
     hard_stop_stiffness: float = 1e8
+    hard_stop_damping_ratio: float = 0.2
     powered: tuple[bool, bool, bool, bool] = (True, True, True, True)
 
     def __post_init__(self) -> None:
         zero_ok = {"backlash", "friction_coulomb", "friction_static", "friction_viscous",
-                   "limb_damping_ratio", "encoder_resolution"}
+                   "limb_damping_ratio", "encoder_resolution", "hard_stop_damping_ratio"}
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name == "powered" or value is None:
@@ -64,10 +68,13 @@ class PlantParams:
 
             raise ParameterError("friction_static must be >= friction_coulomb",
                                  name="friction_static", value=self.friction_static)
-        if len(self.powered) != 4:
+        if len(self.powered) != 4 or not all(isinstance(b, bool | np.bool_)
+                                             for b in self.powered):
             from ..exceptions import ParameterError
 
-            raise ParameterError("powered must have 4 entries (U, V, W, X)", name="powered")
+            raise ParameterError("powered must be 4 booleans (U, V, W, X)", name="powered",
+                                 value=self.powered)
+        object.__setattr__(self, "powered", tuple(bool(b) for b in self.powered))
 
     @property
     def inertia(self) -> float:

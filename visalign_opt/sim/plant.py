@@ -1,0 +1,277 @@
+"""The simulated 4PPR stage: a 3-DOF platform on four compliant limbs with frictional carriages.
+
+Model (DESIGN §5). Platform pose p = (x, y, phi) with mass matrix M_p = diag(m, m, I_z);
+four carriages with positions c_i in joint coordinates (c_i = q_i when the limb is unloaded)::
+
+    M_p p̈ = J(p)ᵀ f + w                      (w: external platform wrench)
+    m_c c̈_i = u_i − f_i + F_stop,i − F_fric,i
+    f_i = k dz(c_i − g_i(p)) + d (ċ_i − J_i(p) ṗ)   (only while the limb is in contact)
+
+g_i is the **true** limb geometry (``true_stage``; it may differ from the controller's nominal
+``stage``), dz the backlash dead zone of total width ``backlash``, F_stop a stiff spring-damper
+beyond ±stroke, F_fric Stribeck friction (static > Coulomb, plus viscous) with true sticking.
+
+Sign conventions:
+
+* u_i > 0 pushes carriage i towards +q_i (along +a_i);
+* f_i > 0 is compression: the limb pushes the platform along +a_i and the carriage back;
+  hence at rest Jᵀ f = 0, i.e. f = s·n, and for motor forces u = s·n (friction aside) the
+  platform stays still and the limb forces are s·n;
+* the internal force is nᵀf with n the unit null vector of the **true** Jᵀ, n[0] > 0
+  (n = (1, −1, 1, −1)/2 for the paper's stage).
+
+Encoders read the carriage positions rounded to the nearest multiple of ``encoder_resolution``.
+Unpowered axes (``params.powered``) ignore their command but keep their inertia and friction
+(the paper's 3-axis stage is X unpowered). The integrator (see :mod:`._dynamics`) takes
+sub-steps short enough for the stiffest mode; ``step`` advances one control period.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import as_array, positive
+from ..exceptions import InputError, ParameterError, SimulationError
+from ..pose import Pose2D
+from ..stage import Stage, paper_stage
+from . import _dynamics
+from .params import PlantParams
+
+#: default ω_max · h of the sub-steps (position Verlet is stable below 2)
+DEFAULT_COURANT = 0.01
+
+
+@dataclass(frozen=True, slots=True)
+class PlantState:
+    """The plant's true state after a step (all arrays are fresh copies).
+
+    Attributes:
+        t: simulated time since reset [s].
+        pose: true platform pose.
+        velocity: true (ẋ, ẏ, φ̇) [m/s, m/s, rad/s], shape (3,).
+        carriage: true carriage positions in joint coordinates (U, V, W, X) [m], shape (4,).
+        carriage_velocity: carriage velocities [m/s], shape (4,); exactly 0 while stuck.
+        encoders: quantised carriage readings [m], shape (4,).
+        limb_forces: limb forces f [N], shape (4,), compression > 0.
+        internal_force: nᵀf [N] with n the unit null vector of the true Jᵀ.
+        at_stop: carriages beyond ±stroke now, shape (4,) bool.
+        stop_hit: carriages that have been beyond ±stroke since reset, shape (4,) bool.
+        u_applied: motor forces actually applied after saturation and powering [N], (4,).
+    """
+
+    t: float
+    pose: Pose2D
+    velocity: np.ndarray
+    carriage: np.ndarray
+    carriage_velocity: np.ndarray
+    encoders: np.ndarray
+    limb_forces: np.ndarray
+    internal_force: float
+    at_stop: np.ndarray
+    stop_hit: np.ndarray
+    u_applied: np.ndarray
+
+    @property
+    def stuck(self) -> np.ndarray:
+        """Carriages held by static friction (velocity exactly zero), shape (4,) bool."""
+        return self.carriage_velocity == 0.0
+
+
+def _geometry(stage: Stage) -> np.ndarray:
+    """Rows (a_x, a_y, alpha, beta, k) per limb, shape (4, 5).
+
+    The true joint coordinate of the attachment is g(p) = A t + cos φ α + sin φ β − k.
+    """
+    axes = np.array([limb.axis for limb in stage.limbs], dtype=float)
+    att = np.array([limb.attach for limb in stage.limbs], dtype=float)
+    base = np.array([limb.base for limb in stage.limbs], dtype=float)
+    alpha = np.einsum("ij,ij->i", axes, att)
+    beta = axes[:, 1] * att[:, 0] - axes[:, 0] * att[:, 1]
+    kq = np.einsum("ij,ij->i", axes, base) + stage.q0
+    return np.column_stack([axes, alpha, beta, kq])
+
+
+class StagePlant:
+    """Physical 4PPR stage simulator.
+
+    Args:
+        stage: the nominal stage (the controller's model); default :func:`paper_stage`.
+        params: physical parameters; default :class:`PlantParams` (DESIGN §5).
+        true_stage: the real geometry (default: ``stage``), e.g.
+            ``stage.perturbed(axis_offsets=[50e-6, 0, 0, 0])``.
+        rng: random generator for stochastic effects; the default model is deterministic.
+        substep: longest integration sub-step [s]; default ``DEFAULT_COURANT / ω_max`` with
+            ω_max the stiffest mode (limbs and end stops), about 1.3 µs with the defaults.
+
+    Raises:
+        ParameterError: a stage without 4 limbs, or a non-positive ``substep``.
+    """
+
+    def __init__(self, stage: Stage | None = None, params: PlantParams | None = None, *,
+                 true_stage: Stage | None = None, rng: np.random.Generator | None = None,
+                 substep: float | None = None) -> None:
+        stage = paper_stage() if stage is None else stage
+        params = PlantParams() if params is None else params
+        true_stage = stage if true_stage is None else true_stage
+        for name, st in (("stage", stage), ("true_stage", true_stage)):
+            if not isinstance(st, Stage) or st.n_limbs != 4:
+                raise ParameterError(f"{name} must be a 4-limb Stage, got {st!r}", name=name)
+        if not isinstance(params, PlantParams):
+            raise ParameterError(f"params must be a PlantParams, got {params!r}", name="params")
+        self.stage = stage
+        self.true_stage = true_stage
+        self.params = params
+        self.rng = rng if rng is not None else np.random.default_rng()
+        self._geo = _geometry(true_stage)
+        self._prm = self._param_vector(params)
+        self._powered = np.array(params.powered, dtype=float)
+        self.omega_max = self._stiffest_mode()
+        self.substep = (DEFAULT_COURANT / self.omega_max if substep is None
+                        else positive(substep, "substep"))
+        self._x = np.zeros(7)
+        self._v = np.zeros(7)
+        self._stop_hit = np.zeros(4, dtype=bool)
+        self._u = np.zeros(4)
+        self._t = 0.0
+        self._dt = -1.0
+        self._n_sub = 1
+        self._zero3 = np.zeros(3)
+        self._state = self.reset()
+
+    # -- set-up -----------------------------------------------------------------------
+    @staticmethod
+    def _param_vector(p: PlantParams) -> np.ndarray:
+        d_limb = 2.0 * p.limb_damping_ratio * math.sqrt(p.limb_stiffness * p.carriage_mass)
+        d_stop = 2.0 * p.hard_stop_damping_ratio * math.sqrt(p.hard_stop_stiffness
+                                                             * p.carriage_mass)
+        prm = np.array([p.platform_mass, p.inertia, p.carriage_mass, p.limb_stiffness, d_limb,
+                        0.5 * p.backlash, p.stroke, p.hard_stop_stiffness, d_stop,
+                        p.friction_coulomb, p.friction_static, p.stribeck_velocity,
+                        p.friction_viscous, p.force_limit], dtype=float)
+        assert prm.size == _dynamics.N_PARAMS
+        return prm
+
+    def _stiffest_mode(self) -> float:
+        """Highest undamped natural frequency [rad/s] at home, end stops engaged."""
+        p = self.params
+        jac = self.true_stage.jacobian(Pose2D())  # (4, 3)
+        k = p.limb_stiffness
+        stiff = np.zeros((7, 7))
+        stiff[:3, :3] = k * jac.T @ jac
+        stiff[:3, 3:] = -k * jac.T
+        stiff[3:, :3] = -k * jac
+        stiff[3:, 3:] = (k + p.hard_stop_stiffness) * np.eye(4)
+        inv_sqrt_m = 1.0 / np.sqrt(np.array([p.platform_mass, p.platform_mass, p.inertia]
+                                            + [p.carriage_mass] * 4))
+        eig = np.linalg.eigvalsh(stiff * np.outer(inv_sqrt_m, inv_sqrt_m))
+        return float(math.sqrt(max(eig.max(), 0.0)))
+
+    def substeps(self, dt: float) -> int:
+        """Number of integration sub-steps used for a control period ``dt`` [s]."""
+        return max(1, math.ceil(positive(dt, "dt") / self.substep - 1e-9))
+
+    # -- state ------------------------------------------------------------------------
+    @property
+    def state(self) -> PlantState:
+        """The state after the last :meth:`reset` or :meth:`step`."""
+        return self._state
+
+    def reset(self, pose: Pose2D | None = None, *, settle: bool = False,
+              carriage: object = None, velocity: object = None,
+              carriage_velocity: object = None) -> PlantState:
+        """Put the platform at the true ``pose`` (at rest by default); time and flags restart.
+
+        Args:
+            pose: true platform pose; default home.
+            settle: integrate 50 ms unpowered so that any initial limb load relaxes until
+                friction holds the carriages (useful with ``carriage``).
+            carriage: initial carriage positions [m], shape (4,); default: the unloaded
+                positions ``true_stage.inverse(pose)``.
+            velocity: initial platform velocity (ẋ, ẏ, φ̇), shape (3,); default at rest.
+            carriage_velocity: initial carriage velocities [m/s], shape (4,); default 0.
+        """
+        pose = Pose2D() if pose is None else pose
+        if not isinstance(pose, Pose2D):
+            raise InputError(f"pose must be a Pose2D, got {pose!r}", name="pose")
+        self._x[:3] = pose.as_array()
+        self._x[3:] = (self.true_stage.inverse(pose, check=False) if carriage is None
+                       else as_array(carriage, "carriage", (4,)))
+        self._v[:3] = 0.0 if velocity is None else as_array(velocity, "velocity", (3,))
+        self._v[3:] = (0.0 if carriage_velocity is None
+                       else as_array(carriage_velocity, "carriage_velocity", (4,)))
+        self._stop_hit[:] = False
+        self._u[:] = 0.0
+        self._t = 0.0
+        if settle:
+            zero = np.zeros(4)
+            for _ in range(50):
+                self.step(zero, 1e-3)
+            self._t = 0.0
+        self._state = self._observe()
+        return self._state
+
+    def step(self, u: object, dt: float = 1e-3, *, disturbance: object = None) -> PlantState:
+        """Advance one control period with motor forces held constant (zero-order hold).
+
+        Args:
+            u: motor force commands (U, V, W, X) [N], shape (4,); saturated to
+                ±``force_limit``; ignored on unpowered axes.
+            dt: control period [s], > 0.
+            disturbance: external platform wrench (F_x [N], F_y [N], M_z [N m]), shape (3,).
+
+        Raises:
+            InputError: ``u`` or ``disturbance`` of the wrong shape or not finite.
+            ParameterError: ``dt`` ≤ 0.
+            SimulationError: the state became non-finite.
+        """
+        if isinstance(u, np.ndarray) and u.shape == (4,) and u.dtype == np.float64:
+            u_cmd = u  # fast path; finiteness is checked in the kernel
+        else:
+            u_cmd = as_array(u, "u", (4,))
+        if dt != self._dt:
+            self._n_sub, self._dt = self.substeps(dt), dt
+        wrench = self._zero3 if disturbance is None else as_array(disturbance, "disturbance",
+                                                                  (3,))
+        out = np.empty(13)
+        ok = _dynamics.step(self._x, self._v, u_cmd, self._powered, wrench, self._n_sub,
+                            dt / self._n_sub, self._geo, self._prm,
+                            self.params.encoder_resolution, self._stop_hit, self._u, out)
+        if not ok:
+            if not np.all(np.isfinite(u_cmd)):
+                raise InputError(f"u must be finite, got {u_cmd!r}", name="u")
+            raise SimulationError(f"plant state became non-finite at t = {self._t:.6g} s; "
+                                  "reduce `substep` or check the parameters")
+        self._t += dt
+        self._state = self._make_state(out)
+        return self._state
+
+    def _observe(self) -> PlantState:
+        out = np.empty(13)
+        _dynamics.observe(self._x, self._v, self._geo, self._prm,
+                          self.params.encoder_resolution, out)
+        return self._make_state(out)
+
+    def _make_state(self, out: np.ndarray) -> PlantState:
+        x, v = self._x, self._v
+        return PlantState(
+            t=self._t, pose=Pose2D(x[0], x[1], x[2]), velocity=v[:3].copy(),
+            carriage=x[3:].copy(), carriage_velocity=v[3:].copy(), encoders=out[5:9],
+            limb_forces=out[:4], internal_force=float(out[4]), at_stop=out[9:13] > 0.5,
+            stop_hit=self._stop_hit.copy(), u_applied=self._u.copy())
+
+    def energy(self) -> float:
+        """Mechanical energy [J]: kinetic + limb springs (outside backlash) + end stops."""
+        p, x, v = self.params, self._x, self._v
+        kin = 0.5 * (p.platform_mass * (v[0] ** 2 + v[1] ** 2) + p.inertia * v[2] ** 2
+                     + p.carriage_mass * float(v[3:] @ v[3:]))
+        gap = x[3:] - self.true_stage.inverse(x[:3], check=False)
+        e = np.sign(gap) * np.maximum(np.abs(gap) - 0.5 * p.backlash, 0.0)
+        pen = np.maximum(np.abs(x[3:]) - p.stroke, 0.0)
+        return float(kin + 0.5 * p.limb_stiffness * e @ e
+                     + 0.5 * p.hard_stop_stiffness * pen @ pen)
+
+
+__all__ = ["DEFAULT_COURANT", "PlantState", "StagePlant"]
