@@ -1,0 +1,347 @@
+"""Look-and-move visual alignment: capture, detect, misalignment, IK, plan, track, settle, repeat.
+
+:func:`align` runs cycles on a plant (the simulator, or anything with the same ``step``/``state``
+interface) and a scene (anything that captures two camera frames for a platform pose) until the
+measured misalignment is within tolerance. Everything it saw and did is kept in the
+:class:`AlignmentResult`: per cycle the images, detections, measured and true misalignment,
+target, trajectory and traces, and a tact-time breakdown.
+
+Tact time is simulated stage time plus measured compute time: capture (frame wait and
+read-out, from the scene's frame timing), vision compute (wall time of the detector on this
+machine), planning (wall time of the planner), motion (the trajectory's duration) and settling
+(from the end of the trajectory until the controller reports it is finished).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ._validate import positive
+from .exceptions import (
+    AlignmentFailed,
+    MarkNotFound,
+    MisalignmentError,
+    ParameterError,
+    StrokeError,
+    TrajectoryInfeasible,
+)
+from .pose import Pose2D
+from .stage import Stage, misalignment
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """Alignment tolerance: |Δx|, |Δy| ≤ ``xy`` [m] and |Δφ| ≤ ``phi`` [rad]."""
+
+    xy: float = 1e-6
+    phi: float = 5e-6
+
+    def __post_init__(self) -> None:
+        positive(self.xy, "tolerance.xy")
+        positive(self.phi, "tolerance.phi")
+
+    def met(self, d: Pose2D) -> bool:
+        """True when the misalignment ``d`` is inside the tolerance."""
+        return abs(d.x) <= self.xy and abs(d.y) <= self.xy and abs(d.phi) <= self.phi
+
+
+@dataclass
+class Traces:
+    """Signals of one move, sampled every control period; arrays of N rows.
+
+    Attributes:
+        t: time since the start of the alignment [s], (N,).
+        pose: true platform pose (x, y, φ) [m, m, rad], (N, 3).
+        encoders: encoder readings (U, V, W, X) [m], (N, 4).
+        q_ref: reference joint positions [m], (N, 4).
+        u: motor forces applied [N], (N, 4).
+        limb_forces: limb forces [N], (N, 4).
+        internal_force: nᵀf [N], (N,).
+    """
+
+    t: np.ndarray
+    pose: np.ndarray
+    encoders: np.ndarray
+    q_ref: np.ndarray
+    u: np.ndarray
+    limb_forces: np.ndarray
+    internal_force: np.ndarray
+
+
+@dataclass
+class Cycle:
+    """One look (and, unless aligned, one move).
+
+    Attributes:
+        index: 0 for the first look.
+        images: the two camera frames.
+        detections: the detector's result per camera.
+        measured: misalignment measured from the images (the correction to apply).
+        true: true misalignment at the same instant (from the scene's ground truth).
+        pose_estimate: platform pose from the encoders when the images were taken.
+        target: commanded platform pose, or None when aligned or failed.
+        q_target: target joint positions [m], (4,), or None.
+        trajectory: the planned reference, or None.
+        traces: signals of the move, or None.
+        timing: tact-time parts of this cycle [s]: capture, vision, planning, motion, settling.
+    """
+
+    index: int
+    images: tuple[np.ndarray, ...]
+    detections: tuple[Any, ...]
+    measured: Pose2D | None
+    true: Pose2D
+    pose_estimate: Pose2D
+    target: Pose2D | None = None
+    q_target: np.ndarray | None = None
+    trajectory: Any = None
+    traces: Traces | None = None
+    timing: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class AlignmentResult:
+    """Outcome of :func:`align`.
+
+    Attributes:
+        success: the measured misalignment met the tolerance.
+        reason: ``"aligned"``, ``"max_cycles"``, ``"lost_marks"``, ``"stroke"``,
+            ``"plan_infeasible"`` or ``"not_settled"``.
+        message: human-readable detail for a failure.
+        cycles: every look, in order.
+        tolerance: the tolerance used.
+        controller: the controller's class name.
+    """
+
+    success: bool
+    reason: str
+    message: str
+    cycles: list[Cycle]
+    tolerance: Tolerance
+    controller: str
+
+    @property
+    def n_moves(self) -> int:
+        """Number of look-and-move cycles that moved the stage."""
+        return sum(c.target is not None for c in self.cycles)
+
+    @property
+    def final_true(self) -> Pose2D:
+        """True misalignment at the last look."""
+        return self.cycles[-1].true
+
+    @property
+    def final_measured(self) -> Pose2D | None:
+        """Measured misalignment at the last look."""
+        return self.cycles[-1].measured
+
+    @property
+    def tact(self) -> dict[str, float]:
+        """Tact-time breakdown summed over cycles [s], with ``total``."""
+        keys = ("capture", "vision", "planning", "motion", "settling")
+        out = {k: float(sum(c.timing.get(k, 0.0) for c in self.cycles)) for k in keys}
+        out["total"] = float(sum(out.values()))
+        return out
+
+    def traces(self) -> Traces | None:
+        """All moves' traces joined in time order (None if the stage never moved)."""
+        parts = [c.traces for c in self.cycles if c.traces is not None]
+        if not parts:
+            return None
+        return Traces(*(np.concatenate([getattr(p, f) for p in parts])
+                        for f in Traces.__dataclass_fields__))
+
+    def report(self) -> str:
+        """A per-cycle text report (µm, µrad, ms)."""
+        lines = [f"{'cycle':>5} {'meas dx':>9} {'meas dy':>9} {'meas dφ':>9} "
+                 f"{'true dx':>9} {'true dy':>9} {'true dφ':>9}   tact parts [ms]",
+                 f"{'':>5} {'[µm]':>9} {'[µm]':>9} {'[µrad]':>9} {'[µm]':>9} {'[µm]':>9} "
+                 f"{'[µrad]':>9}"]
+        for c in self.cycles:
+            m = c.measured
+            meas = (f"{m.x * 1e6:9.3f} {m.y * 1e6:9.3f} {m.phi * 1e6:9.2f}" if m is not None
+                    else f"{'—':>9} {'—':>9} {'—':>9}")
+            parts = " ".join(f"{k} {v * 1e3:.1f}" for k, v in c.timing.items())
+            lines.append(f"{c.index:5d} {meas} {c.true.x * 1e6:9.3f} {c.true.y * 1e6:9.3f} "
+                         f"{c.true.phi * 1e6:9.2f}   {parts}")
+        tact = self.tact
+        lines.append(f"{'ok' if self.success else 'FAILED'} ({self.reason}) after "
+                     f"{self.n_moves} move(s); tact time {tact['total'] * 1e3:.1f} ms "
+                     + "(" + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in tact.items()
+                                       if k != "total") + ")")
+        if self.message:
+            lines.append(self.message)
+        return "\n".join(lines)
+
+
+#: builds the reference for one move: (stage, p0, p1) -> Reference
+PlanFn = Callable[[Stage, Pose2D, Pose2D], Any]
+
+
+def measure_misalignment(scene: Any, images: tuple[np.ndarray, ...], detector: Callable,
+                         pose_estimate: Pose2D) -> tuple[Pose2D, tuple[Any, ...]]:
+    """Detect the marks in each camera's frame and fit the correction about the platform centre.
+
+    Returns:
+        (correction, detections): the rigid move of the mask marks onto the panel marks
+        (about the platform's current centre, ``pose_estimate``'s translation).
+
+    Raises:
+        MarkNotFound: a camera's frame does not give both marks.
+        MisalignmentError: the marks cannot define a correction.
+    """
+    detections, mask, panel = [], [], []
+    for camera, image in zip(scene.cameras, images, strict=True):
+        det = detector(image)
+        detections.append(det)
+        if det.circle is None or det.cross is None:
+            raise MarkNotFound(f"camera at {camera.position}: marks not found ({det.status})",
+                               status=det.status, detection=det)
+        mask.append(camera.to_stage(det.circle))
+        panel.append(camera.to_stage(det.cross))
+    correction = misalignment(np.array(panel), np.array(mask),
+                              center=(pose_estimate.x, pose_estimate.y))
+    assert isinstance(correction, Pose2D)
+    return correction, tuple(detections)
+
+
+def align(
+    plant: Any,
+    scene: Any,
+    controller: Any,
+    plan: PlanFn,
+    *,
+    detector: Callable | None = None,
+    tolerance: Tolerance | None = None,
+    max_cycles: int = 4,
+    dt: float = 1e-3,
+    settle_timeout: float = 1.0,
+    strict: bool = False,
+    keep_images: bool = True,
+) -> AlignmentResult:
+    """Align the mask to the panel by look-and-move cycles.
+
+    Args:
+        plant: the stage (``state`` with ``t``, ``pose``, ``encoders``, ... and ``step(u, dt)``).
+        scene: the cameras (``cameras``, ``capture(pose) -> Capture``, ``true_misalignment``).
+        controller: ``reset(reference, encoders, t)``, ``step(t, encoders) -> u``,
+            ``finished(t) -> bool``.
+        plan: ``plan(stage, p0, p1) -> Reference`` for each move (the planner or a quintic).
+        detector: ``detector(image) -> MarkDetection``; default the sub-pixel detector for the
+            scene's mark spec.
+        tolerance: alignment tolerance (default 1 µm, 5 µrad).
+        max_cycles: maximum number of moves.
+        dt: control period [s].
+        settle_timeout: time allowed after a trajectory's end to settle [s].
+        strict: raise :class:`AlignmentFailed` (with the result) instead of returning a failure.
+        keep_images: keep the camera frames in the result.
+
+    Returns:
+        The :class:`AlignmentResult`; ``success`` tells whether the tolerance was met.
+    """
+    tolerance = Tolerance() if tolerance is None else tolerance
+    if int(max_cycles) < 1:
+        raise ParameterError("max_cycles must be >= 1", name="max_cycles", value=max_cycles)
+    dt = positive(dt, "dt")
+    if detector is None:
+        from .vision import detect_marks
+
+        spec = scene.spec
+
+        def detector(image: np.ndarray) -> Any:
+            return detect_marks(image, spec)
+
+    stage = controller.stage
+    cycles: list[Cycle] = []
+    reason, message = "max_cycles", ""
+    for index in range(int(max_cycles) + 1):
+        state = plant.state
+        pose_est = stage.forward(state.encoders)
+        assert isinstance(pose_est, Pose2D)
+        capture = scene.capture(state.pose)
+        images = tuple(capture.images)
+        timing = {"capture": float(capture.t_frame)}
+        t0 = time.perf_counter()
+        try:
+            measured, detections = measure_misalignment(scene, images, detector, pose_est)
+        except (MarkNotFound, MisalignmentError) as err:
+            timing["vision"] = time.perf_counter() - t0
+            cycles.append(Cycle(index, images if keep_images else (), (), None,
+                                scene.true_misalignment(state.pose), pose_est, timing=timing))
+            reason, message = "lost_marks", str(err)
+            break
+        timing["vision"] = time.perf_counter() - t0
+        cycle = Cycle(index, images if keep_images else (), detections, measured,
+                      scene.true_misalignment(state.pose), pose_est, timing=timing)
+        cycles.append(cycle)
+        if tolerance.met(measured):
+            reason = "aligned"
+            break
+        if index == max_cycles:
+            break
+        target = Pose2D(pose_est.x + measured.x, pose_est.y + measured.y,
+                        pose_est.phi + measured.phi)
+        try:
+            cycle.q_target = stage.inverse(target)
+        except StrokeError as err:
+            reason, message = "stroke", str(err)
+            break
+        cycle.target = target
+        t0 = time.perf_counter()
+        try:
+            reference = plan(stage, pose_est, target)
+        except TrajectoryInfeasible as err:
+            reason, message = "plan_infeasible", str(err)
+            break
+        cycle.timing["planning"] = time.perf_counter() - t0
+        cycle.trajectory = reference
+        settled, traces, t_motion, t_settle = _track(plant, controller, reference, dt,
+                                                     settle_timeout)
+        cycle.traces = traces
+        cycle.timing["motion"] = t_motion
+        cycle.timing["settling"] = t_settle
+        if not settled:
+            reason = "not_settled"
+            message = f"stage did not settle within {settle_timeout} s after the move"
+            break
+    result = AlignmentResult(reason == "aligned", reason, message, cycles, tolerance,
+                             type(controller).__name__)
+    if strict and not result.success:
+        raise AlignmentFailed(f"alignment failed: {reason}. {message}".strip(), result=result,
+                              reason=reason)
+    return result
+
+
+def _track(plant: Any, controller: Any, reference: Any, dt: float,
+           settle_timeout: float) -> tuple[bool, Traces, float, float]:
+    """Run the controller through one move; return (settled, traces, motion [s], settle [s])."""
+    state = plant.state
+    t_start = state.t
+    controller.reset(reference, state.encoders, t=t_start)
+    n_max = int(np.ceil((reference.duration + settle_timeout) / dt)) + 1
+    rec = {k: [] for k in ("t", "pose", "encoders", "q_ref", "u", "limb_forces",
+                           "internal_force")}
+    settled = False
+    for _ in range(n_max):
+        t = state.t
+        if t - t_start >= reference.duration and controller.finished(t):
+            settled = True
+            break
+        u = controller.step(t, state.encoders)
+        state = plant.step(u, dt)
+        rec["t"].append(state.t)
+        rec["pose"].append((state.pose.x, state.pose.y, state.pose.phi))
+        rec["encoders"].append(state.encoders)
+        rec["q_ref"].append(reference.sample(t - t_start).q)
+        rec["u"].append(state.u_applied)
+        rec["limb_forces"].append(state.limb_forces)
+        rec["internal_force"].append(state.internal_force)
+    traces = Traces(**{k: np.asarray(v, dtype=float) for k, v in rec.items()})
+    elapsed = plant.state.t - t_start
+    motion = min(reference.duration, elapsed)
+    return settled, traces, motion, elapsed - motion
