@@ -107,7 +107,7 @@ def test_energy_is_conserved_without_friction_and_damping():
 
     Energy is recomputed here from the state (kinetic + k/2 (c − q_true(p))²); the secular
     drift is the change of its 20 ms running mean from the first to the last window, and the
-    bounded second-order fluctuation shrinks 4× per halving of the sub-step.
+    bounded second-order fluctuation shrinks 16× for a 4× shorter sub-step, to ≤ 1e-6.
     """
     params = PlantParams(**FRICTIONLESS, limb_damping_ratio=0.0)
     stage = paper_stage()
@@ -135,9 +135,9 @@ def test_energy_is_conserved_without_friction_and_damping():
     drift = abs(e[-20:].mean() - e[1:21].mean()) / e[0]
     assert drift <= 1e-6
     fluct = np.max(np.abs(e - e[0])) / e[0]
-    fine = trace(StagePlant().substep / 2)
+    fine = trace(StagePlant().substep / 4)
     fluct_fine = np.max(np.abs(fine - fine[0])) / fine[0]
-    assert 3.0 < fluct / fluct_fine < 5.0  # second order
+    assert 12.0 < fluct / fluct_fine < 20.0  # second order
     assert fluct_fine <= 1e-6
 
 
