@@ -11,7 +11,7 @@ _LAZY = {
     "StagePlant": "plant",
     "PlantState": "plant",
     "Scene": "scene",
-    "CameraRig": "scene",
+    "Capture": "scene",
 }
 
 

@@ -1,0 +1,200 @@
+"""The simulated alignment scene: two cameras looking at mask marks and panel marks.
+
+Mask marks (rings) ride on the platform: at platform pose p a mask mark with home position m
+is at R(φ) m + t. Panel marks (crosses) are fixed; the panel lies with its own misalignment
+``panel_offset``, i.e. its marks are at ``panel_offset.apply(m)``. The mask is aligned when the
+platform is at the pose ``panel_offset``. Each camera sees one ring and one cross, rendered by
+:func:`visalign_opt.vision.render_marks` from the **true** pose.
+
+Frame timing: frames start at t = k / fps. A capture requested at time t waits for the next
+frame start and then one frame period (exposure and read-out), so ``Capture.t_frame`` is
+(next start − t) + 1/fps; without a time it is one frame period.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .._validate import as_array, positive
+from ..exceptions import InputError, ParameterError
+from ..pose import Pose2D
+from ..stage import Stage, paper_stage
+from ..vision import Camera, MarkSpec, render_marks
+
+#: home positions of the two mark pairs in the stage frame [m] (DESIGN §5)
+DEFAULT_MARKS = ((-0.06, 0.0), (0.06, 0.0))
+#: illumination and optics of the default frames (see render_marks)
+DEFAULT_RENDER = {"gradient": (0.25, 0.10), "vignetting": 0.10, "blur_sigma": 1.0}
+
+
+@dataclass(frozen=True)
+class Capture:
+    """Two camera frames of one instant, with their ground truth.
+
+    Attributes:
+        images: one frame per camera, shape (H, W) each.
+        truth: the renderer's :class:`~visalign_opt.vision.render.RenderTruth` per camera
+            (true ring and cross centres [px]).
+        t_frame: time from the capture request until the frames are available [s].
+        pose: the true platform pose the frames show.
+        mask_marks: true stage-frame ring centres [m], shape (2, 2).
+        panel_marks: true stage-frame cross centres [m], shape (2, 2).
+        t_exposure: start of the exposure [s] on the plant's clock, or None if unknown.
+    """
+
+    images: tuple[np.ndarray, ...]
+    truth: tuple[Any, ...]
+    t_frame: float
+    pose: Pose2D
+    mask_marks: np.ndarray
+    panel_marks: np.ndarray
+    t_exposure: float | None = None
+
+
+@dataclass
+class Scene:
+    """Two cameras over the mask (platform) and panel marks.
+
+    Args:
+        stage: the stage carrying the mask (for reference; marks use the platform pose).
+        cameras: one :class:`~visalign_opt.vision.Camera` per mark pair; default two
+            640×480 cameras at 10 µm/px centred on the home mark positions.
+        marks: home positions of the mark pairs in the stage frame [m], shape (N, 2).
+        panel_offset: the panel's own misalignment (pose of its marks relative to home).
+        spec: mark geometry; default :meth:`MarkSpec.paper`, rescaled to each camera's pitch.
+        fps: frame rate [1/s].
+        noise_sigma: image noise [8-bit grey levels].
+        render_options: further keywords for ``render_marks`` (gradient, vignetting, blur).
+        rng: random generator (or seed) for the image noise.
+
+    Raises:
+        ParameterError: fps ≤ 0, or not one camera per mark pair.
+    """
+
+    stage: Stage = field(default_factory=paper_stage)
+    cameras: Sequence[Camera] | None = None
+    marks: Any = DEFAULT_MARKS
+    panel_offset: Pose2D = field(default_factory=Pose2D)
+    spec: MarkSpec = field(default_factory=MarkSpec.paper)
+    fps: float = 15.0
+    noise_sigma: float = 5.0
+    render_options: dict[str, Any] | None = None
+    rng: np.random.Generator | int | None = None
+
+    def __post_init__(self) -> None:
+        self.marks = as_array(self.marks, "marks", (None, 2))
+        if self.cameras is None:
+            self.cameras = tuple(Camera(position=(float(m[0]), float(m[1])),
+                                        pixel_pitch=self.spec.pixel_pitch)
+                                 for m in self.marks)
+        self.cameras = tuple(self.cameras)
+        if len(self.cameras) != len(self.marks) or len(self.marks) < 2:
+            raise ParameterError(f"need one camera per mark pair and at least 2 pairs, got "
+                                 f"{len(self.cameras)} cameras for {len(self.marks)} pairs",
+                                 name="cameras")
+        for cam in self.cameras:
+            if not isinstance(cam, Camera):
+                raise ParameterError(f"cameras must be Camera objects, got {cam!r}",
+                                     name="cameras")
+        if not isinstance(self.panel_offset, Pose2D):
+            raise InputError("panel_offset must be a Pose2D", name="panel_offset")
+        self.fps = positive(self.fps, "fps")
+        self.noise_sigma = positive(self.noise_sigma, "noise_sigma", allow_zero=True)
+        self.render_options = dict(DEFAULT_RENDER if self.render_options is None
+                                   else self.render_options)
+        if not isinstance(self.rng, np.random.Generator):
+            self.rng = np.random.default_rng(self.rng)
+        self._specs = tuple(self.spec.scaled(self.spec.pixel_pitch / cam.pixel_pitch)
+                            for cam in self.cameras)
+
+    # -- geometry ---------------------------------------------------------------------
+    def mask_marks(self, pose: Pose2D) -> np.ndarray:
+        """Stage-frame ring centres [m] at the true platform ``pose``, shape (N, 2)."""
+        return _pose(pose).apply(self.marks)
+
+    @property
+    def panel_marks(self) -> np.ndarray:
+        """Stage-frame cross centres [m], shape (N, 2)."""
+        return self.panel_offset.apply(self.marks)
+
+    @property
+    def target_pose(self) -> Pose2D:
+        """The platform pose at which every ring is centred on its cross."""
+        return self.panel_offset
+
+    def true_misalignment(self, pose: Pose2D) -> Pose2D:
+        """The platform move (Δx, Δy, Δφ) about its own centre that aligns the marks.
+
+        It is ``target_pose − pose`` component-wise: moving the platform to
+        (x + Δx, y + Δy, φ + Δφ) puts every mask mark on its panel mark.
+        """
+        p = _pose(pose)
+        t = self.panel_offset
+        return Pose2D(t.x - p.x, t.y - p.y, t.phi - p.phi)
+
+    # -- frames -----------------------------------------------------------------------
+    @property
+    def frame_period(self) -> float:
+        """Time between frame starts [s]."""
+        return 1.0 / self.fps
+
+    def next_frame_time(self, t: float) -> float:
+        """Start of the first frame at or after time ``t`` [s]."""
+        k = math.ceil(float(t) * self.fps - 1e-9)
+        return k / self.fps
+
+    def capture(self, source: Any, *, t: float | None = None) -> Capture:
+        """Render both cameras' frames of the true pose.
+
+        Args:
+            source: a :class:`~visalign_opt.pose.Pose2D` (true pose) or a plant state with
+                ``pose`` and ``t`` (its time is then the request time).
+            t: request time [s] on the plant's clock (overrides the state's).
+
+        Returns:
+            The :class:`Capture`; ``t_frame`` is the frame wait plus one frame period.
+        """
+        pose = source if isinstance(source, Pose2D) else getattr(source, "pose", None)
+        pose = _pose(pose)
+        if t is None and not isinstance(source, Pose2D):
+            t = getattr(source, "t", None)
+        mask, panel = self.mask_marks(pose), self.panel_marks
+        images, truths = [], []
+        for i, (cam, spec) in enumerate(zip(self.cameras, self._specs, strict=True)):
+            ring_px, cross_px = cam.to_pixel(np.array([mask[i], panel[i]]))
+            image, truth = render_marks(
+                spec, circle=(float(ring_px[0]), float(ring_px[1])),
+                cross=(float(cross_px[0]), float(cross_px[1])),
+                cross_angle=self._image_angle(cam, self.panel_offset.phi),
+                shape=cam.shape, noise_sigma=self.noise_sigma, rng=self.rng,
+                **self.render_options)
+            images.append(image)
+            truths.append(truth)
+        if t is None:
+            wait, start = 0.0, None
+        else:
+            start = self.next_frame_time(t)
+            wait = max(start - float(t), 0.0)
+        return Capture(tuple(images), tuple(truths), wait + self.frame_period, pose, mask,
+                       panel, start)
+
+    @staticmethod
+    def _image_angle(cam: Camera, angle: float) -> float:
+        """Direction ``angle`` [rad] of the stage frame expressed in the camera's image axes."""
+        d = np.linalg.solve(cam.matrix, [math.cos(angle), math.sin(angle)])
+        return math.atan2(d[1], d[0])
+
+
+def _pose(pose: Any) -> Pose2D:
+    if isinstance(pose, Pose2D):
+        return pose
+    raise InputError(f"expected a Pose2D or a plant state with .pose, got {pose!r}",
+                     name="pose")
+
+
+__all__ = ["DEFAULT_MARKS", "Capture", "Scene"]
