@@ -108,6 +108,7 @@ class AllocationResult:
         solve_time: wall time of the solver call(s) [s].
         status: ``"optimal"``, ``"relaxed_rows"`` (stroke rows relaxed to what the force
             bounds allow) or ``"bounds_only"`` (stroke rows dropped).
+        limited: any constraint is active (``active.any()``).
     """
 
     found: bool
@@ -117,6 +118,7 @@ class AllocationResult:
     active: np.ndarray
     solve_time: float
     status: str
+    limited: bool = False
 
 
 # -- backends ------------------------------------------------------------------------------
@@ -349,10 +351,13 @@ def _fill_kernel(phi, wrench, target, q, qd, rows_on, geo, w, mass_c, cfg, u_pre
 
 @njit(cache=True)
 def _post_kernel(u, jac, n, wrench, G, bl, bu, residual, active):  # pragma: no cover
-    """Clip u to its bounds, fill the wrench residual and active flags; return nᵀu."""
+    """Clip u to its bounds, fill the wrench residual and active flags.
+
+    Returns (nᵀu, any constraint active); nᵀu is NaN when u is not finite.
+    """
     for i in range(4):
         if not np.isfinite(u[i]):
-            return np.nan
+            return np.nan, False
     for i in range(4):
         u[i] = min(max(u[i], bl[i]), bu[i])
     internal = 0.0
@@ -369,7 +374,10 @@ def _post_kernel(u, jac, n, wrench, G, bl, bu, residual, active):  # pragma: no 
         for j in range(4):
             row += G[i, j] * u[j]
         active[4 + i] = (row - bl[4 + i] < _ACTIVE_TOL) or (bu[4 + i] - row < _ACTIVE_TOL)
-    return internal
+    limited = False
+    for i in range(8):
+        limited = limited or active[i]
+    return internal, limited
 
 
 # -- the allocator -------------------------------------------------------------------------
@@ -589,7 +597,7 @@ class RedundantAllocator:
             u = None
         residual = np.empty(3)
         active = np.empty(8, dtype=np.bool_)
-        internal = math.nan if u is None else _post_kernel(
+        internal, limited = (math.nan, False) if u is None else _post_kernel(
             u, self._jac, self._n, self._wrench, self._G, self._bl, self._bu, residual, active)
         if math.isnan(internal):
             self._changed = 3
@@ -599,12 +607,12 @@ class RedundantAllocator:
                     "the force bounds (stage too fast near a stop?); use strict=False to get "
                     "the best force-feasible command", problem=self._problem())
             u, status = self._fallback()
-            internal = _post_kernel(u, self._jac, self._n, self._wrench, self._G, self._bl,
-                                    self._bu, residual, active)
+            internal, limited = _post_kernel(u, self._jac, self._n, self._wrench, self._G,
+                                             self._bl, self._bu, residual, active)
         solve_time = time.perf_counter() - t0
         self.u_prev = u
         return AllocationResult(status == "optimal", u, residual, internal, active, solve_time,
-                                status)
+                                status, limited)
 
     def _fallback(self) -> tuple[np.ndarray, str]:
         """Best force-feasible command: rows relaxed to what the box allows, else dropped."""
