@@ -1,0 +1,102 @@
+"""Cross-check of StagePlant with an independent MuJoCo model of the same stage."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from visalign_opt import ParameterError, Pose2D, paper_stage
+from visalign_opt.sim import PlantParams, StagePlant
+from visalign_opt.sim.mujoco_model import MujocoStage
+
+GENERAL = paper_stage().perturbed(axis_offsets=[50e-6, 0, 0, 0], axis_tilt=[1e-3, 0, -2e-3, 0],
+                                  h_scale=1.001)
+NO_COULOMB = dict(friction_coulomb=0.0, friction_static=0.0, encoder_resolution=0.0)
+TARGET = Pose2D(0.5e-3, -0.3e-3, -1e-3)
+
+
+class JointPID:
+    """Joint PIDs on carriage readings with a filtered derivative, 1 ms period."""
+
+    def __init__(self, active: np.ndarray, kp: float = 5e5, kd: float = 1000.0,
+                 ki: float = 1e7) -> None:
+        self.active, self.kp, self.kd, self.ki = active, kp, kd, ki
+        self.prev: np.ndarray | None = None
+        self.integral = np.zeros(4)
+        self.deriv = np.zeros(4)
+
+    def __call__(self, encoders: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+        e = q_ref - encoders
+        de = np.zeros(4) if self.prev is None else (e - self.prev) / 1e-3
+        self.deriv += 0.5 * (de - self.deriv)
+        self.prev = e
+        self.integral += e * 1e-3
+        return self.active * (self.kp * e + self.kd * self.deriv + self.ki * self.integral)
+
+
+def quintic(stage, t: float, start: Pose2D, goal: Pose2D, duration: float = 0.3) -> np.ndarray:
+    """Joint reference of a quintic rest-to-rest platform move."""
+    r = min(t / duration, 1.0)
+    s = r**3 * (10 - 15 * r + 6 * r * r)
+    d = goal.as_array() - start.as_array()
+    return stage.inverse(Pose2D(*(start.as_array() + s * d)))
+
+
+@pytest.mark.parametrize("stage", [paper_stage(), GENERAL], ids=["paper", "general"])
+def test_mujoco_joints_agree_with_inverse_kinematics_over_a_motion(stage):
+    """Over a PD-driven move the MuJoCo carriage slides equal Stage.inverse(platform) ≤ 0.01 µm."""
+    sim = MujocoStage(stage)
+    start = Pose2D(0.3e-3, -0.2e-3, 1e-3)
+    sim.reset(start)
+    np.testing.assert_allclose(sim.carriage, stage.inverse(start), atol=1e-15)
+    ctrl = JointPID(np.ones(4), ki=0.0)
+    worst, moved = 0.0, 0.0
+    for k in range(400):
+        sim.step(ctrl(sim.carriage, quintic(stage, (k + 1) * 1e-3, start, TARGET)))
+        worst = max(worst, np.abs(sim.carriage - stage.inverse(sim.pose, check=False)).max())
+        moved = max(moved, abs(sim.pose.x - start.x))
+    assert worst <= 1e-8
+    assert moved > 1e-4  # it really moved
+
+
+@pytest.mark.parametrize("stage", [paper_stage(), GENERAL], ids=["paper", "general"])
+def test_mujoco_internal_mode_forcing_moves_nothing(stage):
+    """Motor forces u = s·n (n of this stage's Jᵀ) leave the MuJoCo platform still."""
+    sim = MujocoStage(stage)
+    sim.reset()
+    n = stage.internal_mode(Pose2D())
+    for _ in range(200):
+        sim.step(50.0 * n)
+    np.testing.assert_allclose(sim.pose.as_array(), 0.0, atol=1e-9)
+    # a net force along any task direction does move it (the check can fail)
+    sim.step(50.0 * stage.jacobian(Pose2D())[:, 0])
+    assert abs(sim.velocity[0]) > 1e-4
+
+
+@pytest.mark.parametrize("powered", [(True,) * 4, (True, True, True, False)],
+                         ids=["4-axis", "3-axis"])
+def test_one_controller_on_both_plants_reaches_the_same_pose(powered):
+    """The same joint PID drives StagePlant and MuJoCo to the same final pose (≤ 0.1 µm), and
+    their platform trajectories agree within 0.1 µm throughout the move."""
+    stage = paper_stage()
+    params = PlantParams(**NO_COULOMB, powered=powered)
+    active = np.array(powered, dtype=float)
+    ours, theirs = StagePlant(stage, params), MujocoStage(stage, params)
+    c_ours, c_theirs = JointPID(active), JointPID(active)
+    gap = 0.0
+    for k in range(700):
+        q_ref = quintic(stage, (k + 1) * 1e-3, Pose2D(), TARGET)
+        s = ours.step(c_ours(ours.state.encoders, q_ref))
+        theirs.step(c_theirs(theirs.encoders(), q_ref))
+        diff = (s.pose.as_array() - theirs.pose.as_array()) * [1.0, 1.0, 0.075]
+        gap = max(gap, float(np.abs(diff).max()))
+    final = (ours.state.pose.as_array() - theirs.pose.as_array()) * [1.0, 1.0, 0.075]
+    assert np.abs(final).max() <= 1e-7
+    assert gap <= 1e-7
+    np.testing.assert_allclose(theirs.pose.as_array(), TARGET.as_array(), atol=1e-6)
+
+
+def test_mujoco_step_rejects_a_period_off_its_time_grid():
+    """A control period that is not a multiple of the MuJoCo time step is refused."""
+    with pytest.raises(ParameterError, match="dt"):
+        MujocoStage().step(np.zeros(4), 1.1e-4)
