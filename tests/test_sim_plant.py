@@ -189,3 +189,55 @@ def test_bad_disturbance_and_substep_are_rejected():
         StagePlant(substep=0.0)
     with pytest.raises(ParameterError, match="stage"):
         StagePlant(stage="paper")  # type: ignore[arg-type]
+
+
+def test_force_below_static_friction_moves_nothing_and_above_breaks_away():
+    """6 N on one carriage (F_s = 7 N) moves nothing at all in 1 s; 7.5 N breaks it away."""
+    plant = StagePlant()
+    start = plant.state
+    state = run(plant, np.array([6.0, 0.0, 0.0, 0.0]), 1.0)
+    np.testing.assert_array_equal(state.carriage, start.carriage)  # no creep, exactly
+    assert state.pose == start.pose
+    state = run(plant, np.array([7.5, 0.0, 0.0, 0.0]), 0.05)
+    assert state.carriage[0] > 1e-7
+
+
+def test_sliding_reaches_the_coulomb_plus_viscous_terminal_velocity():
+    """Pushing U with u drags U and W: the stage slides at v with u = 2 (F_c + σ v)."""
+    params = PlantParams()
+    plant = StagePlant(params=params)
+    u = 10.2
+    state = run(plant, np.array([u, 0.0, 0.0, 0.0]), 0.8)
+    v_expected = (u / 2 - params.friction_coulomb) / params.friction_viscous
+    assert state.velocity[0] == pytest.approx(v_expected, rel=0.01)
+    assert state.carriage_velocity[2] == pytest.approx(-v_expected, rel=0.01)  # W = −Δx
+    np.testing.assert_allclose(state.carriage_velocity[[1, 3]], 0.0, atol=1e-9)
+
+
+def test_backlash_lets_the_platform_travel_half_the_gap_before_the_limbs_bite():
+    """With stuck carriages and backlash b, a force F_x moves the platform b/2 + F_x/(2k)."""
+    params = PlantParams(backlash=2e-6)
+    plant = StagePlant(params=params)
+    fx = 3.0
+    for k in range(500):  # ramp the force in over 0.2 s so the limbs bite gently
+        state = plant.step(np.zeros(4), disturbance=[fx * min(k / 200, 1.0), 0.0, 0.0])
+    assert np.all(state.stuck)
+    np.testing.assert_array_equal(state.carriage, 0.0)  # the bite did not slip a carriage
+    expected = params.backlash / 2 + fx / (2 * params.limb_stiffness)
+    assert state.pose.x == pytest.approx(expected, rel=1e-3)
+    np.testing.assert_allclose(state.limb_forces[[0, 2]], [-fx / 2, fx / 2], rtol=1e-3)
+
+
+def test_settle_relaxes_a_preload_until_stiction_holds_it():
+    """Carriages squeezed along n relax under u = 0 until friction holds |nᵀf| ≤ 2 F_s
+    (possibly overshooting to the other sign: the limbs are lightly damped)."""
+    stage = paper_stage()
+    params = PlantParams()
+    plant = StagePlant(stage, params)
+    n = stage.internal_mode()
+    squeeze = 100.0 / params.limb_stiffness  # 100 N of internal force
+    state = plant.reset(carriage=squeeze * n, settle=True)
+    assert state.t == 0.0
+    assert np.all(state.stuck)
+    assert 0.0 < abs(state.internal_force) <= 2 * params.friction_static + 1e-9
+    np.testing.assert_allclose(state.pose.as_array(), 0.0, atol=1e-12)
