@@ -20,6 +20,8 @@ Sign conventions:
 * the internal force is nᵀf with n the unit null vector of the **true** Jᵀ, n[0] > 0
   (n = (1, −1, 1, −1)/2 for the paper's stage).
 
+The end stops sit at ±``params.stroke`` on the carriage coordinates (the stage's own
+``stroke`` is the controller's planning limit; keep the two equal unless testing a mismatch).
 Encoders read the carriage positions rounded to the nearest multiple of ``encoder_resolution``.
 Unpowered axes (``params.powered``) ignore their command but keep their inertia and friction
 (the paper's 3-axis stage is X unpowered). The integrator (see :mod:`._dynamics`) takes
