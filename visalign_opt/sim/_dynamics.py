@@ -30,9 +30,9 @@ N_PARAMS = 14
 
 
 @njit(cache=True)
-def _limb_forces(x, v, geo, prm, f, jphi):
-    """Limb forces f (4,) [N] (compression > 0) and the Jacobian's phi column jphi (4,)."""
-    cphi, sphi = math.cos(x[2]), math.sin(x[2])
+def _limb_forces(x, v, geo, prm, f, jphi, cphi, sphi):
+    """Limb forces f (4,) [N] (compression > 0) and the Jacobian's phi column jphi (4,), given
+    cphi, sphi = cos, sin of x[2]."""
     k, d, half_b = prm[3], prm[4], prm[5]
     for i in range(4):
         ax, ay, alpha, beta = geo[i, 0], geo[i, 1], geo[i, 2], geo[i, 3]
@@ -87,10 +87,21 @@ def advance(x, v, u, wrench, n_sub, h, geo, prm, stop_hit):
     xm = np.empty(7)
     inv_m, inv_i = 1.0 / prm[0], 1.0 / prm[1]
     stroke = prm[6]
+    # cos/sin of phi by a Taylor expansion about the period's start: within one control
+    # period |Δφ| is ≲ 1e-4 rad, so the O(Δφ⁴/24) error is far below rounding of q [m]
+    phi0 = x[2]
+    c0, s0 = math.cos(phi0), math.sin(phi0)
     for _ in range(n_sub):
         for j in range(7):
             xm[j] = x[j] + 0.5 * h * v[j]
-        _limb_forces(xm, v, geo, prm, f, jphi)
+        dp = xm[2] - phi0
+        if abs(dp) < 1e-3:
+            dp2 = dp * dp
+            ca, sa = 1.0 - 0.5 * dp2, dp * (1.0 - dp2 / 6.0)
+            cphi, sphi = c0 * ca - s0 * sa, s0 * ca + c0 * sa
+        else:
+            cphi, sphi = math.cos(xm[2]), math.sin(xm[2])
+        _limb_forces(xm, v, geo, prm, f, jphi, cphi, sphi)
         fx, fy, mz = wrench[0], wrench[1], wrench[2]
         for i in range(4):
             fx += geo[i, 0] * f[i]
@@ -144,7 +155,7 @@ def observe(x, v, geo, prm, resolution, out):
     the end-stop flags (4) as 0/1, for the state (x, v)."""
     f = np.empty(4)
     jphi = np.empty(4)
-    _limb_forces(x, v, geo, prm, f, jphi)
+    _limb_forces(x, v, geo, prm, f, jphi, math.cos(x[2]), math.sin(x[2]))
     n = internal_mode(jphi, geo)
     s = 0.0
     for i in range(4):
