@@ -87,6 +87,9 @@ def test_geometric_error_with_joint_pd_settles_at_series_stiffness_times_inconsi
     assert states[-1].internal_force == pytest.approx(expected, rel=1e-4)
     np.testing.assert_allclose(states[-1].limb_forces, expected * stage.internal_mode(),
                                rtol=1e-3)
+    # equal series springs put the platform at the true geometry's least-squares pose
+    true_ls = plant.true_stage.forward(np.zeros(4))
+    np.testing.assert_allclose(states[-1].pose.as_array(), true_ls.as_array(), atol=1e-10)
 
 
 def test_geometric_error_with_integral_action_winds_up_to_the_force_limit():
