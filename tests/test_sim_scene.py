@@ -111,3 +111,22 @@ def test_bad_scene_arguments_are_rejected():
         Scene().capture("home")
     with pytest.raises(InputError, match="marks"):
         Scene(marks=[1.0, 2.0])
+
+
+@pytest.mark.parametrize("pose", [Pose2D(), Pose2D(-0.5e-3, 0.3e-3, 1e-3)])
+def test_misalignment_measured_from_the_frames_matches_the_truth(pose):
+    """Detecting the marks in both frames and fitting the rigid correction about the platform
+    centre recovers true_misalignment to 0.3 µm and 5 µrad."""
+    from visalign_opt.vision import detect_marks
+
+    scene = Scene(panel_offset=PANEL, rng=5)
+    cap = scene.capture(pose)
+    mask, panel = [], []
+    for cam, image in zip(scene.cameras, cap.images, strict=True):
+        det = detect_marks(image, scene.spec)
+        mask.append(cam.to_stage(det.circle))
+        panel.append(cam.to_stage(det.cross))
+    measured = misalignment(np.array(panel), np.array(mask), center=(pose.x, pose.y))
+    true = scene.true_misalignment(pose)
+    assert abs(measured.x - true.x) < 0.3e-6 and abs(measured.y - true.y) < 0.3e-6
+    assert abs(measured.phi - true.phi) < 5e-6
