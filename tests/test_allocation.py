@@ -51,7 +51,7 @@ def test_problem_data_is_the_stated_objective():
     pose, wrench, target = Pose2D(1e-3, -5e-4, 0.004), np.array([12.0, -7.0, 0.4]), 3.0
     prob = alloc.build(pose, wrench, internal_target=target)
     jac, n = STAGE.jacobian(pose), STAGE.internal_mode(pose)
-    w = 1.0 / np.sum(STAGE.jacobian(Pose2D()) ** 2, axis=0)
+    w = 1.0 / np.sum(jac**2, axis=0)
     np.testing.assert_allclose(prob.jacobian, jac, atol=1e-15)
     np.testing.assert_allclose(prob.internal_mode, n, atol=1e-12)
 
@@ -80,11 +80,11 @@ def test_matches_independent_dense_solver_on_500_random_instances():
 
 
 def test_separable_case_is_the_clipped_exact_solution():
-    """With ρ = 1, ε = 0 the Hessian is 2I (paper geometry, φ = 0): u = clip(J⁺ᵀw + f n)."""
+    """With ρ = 1, ε = 0 the Hessian is 2I (paper geometry), so u = clip(J⁺ᵀw + f n)."""
     rng = np.random.default_rng(4)
     alloc = RedundantAllocator(STAGE, PARAMS, internal_weight=1.0, smoothness=0.0)
     for _ in range(40):
-        pose = Pose2D(*rng.uniform(-2e-3, 2e-3, 2), 0.0)
+        pose = Pose2D(*rng.uniform([-2e-3, -2e-3, -0.01], [2e-3, 2e-3, 0.01]))
         wrench = rng.normal(size=3) * [300.0, 300.0, 20.0]
         target = float(rng.normal() * 50)
         jac, n = STAGE.jacobian(pose), STAGE.internal_mode(pose)

@@ -12,9 +12,13 @@ w* the desired platform wrench [N, N, N·m] and f* the commanded internal force 
 (0 minimises it, > 0 is a backlash-removing preload). A = J M⁻¹ Jᵀ maps motor forces to
 joint accelerations through the rigid task-space inertia M = M_p + Jᵀ diag(m) J.
 
-Scaling (DESIGN §6 measured facts): W weights wrench component k by 1/‖J[:, k]‖², so that
-JWJᵀ is (for the paper's orthogonal columns exactly) the projector onto range(J) and the
-Hessian is well conditioned; stroke rows are divided by their norms so they are in newtons.
+Scaling (DESIGN §6 measured facts): W weights wrench component k by 1/‖J[:, k]‖² at the
+current pose, so that JWJᵀ is (for the paper's orthogonal columns exactly) the projector onto
+range(J): the Hessian is well conditioned and, for the paper's stage, constant (the solver
+then refactors nothing between steps); stroke rows are divided by their norms so they are in
+newtons. P is refreshed when an entry moved by more than 1e-12 and the unit-norm stroke rows
+when an entry moved by more than 1e-6 (the braking prediction is then off by at most
+1e-6 relative, far below its neglect of friction), so the solver refactors rarely.
 
 The QP is built once; each step overwrites preallocated arrays, updates a persistent solver
 and warm-starts it. Backends: ``"daqp"`` (persistent ``daqp.Model``, the default),
@@ -42,6 +46,8 @@ from ..stage import Stage
 
 _BIG = 1e20  # stands for an absent bound [N]; every backend accepts it as finite
 _ACTIVE_TOL = 1e-6  # a constraint within this of its bound [N] is reported active
+_P_TOL = 1e-12  # Hessian entries are refreshed when they moved by more than this
+_G_TOL = 1e-6  # unit-norm stroke-row entries are refreshed when they moved by more than this
 
 
 class Objective(NamedTuple):
@@ -108,7 +114,7 @@ class AllocationResult:
         solve_time: wall time of the solver call(s) [s].
         status: ``"optimal"``, ``"relaxed_rows"`` (stroke rows relaxed to what the force
             bounds allow) or ``"bounds_only"`` (stroke rows dropped).
-        limited: any constraint is active (``active.any()``).
+        limited: any constraint is active, not counting fixed bounds (a failed actuator).
     """
 
     found: bool
@@ -282,6 +288,11 @@ def _fill_kernel(phi, wrench, target, q, qd, rows_on, geo, w, mass_c, cfg, u_pre
     scale = cfg[2] / np.sqrt(nn)
     for i in range(4):
         n[i] *= scale
+    for k in range(3):  # W: 1/‖J[:, k]‖² at this pose (k < 2: the constant axis columns)
+        col = 0.0
+        for i in range(4):
+            col += jac[i, k] * jac[i, k]
+        w[k] = 1.0 / col
     rho, eps = cfg[0], cfg[1]
     changed = 0
     for i in range(4):
@@ -294,7 +305,7 @@ def _fill_kernel(phi, wrench, target, q, qd, rows_on, geo, w, mass_c, cfg, u_pre
             for k in range(3):
                 acc += jac[i, k] * w[k] * jac[j, k]
             value = 2.0 * (acc + rho * n[i] * n[j] + (eps if i == j else 0.0))
-            if value != P[i, j]:
+            if abs(value - P[i, j]) > _P_TOL:
                 changed |= 1
                 P[i, j] = value
     if not rows_on:
@@ -338,7 +349,7 @@ def _fill_kernel(phi, wrench, target, q, qd, rows_on, geo, w, mass_c, cfg, u_pre
         norm = np.sqrt(norm)
         for j in range(4):
             value = minv_jt[3, j] / norm
-            if value != G[i, j]:
+            if abs(value - G[i, j]) > _G_TOL:
                 changed |= 2
                 G[i, j] = value
         up, down = room - q[i], room + q[i]
@@ -375,8 +386,8 @@ def _post_kernel(u, jac, n, wrench, G, bl, bu, residual, active):  # pragma: no 
             row += G[i, j] * u[j]
         active[4 + i] = (row - bl[4 + i] < _ACTIVE_TOL) or (bu[4 + i] - row < _ACTIVE_TOL)
     limited = False
-    for i in range(8):
-        limited = limited or active[i]
+    for i in range(8):  # a fixed bound (failed actuator, lb = ub) does not count
+        limited = limited or (active[i] and bl[i] != bu[i])
     return internal, limited
 
 
@@ -438,7 +449,7 @@ class RedundantAllocator:
         jac90 = stage.jacobian(Pose2D(0.0, 0.0, math.pi / 2))
         null0, null90 = _minors(jac0), _minors(jac90)
         self._geo = np.array([jac0[:, 2], jac90[:, 2], null0, null90])
-        self._w = 1.0 / np.sum(jac0 * jac0, axis=0)  # W: 1/‖J col‖² per wrench component
+        self._w = np.empty(3)  # W, per step: 1/‖J col‖² per wrench component
         self._mass_c = np.full(4, params.carriage_mass)
         rho = self.internal_weight * (1e-2 if self.failed else 1.0)
         self._cfg = np.array([rho, self.smoothness, 1.0 if null0[0] > 0 else -1.0,
@@ -519,13 +530,18 @@ class RedundantAllocator:
         self._fill(phi, wrench, internal_target, q, qd)
         return self._solve()
 
+    def last_problem(self) -> AllocationProblem:
+        """A copy of the QP data of the most recent :meth:`allocate` / :meth:`build`."""
+        return self._problem()
+
     def solve_problem(self, problem: AllocationProblem) -> AllocationResult:
         """Solve a problem made by :meth:`build` (e.g. a recorded one) with this backend.
 
         The force bounds are the problem's; the smoothness anchor is not updated.
         """
         u_prev, bl, bu = self.u_prev, self._bl.copy(), self._bu.copy()
-        self._changed = 3
+        self._changed |= ((0 if np.array_equal(problem.objective.P, self._P) else 1)
+                          | (0 if np.array_equal(problem.rows.G, self._G) else 2))
         np.copyto(self._P, problem.objective.P)
         np.copyto(self._qv, problem.objective.q)
         np.copyto(self._G, problem.rows.G)
@@ -539,7 +555,6 @@ class RedundantAllocator:
             return self._solve()
         finally:
             self.u_prev = u_prev
-            self._changed = 3
             self._bl[:], self._bu[:] = bl, bu
 
     # -- internals ---------------------------------------------------------------------------

@@ -422,7 +422,7 @@ class RedundantQPController(_Controller):
         r[0, 0], r[0, 1], r[0, 2] = rp.x, rp.y, rp.phi
         r[1] = ref.velocity
         r[2] = ref.acceleration
-        moving = self.phase == "move"
+        moving = self.phase == "move" or not self.relief  # without relief: servo on
         fric_internal, moved = _task_kernel(
             self._pose, enc, self._state, r[0], r[1], r[2], ref.qd, self._gains, self._cfg,
             self._geo, self._wrench, self._qd, moving and self.integral and self._unsaturated(),
@@ -433,7 +433,7 @@ class RedundantQPController(_Controller):
         wrench, target = self._wrench, self.preload + fric_internal
         if not moving:
             wrench, target = self._relief_command(t)
-        elif self._settled(t):
+        elif self.phase == "move" and self._settled(t):
             self._start_relief(t)
         self.internal_command = target
         res = self.allocator.allocate_fast(self._pose[2], wrench, target, enc, self._qd)

@@ -1,0 +1,142 @@
+"""Tests of the stage controllers, open-loop properties and closed loop on the simulator."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from visalign_opt.bench.qp import TARGET, QuinticMove, make_plant, run_closed_loop
+from visalign_opt.control.controllers import (
+    FourAxisPID,
+    RedundantQPController,
+    ThreeAxisPID,
+    pid_gains,
+)
+from visalign_opt.control.reference import HoldReference
+from visalign_opt.exceptions import InputError, ParameterError
+from visalign_opt.pose import Pose2D
+from visalign_opt.sim.params import PlantParams
+from visalign_opt.stage import paper_stage
+
+STAGE = paper_stage()
+PARAMS = PlantParams()
+T_END = 3.2  # 0.6 s move + hold; the relief ends near 2.4 s
+
+
+def _move(goal=TARGET, rise=0.6):
+    return QuinticMove(STAGE, Pose2D(), goal, rise)
+
+
+@pytest.mark.parametrize("integral", [True, False])
+def test_gains_place_the_closed_loop_poles_at_the_bandwidth(integral):
+    """m s³ + Kd s² + Kp s + Ki (or m s² + Kd s + Kp) has all roots at −2π·bandwidth."""
+    mass, bw = 7.5, 25.0
+    kp, kd, ki = pid_gains(mass, bw, integral=integral)
+    coeffs = [mass, kd, kp, ki] if integral else [mass, kd, kp]
+    roots = np.roots(coeffs)
+    np.testing.assert_allclose(roots.real, -2 * math.pi * bw, rtol=1e-3)
+    assert np.max(np.abs(roots.imag)) < 1e-2 * 2 * math.pi * bw
+
+
+def test_qp_relief_leaves_below_1n_and_100x_below_four_axis_pid():
+    """50 µm U base error: the QP ends within 1 N, 4-axis PID ≥ 100× more at the same time."""
+    qp = run_closed_loop(RedundantQPController(STAGE, PARAMS), make_plant(STAGE, PARAMS),
+                         _move(), T_END)
+    pid = run_closed_loop(FourAxisPID(STAGE, PARAMS, integral=True), make_plant(STAGE, PARAMS),
+                          _move(), T_END)
+    assert abs(qp["final_internal_N"]) <= 1.0
+    assert qp["finished_s"] is not None and qp["finished_s"] < T_END
+    assert abs(pid["final_internal_N"]) >= 100 * max(abs(qp["final_internal_N"]), 0.01)
+    assert not qp["stop_hit"]
+
+
+@pytest.mark.parametrize("friction", [0.8, 1.2])
+def test_qp_relief_within_3n_when_friction_is_20_percent_off(friction):
+    """With the plant's friction ±20 % off the nominal, the final internal force is ≤ 3 N."""
+    plant = make_plant(STAGE, PARAMS, friction=friction)
+    out = run_closed_loop(RedundantQPController(STAGE, PARAMS), plant, _move(), T_END)
+    assert abs(out["final_internal_N"]) <= 3.0
+
+
+def test_preload_setpoint_is_held_within_half_a_newton():
+    """With preload 5 N the true internal force settles within ±0.5 N of 5 N."""
+    out = run_closed_loop(RedundantQPController(STAGE, PARAMS, preload=5.0),
+                          make_plant(STAGE, PARAMS), _move(), T_END)
+    assert abs(out["final_internal_N"] - 5.0) <= 0.5
+
+
+def test_target_beyond_the_stroke_stops_inside_without_touching_the_stop():
+    """A move aimed 0.5 mm past the stroke ends inside it; the hard stop is never touched."""
+    goal = Pose2D(3.5e-3, 0.0, 0.0)
+    plant = make_plant(STAGE, PARAMS, base_error=False)
+    ctrl = RedundantQPController(STAGE, PARAMS)
+    out = run_closed_loop(ctrl, plant, _move(goal, 0.3), 1.0)
+    assert not out["stop_hit"]
+    assert out["max_carriage_m"] < STAGE.stroke
+    assert out["max_carriage_m"] > STAGE.stroke - 100e-6  # it went as far as allowed
+    assert plant.state.carriage[0] > STAGE.stroke - 100e-6
+
+
+@pytest.mark.parametrize("three_axis_plant", [True, False])
+def test_failed_actuator_still_reaches_the_target(three_axis_plant):
+    """X failed: its command stays exactly 0 and the true pose gets within 3 µm, 40 µrad."""
+    plant = make_plant(STAGE, PARAMS, three_axis=three_axis_plant, base_error=False)
+    ctrl = RedundantQPController(STAGE, PARAMS, failed=("X",))
+    commands = []
+    out = run_closed_loop(ctrl, plant, _move(), 1.5,
+                          on_step=lambda _k: commands.append(ctrl.last_allocation.u[3]))
+    assert np.all(np.array(commands) == 0.0)
+    err = out["error_um"]
+    assert abs(err[0]) < 3.0 and abs(err[1]) < 3.0 and abs(err[2]) < 40.0  # µm, µrad
+
+
+def test_three_axis_pid_reaches_the_target_with_x_unpowered():
+    """The paper's PID on U, V, W (X command 0) brings a perfect stage within 3 µm."""
+    plant = make_plant(STAGE, PARAMS, three_axis=True, base_error=False)
+    ctrl = ThreeAxisPID(STAGE, PARAMS)
+    commands = []
+    out = run_closed_loop(ctrl, plant, _move(), 1.5,
+                          on_step=lambda _k: commands.append(ctrl._u[3]))
+    assert np.all(np.array(commands) == 0.0)
+    err = out["error_um"]
+    assert abs(err[0]) < 3.0 and abs(err[1]) < 3.0 and abs(err[2]) < 40.0  # µm, µrad
+
+
+def test_four_axis_pid_integrators_fight_a_geometric_error():
+    """With a base error, 4-axis PID with integral drives the internal force past 100 N."""
+    out = run_closed_loop(FourAxisPID(STAGE, PARAMS), make_plant(STAGE, PARAMS), _move(), 2.0)
+    assert abs(out["final_internal_N"]) > 100.0
+
+
+def test_finished_only_after_the_move_and_at_rest():
+    """finished() is False during the move and True after the relief, at rest."""
+    plant = make_plant(STAGE, PARAMS)
+    ctrl = RedundantQPController(STAGE, PARAMS)
+    flags = []
+    run_closed_loop(ctrl, plant, _move(), T_END,
+                    on_step=lambda k: flags.append((k * 1e-3, ctrl.finished(k * 1e-3))))
+    assert not any(f for t, f in flags if t < 0.6)
+    assert flags[-1][1]
+    assert ctrl.phase == "done"
+    res = ctrl.last_allocation
+    assert res is not None and res.found and res.solve_time > 0
+
+
+def test_protocol_errors_are_library_errors():
+    """step() before reset(), bad encoder shapes and bad options raise the library's errors."""
+    ctrl = RedundantQPController(STAGE, PARAMS)
+    with pytest.raises(InputError):
+        ctrl.step(0.0, np.zeros(4))
+    ctrl.reset(HoldReference(STAGE), np.zeros(4))
+    with pytest.raises(InputError):
+        ctrl.step(0.0, np.zeros(3))
+    with pytest.raises(InputError):
+        ctrl.step(0.0, [0.0, np.nan, 0.0, 0.0])
+    with pytest.raises(InputError):
+        ctrl.reset("not a reference", np.zeros(4))
+    with pytest.raises(ParameterError):
+        RedundantQPController(STAGE, PARAMS, bandwidth=-1.0)
+    with pytest.raises(ParameterError):
+        ThreeAxisPID(STAGE, PARAMS, dt=0.0)
