@@ -138,6 +138,7 @@ class StagePlant:
         self._stop_hit = np.zeros(4, dtype=bool)
         self._u = np.zeros(4)
         self._t = 0.0
+        self._t_base, self._k = 0.0, 0  # t = t_base + k dt while dt stays the same
         self._dt = -1.0
         self._n_sub = 1
         self._zero3 = np.zeros(3)
@@ -206,12 +207,12 @@ class StagePlant:
                        else as_array(carriage_velocity, "carriage_velocity", (4,)))
         self._stop_hit[:] = False
         self._u[:] = 0.0
-        self._t = 0.0
+        self._t, self._t_base, self._k, self._dt = 0.0, 0.0, 0, -1.0
         if settle:
             zero = np.zeros(4)
             for _ in range(50):
                 self.step(zero, 1e-3)
-            self._t = 0.0
+            self._t, self._t_base, self._k, self._dt = 0.0, 0.0, 0, -1.0
         self._state = self._observe()
         return self._state
 
@@ -235,6 +236,7 @@ class StagePlant:
             u_cmd = as_array(u, "u", (4,))
         if dt != self._dt:
             self._n_sub, self._dt = self.substeps(dt), dt
+            self._t_base, self._k = self._t, 0
         wrench = self._zero3 if disturbance is None else as_array(disturbance, "disturbance",
                                                                   (3,))
         out = np.empty(13)
@@ -246,7 +248,8 @@ class StagePlant:
                 raise InputError(f"u must be finite, got {u_cmd!r}", name="u")
             raise SimulationError(f"plant state became non-finite at t = {self._t:.6g} s; "
                                   "reduce `substep` or check the parameters")
-        self._t += dt
+        self._k += 1
+        self._t = self._t_base + self._k * dt  # no drift from summing dt
         self._state = self._make_state(out)
         return self._state
 
