@@ -241,3 +241,17 @@ def test_settle_relaxes_a_preload_until_stiction_holds_it():
     assert np.all(state.stuck)
     assert 0.0 < abs(state.internal_force) <= 2 * params.friction_static + 1e-9
     np.testing.assert_allclose(state.pose.as_array(), 0.0, atol=1e-12)
+
+
+def test_per_axis_friction_scale_sets_each_breakaway_force():
+    """friction_scale raises X's static friction: 9 N holds X (F_s 14 N) but moves U (7 N)."""
+    params = PlantParams(friction_scale=(1.0, 1.0, 1.0, 2.0))
+    stage = paper_stage()
+    for axis, moves in ((3, False), (0, True)):
+        plant = StagePlant(stage, params)
+        u = np.zeros(4)
+        u[axis] = 9.0
+        state = run(plant, u, 0.05)
+        assert bool(abs(state.carriage[axis]) > 1e-7) == moves
+    with pytest.raises(ParameterError, match="friction_scale"):
+        PlantParams(friction_scale=(1.0, 1.0, 0.0, 1.0))

@@ -16,7 +16,9 @@ Geometry ``geo`` (float64, shape (4, 5)): rows (a_x, a_y, alpha, beta, k) per li
 Parameter vector ``prm`` (float64, shape (14,)):
 0 platform mass, 1 platform inertia, 2 carriage mass, 3 limb stiffness, 4 limb damping,
 5 half backlash, 6 stroke, 7 stop stiffness, 8 stop damping, 9 Coulomb, 10 static,
-11 Stribeck velocity, 12 viscous, 13 motor force limit.
+11 Stribeck velocity, 12 viscous, 13 motor force limit. Per-axis friction ``fric`` (float64,
+shape (4, 3)): rows (Coulomb, static, viscous) per carriage; entries 9, 10, 12 of ``prm`` are
+the nominal values only.
 """
 
 from __future__ import annotations
@@ -63,9 +65,11 @@ def _stop_force(c, cd, prm):
 
 
 @njit(cache=True)
-def _friction_kick(vc, force, h, prm):
-    """Carriage velocity after a kick of length h [s] under ``force`` [N] plus friction."""
-    m, f_c, f_s, v_s, sigma = prm[2], prm[9], prm[10], prm[11], prm[12]
+def _friction_kick(vc, force, h, prm, fric, i):
+    """Velocity of carriage ``i`` after a kick of length h [s] under ``force`` [N] plus its
+    friction (row i of ``fric``)."""
+    m, v_s = prm[2], prm[11]
+    f_c, f_s, sigma = fric[i, 0], fric[i, 1], fric[i, 2]
     z = m * vc + h * force  # momentum without friction [N s]
     if abs(z) <= h * f_s:
         return 0.0  # friction can stop (or hold) the carriage within this sub-step
@@ -76,7 +80,7 @@ def _friction_kick(vc, force, h, prm):
 
 
 @njit(cache=True)
-def advance(x, v, u, wrench, n_sub, h, geo, prm, stop_hit):
+def advance(x, v, u, wrench, n_sub, h, geo, prm, fric, stop_hit):
     """Advance the state (x, v) in place by ``n_sub`` sub-steps of ``h`` [s].
 
     ``u`` (4,) are the applied motor forces [N], ``wrench`` (3,) the external platform wrench
@@ -113,7 +117,7 @@ def advance(x, v, u, wrench, n_sub, h, geo, prm, stop_hit):
         for i in range(4):
             c = xm[3 + i]
             force = u[i] - f[i] + _stop_force(c, v[3 + i], prm)
-            v[3 + i] = _friction_kick(v[3 + i], force, h, prm)
+            v[3 + i] = _friction_kick(v[3 + i], force, h, prm, fric, i)
             if c > stroke or c < -stroke:
                 stop_hit[i] = True
         for j in range(7):
@@ -170,7 +174,8 @@ def observe(x, v, geo, prm, resolution, out):
 
 
 @njit(cache=True)
-def step(x, v, u_cmd, powered, wrench, n_sub, h, geo, prm, resolution, stop_hit, u, out):
+def step(x, v, u_cmd, powered, wrench, n_sub, h, geo, prm, fric, resolution, stop_hit, u,
+         out):
     """One control period: saturate ``u_cmd`` into ``u`` (zero where ``powered`` is 0),
     advance (x, v) by ``n_sub`` sub-steps of ``h`` [s] and fill ``out`` as :func:`observe`.
 
@@ -182,7 +187,7 @@ def step(x, v, u_cmd, powered, wrench, n_sub, h, geo, prm, resolution, stop_hit,
         if not math.isfinite(ui):
             return False
         u[i] = powered[i] * min(max(ui, -lim), lim)
-    advance(x, v, u, wrench, n_sub, h, geo, prm, stop_hit)
+    advance(x, v, u, wrench, n_sub, h, geo, prm, fric, stop_hit)
     for j in range(7):
         if not (math.isfinite(x[j]) and math.isfinite(v[j])):
             return False

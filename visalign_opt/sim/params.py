@@ -11,6 +11,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .._validate import positive
+from ..exceptions import ParameterError
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,8 @@ class PlantParams:
         hard_stop_stiffness: stiffness of the end stops beyond the stroke [N/m].
         hard_stop_damping_ratio: damping ratio of the end stop with the carriage mass [-].
         powered: which axes (U, V, W, X) have a powered motor; X off is the 3-axis stage.
+        friction_scale: per-axis factors (U, V, W, X) on the Coulomb, static and viscous
+            friction, for axes that differ from the nominal values (> 0 each).
     """
 
     h: float = 0.15
@@ -54,27 +57,35 @@ class PlantParams:
     hard_stop_stiffness: float = 1e8
     hard_stop_damping_ratio: float = 0.2
     powered: tuple[bool, bool, bool, bool] = (True, True, True, True)
+    friction_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
 
     def __post_init__(self) -> None:
         zero_ok = {"backlash", "friction_coulomb", "friction_static", "friction_viscous",
                    "limb_damping_ratio", "encoder_resolution", "hard_stop_damping_ratio"}
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name == "powered" or value is None:
+            if f.name in ("powered", "friction_scale") or value is None:
                 continue
             positive(value, f.name, allow_zero=f.name in zero_ok)
         if self.friction_static < self.friction_coulomb:
-            from ..exceptions import ParameterError
-
             raise ParameterError("friction_static must be >= friction_coulomb",
                                  name="friction_static", value=self.friction_static)
         if len(self.powered) != 4 or not all(isinstance(b, bool | np.bool_)
                                              for b in self.powered):
-            from ..exceptions import ParameterError
-
             raise ParameterError("powered must be 4 booleans (U, V, W, X)", name="powered",
                                  value=self.powered)
         object.__setattr__(self, "powered", tuple(bool(b) for b in self.powered))
+        try:
+            scale = tuple(float(x) for x in self.friction_scale)
+        except (TypeError, ValueError) as err:
+            raise ParameterError("friction_scale must be 4 numbers (U, V, W, X)",
+                                 name="friction_scale", value=self.friction_scale) from err
+        if len(scale) != 4:
+            raise ParameterError("friction_scale must have 4 entries (U, V, W, X)",
+                                 name="friction_scale", value=self.friction_scale)
+        for x in scale:
+            positive(x, "friction_scale")
+        object.__setattr__(self, "friction_scale", scale)
 
     @property
     def inertia(self) -> float:

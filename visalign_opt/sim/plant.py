@@ -130,6 +130,9 @@ class StagePlant:
         self._geo = _geometry(true_stage)
         self._prm = self._param_vector(params)
         self._powered = np.array(params.powered, dtype=float)
+        self._fric = np.outer(params.friction_scale, [params.friction_coulomb,
+                                                      params.friction_static,
+                                                      params.friction_viscous])
         self.omega_max = self._stiffest_mode()
         self.substep = (DEFAULT_COURANT / self.omega_max if substep is None
                         else positive(substep, "substep"))
@@ -241,7 +244,7 @@ class StagePlant:
                                                                   (3,))
         out = np.empty(13)
         ok = _dynamics.step(self._x, self._v, u_cmd, self._powered, wrench, self._n_sub,
-                            dt / self._n_sub, self._geo, self._prm,
+                            dt / self._n_sub, self._geo, self._prm, self._fric,
                             self.params.encoder_resolution, self._stop_hit, self._u, out)
         if not ok:
             if not np.all(np.isfinite(u_cmd)):
