@@ -73,7 +73,31 @@ def speed_rows(fast: bool) -> list[dict]:
             rows.append({"case": name, "loop": "PD" if closed else "open", "wall_s": wall,
                          "speedup": 1.0 / wall, "substeps": n_sub,
                          "step_us": wall * 1e6 * DT, "per_substep_ns": wall * 1e9 * DT / n_sub})
+    rows.append(_mujoco_row(seconds, repeats))
     return rows
+
+
+def _mujoco_row(seconds: float, repeats: int) -> dict:
+    """The independent MuJoCo model (rigid limbs, 0.25 ms steps) under the same forces."""
+    try:
+        from ..sim.mujoco_model import MujocoStage
+    except ImportError:  # optional dependency
+        return {"case": "MuJoCo (not installed)", "loop": "open"}
+    sim = MujocoStage()
+    n = round(seconds / DT)
+    commands = [_command(k) for k in range(n)]
+    walls = []
+    for _ in range(repeats):
+        sim.reset()
+        t0 = time.perf_counter()
+        for k in range(n):
+            sim.step(commands[k])
+        walls.append((time.perf_counter() - t0) / seconds)
+    wall = float(np.median(walls))
+    steps = round(DT / sim.model.opt.timestep)
+    return {"case": "MuJoCo peer (rigid limbs)", "loop": "open", "wall_s": wall,
+            "speedup": 1.0 / wall, "substeps": steps, "step_us": wall * 1e6 * DT,
+            "per_substep_ns": wall * 1e9 * DT / steps}
 
 
 def energy_drift(fast: bool) -> dict:
