@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from visalign_opt import InputError, ParameterError, Pose2D, paper_stage
+from visalign_opt import InputError, ParameterError, Pose2D, StrokeError, paper_stage
 from visalign_opt.sim import PlantParams, StagePlant
 
 FRICTIONLESS = dict(friction_coulomb=0.0, friction_static=0.0, friction_viscous=0.0)
@@ -255,3 +255,11 @@ def test_per_axis_friction_scale_sets_each_breakaway_force():
         assert bool(abs(state.carriage[axis]) > 1e-7) == moves
     with pytest.raises(ParameterError, match="friction_scale"):
         PlantParams(friction_scale=(1.0, 1.0, 0.0, 1.0))
+
+
+def test_reset_beyond_the_end_stops_is_refused():
+    """A reset that would start a carriage inside its end stop raises StrokeError naming it."""
+    plant = StagePlant()
+    with pytest.raises(StrokeError, match="U"):
+        plant.reset(Pose2D(3.1e-3, 0.0, 0.0))
+    assert plant.state.pose == Pose2D()

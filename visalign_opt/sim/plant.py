@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import as_array, positive
-from ..exceptions import InputError, ParameterError, SimulationError
+from ..exceptions import InputError, ParameterError, SimulationError, StrokeError
 from ..pose import Pose2D
 from ..stage import Stage, paper_stage
 from . import _dynamics
@@ -106,7 +106,7 @@ class StagePlant:
             ``stage.perturbed(axis_offsets=[50e-6, 0, 0, 0])``.
         rng: random generator for stochastic effects; the default model is deterministic.
         substep: longest integration sub-step [s]; default ``DEFAULT_COURANT / ω_max`` with
-            ω_max the stiffest mode (limbs and end stops), about 1.3 µs with the defaults.
+            ω_max the stiffest mode (limbs and end stops), about 1.5 µs with the defaults.
 
     Raises:
         ParameterError: a stage without 4 limbs, or a non-positive ``substep``.
@@ -198,16 +198,28 @@ class StagePlant:
                 positions ``true_stage.inverse(pose)``.
             velocity: initial platform velocity (ẋ, ẏ, φ̇), shape (3,); default at rest.
             carriage_velocity: initial carriage velocities [m/s], shape (4,); default 0.
+
+        Raises:
+            StrokeError: a carriage would start beyond the end stops.
         """
         pose = Pose2D() if pose is None else pose
         if not isinstance(pose, Pose2D):
             raise InputError(f"pose must be a Pose2D, got {pose!r}", name="pose")
-        self._x[:3] = pose.as_array()
-        self._x[3:] = (self.true_stage.inverse(pose, check=False) if carriage is None
-                       else as_array(carriage, "carriage", (4,)))
-        self._v[:3] = 0.0 if velocity is None else as_array(velocity, "velocity", (3,))
-        self._v[3:] = (0.0 if carriage_velocity is None
-                       else as_array(carriage_velocity, "carriage_velocity", (4,)))
+        c = (self.true_stage.inverse(pose, check=False) if carriage is None
+             else as_array(carriage, "carriage", (4,)))
+        v = np.zeros(3) if velocity is None else as_array(velocity, "velocity", (3,))
+        cv = (np.zeros(4) if carriage_velocity is None
+              else as_array(carriage_velocity, "carriage_velocity", (4,)))
+        over = np.abs(c) > self.params.stroke
+        if over.any():
+            names = tuple(self.true_stage.names[i] for i in np.flatnonzero(over))
+            raise StrokeError(
+                f"reset puts carriages {', '.join(names)} beyond the ±"
+                f"{self.params.stroke * 1e3:g} mm end stops", joints=names, q=c,
+                excess=tuple(float(e) for e in np.abs(c[over]) - self.params.stroke),
+                limit=self.params.stroke)
+        self._x[:3], self._x[3:] = pose.as_array(), c
+        self._v[:3], self._v[3:] = v, cv
         self._stop_hit[:] = False
         self._u[:] = 0.0
         self._t, self._t_base, self._k, self._dt = 0.0, 0.0, 0, -1.0
