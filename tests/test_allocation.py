@@ -64,12 +64,13 @@ def test_problem_data_is_the_stated_objective():
         cost(a) - cost(b), rel=1e-10)
 
 
-def test_matches_independent_dense_solver_on_500_random_instances():
-    """DAQP agrees with quadprog to 1e-6 N on 500+ instances, bounds and stroke rows active."""
+@pytest.mark.parametrize("backend", ["daqp", "active-set"])
+def test_matches_independent_dense_solver_on_500_random_instances(backend):
+    """Exact backends agree with quadprog to 1e-6 N on 520 instances, bounds and rows active."""
     instances = random_instances(np.random.default_rng(3), 520)
     bound_active = rows_active = 0
     for inst in instances:
-        problem, res = _solve(inst)
+        problem, res = _solve(inst, backend)
         ref = solve_reference(problem)
         assert res.found
         np.testing.assert_allclose(res.u, ref, atol=1e-6)
@@ -109,7 +110,7 @@ def test_failed_actuator_is_zero_and_others_carry_the_wrench(failed):
         np.testing.assert_allclose(res.u[keep], exact3, atol=1e-3 * np.abs(exact3).max())
 
 
-@pytest.mark.parametrize("backend", ["osqp", "qpsolvers:quadprog", "qpsolvers:proxqp",
+@pytest.mark.parametrize("backend", ["active-set", "osqp", "qpsolvers:quadprog", "qpsolvers:proxqp",
                                      "qpsolvers:osqp", "qpsolvers:daqp"])
 def test_backends_agree_with_daqp(backend):
     """Every backend returns the same allocation as DAQP (to 1e-5 N) on mixed instances."""
@@ -128,6 +129,10 @@ def test_infeasible_request_is_flagged_and_bounds_hold():
     assert not res.found and res.status != "optimal"
     assert np.all(np.isfinite(res.u)) and np.all(np.abs(res.u) <= 200.0)
     assert res.u[0] == -200.0  # brakes as hard as the bounds allow
+    for backend in ("active-set", "osqp"):
+        other = RedundantAllocator(STAGE, PARAMS, backend=backend).allocate(
+            Pose2D(), [50.0, 0.0, 0.0], q=q, qd=qd)
+        assert not other.found and np.all(np.abs(other.u) <= 200.0)
     strict = RedundantAllocator(STAGE, PARAMS, strict=True)
     with pytest.raises(AllocationInfeasible) as info:
         strict.allocate(Pose2D(), [50.0, 0.0, 0.0], q=q, qd=qd)

@@ -188,7 +188,7 @@ def step_table(stage: Stage, params: PlantParams, fast: bool) -> list[dict[str, 
     move = QuinticMove(stage, Pose2D(), TARGET, 0.6)
     for label, reference in (("pre-sampled reference", Presampled(move, 1e-3, int(t_end * 1e3))),
                              ("live quintic reference", move)):
-        for backend in ("daqp", "osqp", "qpsolvers:osqp"):
+        for backend in ("daqp", "active-set", "osqp", "qpsolvers:osqp"):
             ctrl = RedundantQPController(stage, params, backend=backend)
             out = run_closed_loop(ctrl, make_plant(stage, params), reference, t_end)
             s = summary_us(out["step_times_s"])
