@@ -58,14 +58,16 @@ def forced_trajectory(params: PlantParams, substep: float, scale: float) -> np.n
 
 
 @pytest.mark.parametrize("params, scale, tol, order", [
+    (PlantParams(**FRICTIONLESS, limb_damping_ratio=0.0), 0.3, 1e-10, 1.8),
     (PlantParams(**FRICTIONLESS), 0.3, 1e-10, 0.9),
     (PlantParams(), 1.0, 2e-8, 0.9),
-])
+], ids=["conservative", "damped", "friction"])
 def test_halving_the_substep_converges(params, scale, tol, order):
-    """Halving the sub-step changes a 0.2 s trajectory by < tol, shrinking at ≥ first order.
+    """Halving the sub-step changes a 0.2 s trajectory by < tol, at the scheme's order.
 
-    Stated tolerances: 1e-10 m without friction, 2e-8 m with stick-slip friction (the
-    non-smooth stick/slip switches and explicit damping make the scheme first order).
+    Stated tolerances: 1e-10 m without friction, 2e-8 m with stick-slip friction. Position
+    Verlet is second order for the conservative part; the explicit damping and the non-smooth
+    stick/slip switches make it first order (with tiny constants) otherwise.
     """
     h = StagePlant().substep
     a, b, c = (forced_trajectory(params, h / d, scale) for d in (1, 2, 4))

@@ -137,8 +137,10 @@ def refinement(fast: bool) -> list[dict]:
     n = 50 if fast else 200
     h = StagePlant().substep
     rows = []
-    for label, params, scale in (("frictionless", PlantParams(**FRICTIONLESS), 0.3),
-                                 ("friction on", PlantParams(), 1.0)):
+    for label, params, scale in (
+            ("conservative", PlantParams(**FRICTIONLESS, limb_damping_ratio=0.0), 0.3),
+            ("frictionless, damped", PlantParams(**FRICTIONLESS), 0.3),
+            ("friction on", PlantParams(), 1.0)):
         a, b, c = (_trajectory(params, h / d, scale, n) for d in (1, 2, 4))
         e1, e2 = float(np.abs(a - b).max()), float(np.abs(b - c).max())
         rows.append({"case": label, "seconds": n * DT, "err_h_vs_h2_m": e1,
