@@ -9,7 +9,10 @@ four carriages with positions c_i in joint coordinates (c_i = q_i when the limb 
 
 g_i is the **true** limb geometry (``true_stage``; it may differ from the controller's nominal
 ``stage``), dz the backlash dead zone of total width ``backlash``, F_stop a stiff spring-damper
-beyond ±stroke, F_fric Stribeck friction (static > Coulomb, plus viscous) with true sticking.
+beyond ±stroke, and F_fric Stribeck friction with true sticking: a sliding carriage feels
+sign(ċ)·(F_c + (F_s − F_c) exp(−(ċ/v_s)²)) + σ ċ; a carriage at rest stays exactly at rest
+while its net force is within ±F_s (F_s > F_c gives stick-slip). The limb damping is
+d = 2 ζ √(k m_c), the end-stop damping likewise with the stop stiffness.
 
 Sign conventions:
 
