@@ -40,6 +40,9 @@ from .reference import TrajectorySample
 #: q = M z with z = (x, y, c), the paper stage's joints in generalised coordinates.
 JOINT_MAP = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [-1.0, 0.0, 1.0], [0.0, -1.0, 1.0]])
 
+#: a joint whose move is shorter than this [m] (below any encoder count) counts as still
+_STILL = 1e-9
+
 # peaks of the quintic σ(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and its derivatives on [0, 1]
 _QUINTIC_PEAKS = (15.0 / 8.0, 10.0 / math.sqrt(3.0), 60.0)
 
@@ -134,13 +137,22 @@ class DynamicLimits:
         return (self.friction_coulomb * np.tanh(qd / self.stribeck_velocity)
                 + self.friction_viscous * qd)
 
-    def usable_force(self, stage: Stage, velocity: np.ndarray) -> np.ndarray:
+    def usable_force(self, stage: Stage, velocity: np.ndarray,
+                     moving: np.ndarray | None = None) -> np.ndarray:
         """Force bound left for motion per axis [N], shape (4,); 0 for unpowered axes.
 
-        Each axis's friction is bounded by F_static + b·vᵢ. A passive axis k's friction reaches
-        the powered motors through the limb forces: g = (J_pᵀ)⁻¹ J_kᵀ at home.
+        Each moving axis's friction is bounded by F_static + b·vᵢ (vᵢ its velocity limit); a
+        carriage that does not move needs none. A passive axis k's friction reaches the powered
+        motors through the limb forces, g = (J_pᵀ)⁻¹ J_kᵀ at home.
+
+        Args:
+            stage: the stage (its Jacobian at home).
+            velocity: per-joint velocity limits [m/s], shape (4,).
+            moving: which joints move (default all), shape (4,).
         """
-        worst = self.friction_static + self.friction_viscous * np.asarray(velocity)
+        moving = np.ones(4, dtype=bool) if moving is None else np.asarray(moving, dtype=bool)
+        worst = np.where(moving, self.friction_static + self.friction_viscous
+                         * np.asarray(velocity), 0.0)
         powered = np.array(self.powered)
         reserve = np.where(powered, worst, 0.0)
         jac = stage.jacobian(Pose2D())
@@ -421,7 +433,7 @@ def fastest_quintic(stage: Stage, p0: Pose2D, p1: Pose2D, limits: KinematicLimit
     q0, q1 = _ends(stage, p0, p1)
     T = _quintic_duration(q1 - q0, limits)
     if dynamics is not None and T > 0:
-        usable = dynamics.usable_force(stage, limits.velocity)
+        usable = dynamics.usable_force(stage, limits.velocity, np.abs(q1 - q0) > _STILL)
         cap = _force_capacity(stage, dynamics, usable, q0, q1, p0, p1)
         T = max(T, math.sqrt(_QUINTIC_PEAKS[1] / cap))
     if T == 0:
@@ -507,7 +519,9 @@ class TrajectoryPlanner:
         objective: ``"min_time"`` or ``"min_jerk"`` (needs ``duration``).
         duration: the fixed move time for ``"min_jerk"`` [s] (``plan`` may override it).
         n_intervals: grid segments N (accuracy ~0.1 % of the bound at 40).
-        solver: CasADi conic plugin for the LP/QP (``"highs"``, ``"clp"``, ...).
+        solver: CasADi conic plugin for the LP/QP; default ``"highs"`` for the minimum-time LP
+            and ``"osqp"`` (tight tolerances, polished) for the minimum-jerk QP, on which
+            HiGHS and qrqp stop early here.
         solver_options: extra options for that plugin.
         tol: accepted relative loss of optimality from the tangents of T², T³ (stops the
             Newton iteration on T).
@@ -515,7 +529,7 @@ class TrajectoryPlanner:
 
     def __init__(self, stage: Stage, limits: KinematicLimits, *,
                  dynamics: DynamicLimits | None = None, objective: str = "min_time",
-                 duration: float | None = None, n_intervals: int = 40, solver: str = "highs",
+                 duration: float | None = None, n_intervals: int = 40, solver: str | None = None,
                  solver_options: dict[str, Any] | None = None, tol: float = 1e-7,
                  max_iterations: int = 30) -> None:
         self.h = _require_paper(stage)
@@ -531,19 +545,28 @@ class TrajectoryPlanner:
         self.objective, self.n = objective, n_intervals
         self.duration = None if duration is None else positive(duration, "duration")
         self.tol, self.max_iterations = positive(tol, "tol"), int(max_iterations)
-        self._usable = None if dynamics is None else dynamics.usable_force(stage, limits.velocity)
+        if dynamics is not None:  # fail early if friction leaves no force at all
+            dynamics.usable_force(stage, limits.velocity)
+        self._scale = (1.0, 1.0, 1.0) if objective == "min_time" else (
+            float(n_intervals), float(n_intervals) ** 2, float(n_intervals) ** 3)
         t0 = time.perf_counter()
         self._build(solver, solver_options or {})
         self.build_time = time.perf_counter() - t0
         self._warm: dict[str, Any] | None = None
         self._ratio = 1.0005  # T / T_estimate of the last plan: the next first guess
 
-    # decision vector layout: [T, s (N+1), s' (N+1), s'' (N+1), s''' (N), σ' (N+1 if dynamics)]
-    def _build(self, solver: str, solver_options: dict[str, Any]) -> None:
+    # decision vector: [T, s (N+1), y1 (N+1), y2 (N+1), y3 (N), σ (N+1, with dynamics)]
+    def _build(self, solver: str | None, solver_options: dict[str, Any]) -> None:
         n, dtau, inf = self.n, 1.0 / self.n, ca.inf
         T = ca.SX.sym("T")
-        s, s1, s2 = (ca.SX.sym(name, n + 1) for name in ("s", "s1", "s2"))
-        jerk = ca.SX.sym("j", n)
+        # Decision variables y1, y2, y3 = (s', s'', jerk) / scale. The minimum-jerk QP uses the
+        # increments per grid step (scale n, n², n³), which keeps its rows O(1): OSQP needs
+        # that; the minimum-time LP solves faster with HiGHS unscaled.
+        scale = self._scale
+        s = ca.SX.sym("s", n + 1)
+        y1, y2, y3 = ca.SX.sym("y1", n + 1), ca.SX.sym("y2", n + 1), ca.SX.sym("y3", n)
+        s1, s2, jerk = y1 * scale[0], y2 * scale[1], y3 * scale[2]
+        w1, w2, w3 = s1 / n, s2 / n**2, jerk / n**3  # increments per grid step
         dyn = self.dynamics is not None
         sig = ca.SX.sym("sigma", n + 1) if dyn else ca.SX.sym("sigma", 0)
         # parameters: T_k, κ_v, κ_a, κ_j, then per node A (4), B (4), s'_ref, and usable (4)
@@ -568,9 +591,9 @@ class TrajectoryPlanner:
             upper.append(np.full(expr.numel(), hi))
 
         # dynamics of the grid: exact integration of constant jerk over dτ
-        add(s[1:] - (s[:-1] + dtau * s1[:-1] + dtau**2 / 2 * s2[:-1] + dtau**3 / 6 * jerk), 0, 0)
-        add(s1[1:] - (s1[:-1] + dtau * s2[:-1] + dtau**2 / 2 * jerk), 0, 0)
-        add(s2[1:] - (s2[:-1] + dtau * jerk), 0, 0)
+        add(s[1:] - (s[:-1] + w1[:-1] + w2[:-1] / 2 + w3 / 6), 0, 0)
+        add(w1[1:] - (w1[:-1] + w2[:-1] + w3 / 2), 0, 0)
+        add(w2[1:] - (w2[:-1] + w3), 0, 0)
         # kinematic limits: velocity at nodes and mid-segments, acceleration, jerk
         s1_mid = s1[:-1] + dtau / 2 * s2[:-1] + dtau**2 / 8 * jerk
         for v in (s1[1:-1], s1_mid):
@@ -588,7 +611,7 @@ class TrajectoryPlanner:
                      + nvec[i] * sig)
                 add(u - usable[i] * t2, -inf, 0)
                 add(u + usable[i] * t2, 0, inf)
-        x = ca.vertcat(T, s, s1, s2, jerk, sig)
+        x = ca.vertcat(T, s, y1, y2, y3, sig)
         params = [Tk, kv, ka, kj]
         if dyn:
             params += [ca.vec(coeff_a), ca.vec(coeff_b), s1_ref, usable]
@@ -596,6 +619,11 @@ class TrajectoryPlanner:
         g = ca.vertcat(*rows)
         self._lbg, self._ubg = np.concatenate(lower), np.concatenate(upper)
         opts: dict[str, Any] = {"error_on_fail": False}
+        if solver is None:
+            solver = "highs" if self.objective == "min_time" else "osqp"
+            if solver == "osqp":
+                opts["osqp"] = {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10,
+                                "max_iter": 100000, "polish": True}
         if solver == "qrqp":
             opts.update(print_iter=False, print_header=False, print_info=False)
         elif solver == "highs":
@@ -621,6 +649,26 @@ class TrajectoryPlanner:
                          (2 * n + 3, 0.0), (3 * n + 3, 0.0)):
             lbx[idx] = ubx[idx] = val
         return lbx, ubx
+
+    def _unpack(self, x: np.ndarray) -> tuple[Any, ...]:
+        """(T, s, s', s'', jerk, σ') from the decision vector (scaled-time units)."""
+        n = self.n
+        k1, k2, k3 = self._scale
+        return (float(x[0]), x[1:n + 2].copy(), x[n + 2:2 * n + 3] * k1,
+                x[2 * n + 3:3 * n + 4] * k2, x[3 * n + 4:4 * n + 4] * k3, x[4 * n + 4:])
+
+    def _force_excess(self, x: np.ndarray, dq: np.ndarray, z0: np.ndarray, dz: np.ndarray,
+                      usable: np.ndarray) -> float:
+        """Largest relative excess of the exact force rows at solution ``x`` over ū T²."""
+        h = self.h
+        T, s, s1, s2, _, sig = self._unpack(x)
+        z = z0 + np.outer(s, dz)
+        pose, _, _ = _pose_terms(z, z, z, h)
+        coeff_a, coeff_b = _force_coefficients(self.stage, self.dynamics, dq, pose, dz)
+        u = coeff_a * s2[:, None] + coeff_b * (s1**2)[:, None] + np.outer(
+            sig, self.stage.internal_mode(Pose2D()))
+        scale = self.dynamics.force_limit * T**2  # type: ignore[union-attr]
+        return float(np.max(np.abs(u) - usable * T**2) / scale)
 
     def plan(self, p0: Pose2D, p1: Pose2D, *, duration: float | None = None) -> Trajectory:
         """Plan the move p0 → p1 (rest to rest).
@@ -654,10 +702,10 @@ class TrajectoryPlanner:
         z0 = _z_of_pose(p0, h)
         dz = _z_of_pose(p1, h) - z0
         # first guess: the exact 1-D bound of the line (with the motors' acceleration capacity)
-        acc = kappa[1]
+        acc, usable = kappa[1], None
         if self.dynamics is not None:
-            acc = min(acc, _force_capacity(self.stage, self.dynamics, self._usable, q0, q1, p0,
-                                           p1))
+            usable = self.dynamics.usable_force(self.stage, self.limits.velocity, d > _STILL)
+            acc = min(acc, _force_capacity(self.stage, self.dynamics, usable, q0, q1, p0, p1))
         T_estimate = min_time_1d(1.0, kappa[0], acc, kappa[2])
         Tk = T_fixed if T_fixed is not None else T_estimate * self._ratio
         warm = self._warm or {}
@@ -671,7 +719,7 @@ class TrajectoryPlanner:
                 z = z0 + np.outer(s_nodes, dz)
                 pose, _, _ = _pose_terms(z, z, z, h)
                 ca_, cb_ = _force_coefficients(self.stage, self.dynamics, dq, pose, dz)
-                pvals = [*pvals, *ca_.T.ravel(), *cb_.T.ravel(), *s1_nodes, *self._usable]
+                pvals = [*pvals, *ca_.T.ravel(), *cb_.T.ravel(), *s1_nodes, *usable]
             args: dict[str, Any] = {"p": np.array(pvals, dtype=float), "lbx": lbx, "ubx": ubx,
                                     "lbg": self._lbg, "ubg": self._ubg}
             if x0 is not None:
@@ -690,13 +738,12 @@ class TrajectoryPlanner:
                     "lam_g": np.asarray(sol["lam_g"]).ravel()}
             x0 = x
             T_new = float(x[0])
-            n = self.n
-            s_new, s1_new = x[1:n + 2], x[n + 2:2 * n + 3]
-            moved = np.max(np.abs(s_new - s_nodes)) + np.max(np.abs(s1_new - s1_nodes))
             # the tangents' loss of optimality is about ((T − T_k)/T)²/2
-            done = 0.5 * ((T_new - Tk) / T_new) ** 2 <= self.tol and (
-                self.dynamics is None or moved <= 1e-7)
-            s_nodes, s1_nodes, Tk = s_new, s1_new, T_new
+            done = 0.5 * ((T_new - Tk) / T_new) ** 2 <= self.tol
+            if done and usable is not None:  # force rows re-evaluated at the new solution
+                done = self._force_excess(x, dq, z0, dz, usable) <= 1e-6
+            _, s_nodes, s1_nodes, _, _, _ = self._unpack(x)
+            Tk = T_new
             if done:
                 break
         else:
@@ -706,9 +753,9 @@ class TrajectoryPlanner:
         self._warm = warm
         if T_fixed is None:
             self._ratio = Tk / T_estimate
-        n = self.n
-        nodes = np.column_stack([x[1:n + 2], x[n + 2:2 * n + 3], x[2 * n + 3:3 * n + 4]])
-        law = _JerkLaw(Tk, nodes, x[3 * n + 4:4 * n + 4].copy())
+        _, s_nodes, s1_nodes, s2_nodes, jerk, _ = self._unpack(x)
+        law = _JerkLaw(Tk if T_fixed is None else T_fixed,
+                       np.column_stack([s_nodes, s1_nodes, s2_nodes]), jerk)
         info = {"iterations": it, "solve_time_s": time.perf_counter() - t_start,
                 "solver": self.solver_name, "statuses": status, "estimate": T_estimate}
         return Trajectory(self.stage, p0, p1, q0, q1, law, self.dynamics, self.objective, info)
