@@ -18,7 +18,9 @@ from visalign_opt.control.reference import HoldReference
 from visalign_opt.exceptions import InputError, ParameterError
 from visalign_opt.pose import Pose2D
 from visalign_opt.sim.params import PlantParams
-from visalign_opt.stage import paper_stage
+from visalign_opt.sim.plant import StagePlant
+from visalign_opt.stage import Stage, paper_stage
+from visalign_opt.stage.geometry import paper_limbs
 
 STAGE = paper_stage()
 PARAMS = PlantParams()
@@ -140,3 +142,13 @@ def test_protocol_errors_are_library_errors():
         RedundantQPController(STAGE, PARAMS, bandwidth=-1.0)
     with pytest.raises(ParameterError):
         ThreeAxisPID(STAGE, PARAMS, dt=0.0)
+
+
+def test_general_geometry_uses_least_squares_fk_and_reaches_the_target():
+    """A stage without the paper's closed form (Gauss–Newton FK) still reaches the target."""
+    general = Stage(paper_limbs(0.15), 3e-3)
+    plant = StagePlant(general, PARAMS)
+    out = run_closed_loop(RedundantQPController(general, PARAMS), plant, QuinticMove(
+        general, Pose2D(), TARGET, 0.6), 1.5)
+    err = out["error_um"]
+    assert abs(err[0]) < 3.0 and abs(err[1]) < 3.0 and abs(err[2]) < 40.0  # µm, µrad

@@ -200,7 +200,7 @@ class ThreeAxisPID(_JointPID):
     """
 
     def __init__(self, stage: Stage, params: PlantParams | None = None, dt: float = 1e-3, *,
-                 bandwidth: float = 25.0, velocity_cutoff: float = 200.0,
+                 bandwidth: float = 40.0, velocity_cutoff: float = 200.0,
                  rest_window: float = 0.02, settle_max: float = 0.3) -> None:
         super().__init__(stage, params, dt, axes=(0, 1, 2), integral=True, bandwidth=bandwidth,
                          velocity_cutoff=velocity_cutoff, rest_window=rest_window,
@@ -216,7 +216,7 @@ class FourAxisPID(_JointPID):
     """
 
     def __init__(self, stage: Stage, params: PlantParams | None = None, dt: float = 1e-3, *,
-                 integral: bool = True, bandwidth: float = 25.0, velocity_cutoff: float = 200.0,
+                 integral: bool = True, bandwidth: float = 40.0, velocity_cutoff: float = 200.0,
                  rest_window: float = 0.02, settle_max: float = 0.3) -> None:
         super().__init__(stage, params, dt, axes=(0, 1, 2, 3), integral=integral,
                          bandwidth=bandwidth, velocity_cutoff=velocity_cutoff,
@@ -329,7 +329,7 @@ class RedundantQPController(_Controller):
 
     def __init__(self, stage: Stage, params: PlantParams | None = None, dt: float = 1e-3, *,
                  backend: str = "daqp", failed: Iterable[int | str] = (), preload: float = 0.0,
-                 relief: bool = True, bandwidth: float = 25.0, integral: bool = True,
+                 relief: bool = True, bandwidth: float = 40.0, integral: bool = True,
                  friction_feedforward: bool = True, velocity_cutoff: float = 200.0,
                  rest_window: float = 0.02, settle_tolerance: float = 0.3e-6,
                  settle_max: float = 0.3, relief_ramp: float = 0.02, relief_time: float = 1.5,
