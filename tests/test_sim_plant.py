@@ -105,9 +105,9 @@ def test_backdriven_axis_follows_the_platform():
 def test_energy_is_conserved_without_friction_and_damping():
     """With friction and damping off, total mechanical energy has no drift over 1 s.
 
-    Energy is recomputed here from the state (kinetic + k/2 (c − q_true(p))²); the secular
-    drift is the change of its 20 ms running mean from the first to the last window, and the
-    bounded second-order fluctuation shrinks 16× for a 4× shorter sub-step, to ≤ 1e-6.
+    Energy is recomputed here from the state (kinetic + k/2 (c − q_true(p))²); the drift is
+    the least-squares slope of E(t) times 1 s (the symplectic scheme's bounded fluctuation
+    averages out), and that fluctuation shrinks 16× for a 4× shorter sub-step, to ≤ 1e-6.
     """
     params = PlantParams(**FRICTIONLESS, limb_damping_ratio=0.0)
     stage = paper_stage()
@@ -132,7 +132,7 @@ def test_energy_is_conserved_without_friction_and_damping():
         return np.array(e)
 
     e = trace(None)
-    drift = abs(e[-20:].mean() - e[1:21].mean()) / e[0]
+    drift = abs(np.polyfit(np.arange(e.size) * 1e-3, e, 1)[0]) * 1.0 / e[0]
     assert drift <= 1e-6
     fluct = np.max(np.abs(e - e[0])) / e[0]
     fine = trace(StagePlant().substep / 4)

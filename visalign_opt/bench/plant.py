@@ -101,7 +101,11 @@ def _mujoco_row(seconds: float, repeats: int) -> dict:
 
 
 def energy_drift(fast: bool) -> dict:
-    """Energy over 1 s of free motion with friction and damping off (no input)."""
+    """Energy over 1 s of free motion with friction and damping off (no input).
+
+    Drift: least-squares slope of E(t) over one second, relative to E(0); fluctuation: the
+    largest |E(t) − E(0)| / E(0) (bounded and second order for the symplectic scheme).
+    """
     params = PlantParams(**FRICTIONLESS, limb_damping_ratio=0.0)
     stage = paper_stage()
     out = {}
@@ -115,8 +119,9 @@ def energy_drift(fast: bool) -> dict:
             plant.step(np.zeros(4))
             e.append(plant.energy())
         e_arr = np.array(e)
+        slope = np.polyfit(np.arange(e_arr.size) * DT, e_arr, 1)[0]  # [J/s]
         out[label] = {
-            "secular_drift_rel": float(abs(e_arr[-20:].mean() - e_arr[1:21].mean()) / e_arr[0]),
+            "secular_drift_rel": float(abs(slope) * 1.0 / e_arr[0]),  # per second
             "max_fluctuation_rel": float(np.max(np.abs(e_arr - e_arr[0])) / e_arr[0]),
             "seconds": (len(e_arr) - 1) * DT,
         }
@@ -171,7 +176,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     energy_rows = [{"case": k, **v} for k, v in res["energy"].items()]
     print(markdown_table(energy_rows, ["case", "seconds", "secular_drift_rel",
                                        "max_fluctuation_rel"],
-                         ["sub-step", "span [s]", "energy drift (rel)", "max fluctuation (rel)"]))
+                         ["sub-step", "span [s]", "energy drift (rel, per s)",
+                          "max fluctuation (rel)"]))
     print()
     print(markdown_table(res["refinement"], ["case", "seconds", "err_h_vs_h2_m",
                                              "err_h2_vs_h4_m", "order", "motion_m"],
