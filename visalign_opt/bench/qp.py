@@ -9,7 +9,8 @@ Three tables:
 2. **Controller step**: the full ``RedundantQPController.step`` (estimate + QP data + solve)
    in closed loop, with the reference pre-sampled (the trajectory's own cost excluded) and
    with the reference sampled live.
-3. **Internal force** with the simulator: a 0.6 s quintic move to (0.75 mm, 0.025 mm, −0.5°),
+3. **Internal force** with the simulator: the paper's 0.6 s quintic
+   (:func:`~visalign_opt.control.trajectory.quintic_trajectory`) to (0.75 mm, 0.025 mm, −0.5°),
    50 µm base-point error on limb U, then a hold; the true internal force nᵀf at the end of
    the hold and its peak during the hold, for each controller, with the plant's friction
    nominal and 20 % off the controller's value.
@@ -28,6 +29,7 @@ import numpy as np
 from ..control.allocation import BACKENDS, AllocationProblem, RedundantAllocator
 from ..control.controllers import FourAxisPID, RedundantQPController, ThreeAxisPID
 from ..control.reference import TrajectorySample
+from ..control.trajectory import quintic_trajectory
 from ..pose import Pose2D
 from ..sim.params import PlantParams
 from ..sim.plant import StagePlant
@@ -148,12 +150,12 @@ def run_closed_loop(ctrl: Any, plant: StagePlant, reference: Any, t_end: float, 
 def record_problems(stage: Stage, params: PlantParams, fast: bool) -> list[AllocationProblem]:
     """Allocation QPs met in closed loop: a normal move + relief, and a beyond-stroke push."""
     problems: list[AllocationProblem] = []
-    moves = [(TARGET, 0.6, 1.0 if fast else 2.6),
-             (Pose2D(3.5e-3, 0.0, 0.0), 0.3, 0.6 if fast else 1.0)]
-    for goal, rise, t_end in moves:
+    moves = [(quintic_trajectory(stage, Pose2D(), TARGET, 0.6), 1.0 if fast else 2.6),
+             (QuinticMove(stage, Pose2D(), Pose2D(3.5e-3, 0.0, 0.0), 0.3), 0.6 if fast else 1.0)]
+    for reference, t_end in moves:
         ctrl = RedundantQPController(stage, params)
         plant = make_plant(stage, params)
-        run_closed_loop(ctrl, plant, QuinticMove(stage, Pose2D(), goal, rise), t_end,
+        run_closed_loop(ctrl, plant, reference, t_end,
                         on_step=lambda _k, c=ctrl: problems.append(c.allocator.last_problem()))
     return problems
 
@@ -182,12 +184,13 @@ def backend_table(stage: Stage, params: PlantParams, problems: Sequence[Allocati
 
 
 def step_table(stage: Stage, params: PlantParams, fast: bool) -> list[dict[str, Any]]:
-    """Full controller step time in closed loop, reference pre-sampled and live."""
+    """Full controller step time in closed loop: the paper's quintic pre-sampled on the
+    control grid (the controller's own cost) and sampled live (plus the trajectory's cost)."""
     t_end = 1.0 if fast else 3.0
     rows = []
-    move = QuinticMove(stage, Pose2D(), TARGET, 0.6)
-    for label, reference in (("pre-sampled reference", Presampled(move, 1e-3, int(t_end * 1e3))),
-                             ("live quintic reference", move)):
+    move = quintic_trajectory(stage, Pose2D(), TARGET, 0.6)
+    for label, reference in (("pre-sampled", Presampled(move, 1e-3, int(t_end * 1e3))),
+                             ("live Trajectory.sample", move)):
         for backend in ("daqp", "active-set", "osqp", "qpsolvers:osqp"):
             ctrl = RedundantQPController(stage, params, backend=backend)
             out = run_closed_loop(ctrl, make_plant(stage, params), reference, t_end)
@@ -217,7 +220,7 @@ def internal_force_table(stage: Stage, params: PlantParams, fast: bool) -> list[
     for friction in frictions:
         for name, three_axis, make in controllers:
             plant = make_plant(stage, params, friction=friction, three_axis=three_axis)
-            out = run_closed_loop(make(), plant, QuinticMove(stage, Pose2D(), TARGET, 0.6),
+            out = run_closed_loop(make(), plant, quintic_trajectory(stage, Pose2D(), TARGET),
                                   t_end)
             rows.append({"controller": name, "plant_friction": friction,
                          "final_internal_N": out["final_internal_N"],
