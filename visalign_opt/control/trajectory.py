@@ -530,7 +530,7 @@ class TrajectoryPlanner:
     def __init__(self, stage: Stage, limits: KinematicLimits, *,
                  dynamics: DynamicLimits | None = None, objective: str = "min_time",
                  duration: float | None = None, n_intervals: int = 40, solver: str | None = None,
-                 solver_options: dict[str, Any] | None = None, tol: float = 1e-7,
+                 solver_options: dict[str, Any] | None = None, tol: float = 1e-6,
                  max_iterations: int = 30) -> None:
         self.h = _require_paper(stage)
         if not isinstance(limits, KinematicLimits):
@@ -595,10 +595,13 @@ class TrajectoryPlanner:
         add(w1[1:] - (w1[:-1] + w2[:-1] + w3 / 2), 0, 0)
         add(w2[1:] - (w2[:-1] + w3), 0, 0)
         # kinematic limits: velocity at nodes and mid-segments, acceleration, jerk
+        # between samples half a segment apart the quadratic velocity can exceed them by at
+        # most |jerk|·(dτ/2)²/8; the rows keep that margin, so the limit holds everywhere
         s1_mid = s1[:-1] + dtau / 2 * s2[:-1] + dtau**2 / 8 * jerk
+        v_max = kv * T - kj * t3 * dtau**2 / 32
         for v in (s1[1:-1], s1_mid):
-            add(v - kv * T, -inf, 0)
-            add(v + kv * T, 0, inf)
+            add(v - v_max, -inf, 0)
+            add(v + v_max, 0, inf)
         add(s2[1:-1] - ka * t2, -inf, 0)
         add(s2[1:-1] + ka * t2, 0, inf)
         add(jerk - kj * t3, -inf, 0)
