@@ -130,3 +130,23 @@ def test_misalignment_measured_from_the_frames_matches_the_truth(pose):
     true = scene.true_misalignment(pose)
     assert abs(measured.x - true.x) < 0.3e-6 and abs(measured.y - true.y) < 0.3e-6
     assert abs(measured.phi - true.phi) < 5e-6
+
+
+def test_illumination_jitter_changes_the_gradient_between_frames():
+    """With jitter the background brightness ratio across a frame differs frame to frame;
+    without it two frames of the same pose have the same noise-free illumination."""
+    opts = {"gradient": (0.2, 0.0), "blur_sigma": 0.0}
+
+    def edge_ratio(scene: Scene) -> float:
+        image = scene.capture(Pose2D()).images[0].astype(float)
+        return float(image[:, -20:].mean() / image[:, :20].mean())
+
+    fixed = Scene(noise_sigma=0.0, render_options=opts, rng=1)
+    assert edge_ratio(fixed) == pytest.approx(edge_ratio(fixed), abs=1e-12)
+    # a 0.2 gradient over the width makes the right edge ~ (1.1 / 0.9) brighter than the left
+    assert edge_ratio(fixed) == pytest.approx(1.1 / 0.9, rel=0.02)
+    jittery = Scene(noise_sigma=0.0, render_options=opts, illumination_jitter=0.05, rng=1)
+    ratios = [edge_ratio(jittery) for _ in range(4)]
+    assert np.ptp(ratios) > 0.02
+    with pytest.raises(ParameterError, match="illumination_jitter"):
+        Scene(illumination_jitter=-0.1)

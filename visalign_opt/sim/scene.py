@@ -70,7 +70,9 @@ class Scene:
         fps: frame rate [1/s].
         noise_sigma: image noise [8-bit grey levels].
         render_options: further keywords for ``render_marks`` (gradient, vignetting, blur).
-        rng: random generator (or seed) for the image noise.
+        illumination_jitter: standard deviation of a random change of each gradient component
+            per frame (illumination that varies from frame to frame); 0 keeps it fixed.
+        rng: random generator (or seed) for the image noise and the illumination jitter.
 
     Raises:
         ParameterError: fps ≤ 0, or not one camera per mark pair.
@@ -84,6 +86,7 @@ class Scene:
     fps: float = 15.0
     noise_sigma: float = 5.0
     render_options: dict[str, Any] | None = None
+    illumination_jitter: float = 0.0
     rng: np.random.Generator | int | None = None
 
     def __post_init__(self) -> None:
@@ -105,6 +108,8 @@ class Scene:
             raise InputError("panel_offset must be a Pose2D", name="panel_offset")
         self.fps = positive(self.fps, "fps")
         self.noise_sigma = positive(self.noise_sigma, "noise_sigma", allow_zero=True)
+        self.illumination_jitter = positive(self.illumination_jitter, "illumination_jitter",
+                                            allow_zero=True)
         self.render_options = dict(DEFAULT_RENDER if self.render_options is None
                                    else self.render_options)
         if not isinstance(self.rng, np.random.Generator):
@@ -172,7 +177,7 @@ class Scene:
                 cross=(float(cross_px[0]), float(cross_px[1])),
                 cross_angle=self._image_angle(cam, self.panel_offset.phi),
                 shape=cam.shape, noise_sigma=self.noise_sigma, rng=self.rng,
-                **self.render_options)
+                **self._frame_options())
             images.append(image)
             truths.append(truth)
         if t is None:
@@ -182,6 +187,16 @@ class Scene:
             wait = max(start - float(t), 0.0)
         return Capture(tuple(images), tuple(truths), wait + self.frame_period, pose, mask,
                        panel, start)
+
+    def _frame_options(self) -> dict[str, Any]:
+        """Render options of one frame: the configured ones, gradient jittered if asked."""
+        opts = dict(self.render_options)
+        if self.illumination_jitter > 0:
+            g0 = opts.get("gradient", 0.0)
+            g = np.array([float(g0), 0.0] if np.ndim(g0) == 0 else g0, dtype=float)
+            g = g + self.illumination_jitter * self.rng.standard_normal(2)
+            opts["gradient"] = (float(g[0]), float(g[1]))
+        return opts
 
     @staticmethod
     def _image_angle(cam: Camera, angle: float) -> float:
