@@ -221,6 +221,28 @@ def test_infeasible_limits_raise():
         fastest_quintic(STAGE, p0, Pose2D(4e-3, 0, 0), LIMITS)
 
 
+def test_zero_move_is_a_hold(planner):
+    """Planning p → p gives a zero-duration trajectory resting at p."""
+    pose = Pose2D(1e-4, -2e-4, 1e-3)
+    for traj in (planner.plan(pose, pose), fastest_quintic(STAGE, pose, pose, LIMITS)):
+        assert traj.duration == 0.0
+        smp = traj.sample(0.01)
+        assert smp.pose == pose
+        np.testing.assert_array_equal(smp.qd, 0.0)
+
+
+def test_feedforward_can_be_added_to_a_kinematic_plan(planner):
+    """with_feedforward adds u_ff equal to that of a plan made with the same model."""
+    dyn = DynamicLimits.from_params(PlantParams())
+    traj = planner.plan(*DESIGN_MOVE)
+    assert not np.any(traj.sample(0.3 * traj.duration).u_ff)
+    smp = traj.with_feedforward(dyn).sample(0.3 * traj.duration)
+    limb = smp.u_ff - dyn.carriage_mass * smp.qdd - dyn.friction(smp.qd)
+    mass = np.array([dyn.platform_mass, dyn.platform_mass, dyn.platform_inertia])
+    np.testing.assert_allclose(STAGE.jacobian(smp.pose).T @ limb, mass * smp.acceleration,
+                               atol=1e-9)
+
+
 def test_bad_arguments_raise_parameter_errors():
     """Bad limits, objectives and pose types raise the library's ParameterError."""
     with pytest.raises(ParameterError):

@@ -20,6 +20,7 @@ _LAZY = {
     "DynamicLimits": "trajectory",
     "quintic_trajectory": "trajectory",
     "fastest_quintic": "trajectory",
+    "kinematic_bound": "trajectory",
     "ThreeAxisPID": "controllers",
     "FourAxisPID": "controllers",
     "RedundantQPController": "controllers",

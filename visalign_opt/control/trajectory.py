@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
@@ -209,8 +209,10 @@ class _QuinticLaw:
         self.duration = duration
 
     def evaluate(self, t: np.ndarray) -> np.ndarray:
-        """(s, ṡ, s̈, s⃛) at times t, shape (4, K)."""
+        """(s, ṡ, s̈, s⃛) at times t, shape (4, K); a zero duration is a step at t = 0."""
         T = self.duration
+        if T == 0:
+            return np.vstack([(t >= 0).astype(float), np.zeros((3, t.size))])
         tau = np.clip(t / T, 0.0, 1.0)
         inside = (t > 0) & (t < T)
         s = tau**3 * (10 + tau * (-15 + 6 * tau))
@@ -325,6 +327,10 @@ class Trajectory:
                 _feedforward(self.stage, self.dynamics, pose, acc, qd, qdd))
         return TrajectoryArrays(ts, pose, vel, acc, q, qd, qdd, qddd, u_ff)
 
+    def with_feedforward(self, dynamics: DynamicLimits | None) -> Trajectory:
+        """The same move with ``u_ff`` computed from ``dynamics`` (limits are not re-checked)."""
+        return replace(self, dynamics=dynamics)
+
     def closure_drift(self, n_samples: int = 1001) -> float:
         """max |U + W − V − X| over ``n_samples`` instants [m]."""
         q = self.sample_many(np.linspace(0.0, self.duration, n_samples)).q
@@ -436,8 +442,6 @@ def fastest_quintic(stage: Stage, p0: Pose2D, p1: Pose2D, limits: KinematicLimit
         usable = dynamics.usable_force(stage, limits.velocity, np.abs(q1 - q0) > _STILL)
         cap = _force_capacity(stage, dynamics, usable, q0, q1, p0, p1)
         T = max(T, math.sqrt(_QUINTIC_PEAKS[1] / cap))
-    if T == 0:
-        return Trajectory(stage, p0, p1, q0, q1, _QuinticLaw(1e-9), dynamics, "fastest_quintic")
     return Trajectory(stage, p0, p1, q0, q1, _QuinticLaw(T), dynamics, "fastest_quintic")
 
 
@@ -688,7 +692,7 @@ class TrajectoryPlanner:
         q0, q1 = _ends(self.stage, p0, p1)
         dq = q1 - q0
         if not np.any(np.abs(dq) > 0):
-            return Trajectory(self.stage, p0, p1, q0, q1, _QuinticLaw(1e-9), self.dynamics,
+            return Trajectory(self.stage, p0, p1, q0, q1, _QuinticLaw(0.0), self.dynamics,
                               self.objective, {"iterations": 0})
         T_fixed = None
         if self.objective == "min_jerk":
