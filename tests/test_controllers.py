@@ -24,7 +24,7 @@ from visalign_opt.stage.geometry import paper_limbs
 
 STAGE = paper_stage()
 PARAMS = PlantParams()
-T_END = 3.2  # 0.6 s move + hold; the relief ends near 2.4 s
+T_END = 3.2  # 0.6 s move + hold; the relief ends near 1.9 s
 
 
 def _move(goal=TARGET, rise=0.6):

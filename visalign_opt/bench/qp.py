@@ -202,7 +202,7 @@ def step_table(stage: Stage, params: PlantParams, fast: bool) -> list[dict[str, 
 
 def internal_force_table(stage: Stage, params: PlantParams, fast: bool) -> list[dict[str, Any]]:
     """End-of-hold and peak internal force per controller, friction nominal and ±20 %."""
-    t_end = 3.2  # 0.6 s move, then a 2.6 s hold (the QP's relief ends near 2.4 s)
+    t_end = 3.2  # 0.6 s move, then a 2.6 s hold (the QP's relief ends near 1.9 s)
     controllers: list[tuple[str, bool, Callable[[], Any]]] = [
         ("RedundantQP", False, lambda: RedundantQPController(stage, params)),
         ("RedundantQP preload 5 N", False,

@@ -319,10 +319,15 @@ class RedundantQPController(_Controller):
         settle_tolerance: pose error [m] (and [rad] / h) below which the move counts settled.
         settle_max: after the reference ends, start the relief after this long anyway [s].
         relief_ramp: time to ramp the task wrench to zero before the sweep [s].
-        relief_time: duration of the decaying internal-force sweep [s].
+        relief_time: duration of the decaying internal-force sweep [s]; rounded to a whole
+            number of half periods so that the sweep ends at a zero crossing.
         relief_frequency: frequency of the sweep [Hz].
         relief_amplitude: initial sweep amplitude as a multiple of the nominal slip level
-            F_slip = F_static / min|nᵢ| (14 N for the defaults) [-].
+            F_slip = F_static / min|nᵢ| (14 N for the defaults) [-]; above the true slip level
+            for friction up to 40 % above nominal.
+        relief_floor: final sweep amplitude, same unit [-]; below the true slip level for
+            friction down to 50 % of nominal. The amplitude decays linearly in between, so
+            the last slip leaves the internal force within about one decrement of the preload.
         **allocator_options: passed to :class:`RedundantAllocator` (weights, stroke margin,
             brake_accel, velocity_limit, reserve, strict).
     """
@@ -332,8 +337,9 @@ class RedundantQPController(_Controller):
                  relief: bool = True, bandwidth: float = 40.0, integral: bool = True,
                  friction_feedforward: bool = True, velocity_cutoff: float = 200.0,
                  rest_window: float = 0.02, settle_tolerance: float = 0.3e-6,
-                 settle_max: float = 0.3, relief_ramp: float = 0.02, relief_time: float = 1.5,
-                 relief_frequency: float = 5.0, relief_amplitude: float = 1.4,
+                 settle_max: float = 0.3, relief_ramp: float = 0.02, relief_time: float = 1.0,
+                 relief_frequency: float = 4.0, relief_amplitude: float = 1.4,
+                 relief_floor: float = 0.5,
                  **allocator_options: object) -> None:
         super().__init__(stage, params, dt, bandwidth=bandwidth, velocity_cutoff=velocity_cutoff,
                          rest_window=rest_window, settle_max=settle_max)
@@ -347,11 +353,19 @@ class RedundantQPController(_Controller):
         self.integral = bool(integral)
         self.settle_tolerance = positive(settle_tolerance, "settle_tolerance")
         self.relief_ramp = positive(relief_ramp, "relief_ramp")
-        self.relief_time = positive(relief_time, "relief_time")
         self.relief_frequency = positive(relief_frequency, "relief_frequency")
+        # a whole number of half periods, so that the sweep ends at a zero crossing
+        half_periods = max(1, round(2.0 * positive(relief_time, "relief_time")
+                                    * self.relief_frequency))
+        self.relief_time = half_periods / (2.0 * self.relief_frequency)
         n0 = stage.internal_mode(Pose2D())
         self.slip_force = p.friction_static / float(np.min(np.abs(n0)))  # F_slip [N]
         self.relief_amplitude = positive(relief_amplitude, "relief_amplitude") * self.slip_force
+        self.relief_floor = (positive(relief_floor, "relief_floor", allow_zero=True)
+                             * self.slip_force)
+        if self.relief_floor >= self.relief_amplitude:
+            raise ParameterError("relief_floor must be below relief_amplitude",
+                                 name="relief_floor", value=relief_floor)
         jac0 = stage.jacobian(Pose2D())
         task_mass = (np.diag([p.platform_mass, p.platform_mass, p.inertia])
                      + p.carriage_mass * jac0.T @ jac0)
@@ -384,6 +398,12 @@ class RedundantQPController(_Controller):
         _task_kernel(self._pose, self._qd, self._state.copy(), self._pose, self._pose,
                      self._pose, self._qd, self._gains, self._cfg, self._geo, self._wrench,
                      self._qd.copy(), True, 1.0)  # compile before the first real step
+
+    @property
+    def settle_budget(self) -> float:
+        """Longest time from the reference's end until :meth:`finished` can be True [s]."""
+        extra = self.relief_ramp + self.relief_time if self.relief else 0.0
+        return self.settle_max + extra + self._rest_window + 2.0 * self.dt
 
     # -- estimation ------------------------------------------------------------------------
     def _estimate(self, enc: np.ndarray) -> None:
@@ -480,7 +500,8 @@ class RedundantQPController(_Controller):
         if sweep >= self.relief_time:
             self.phase = "done"
             return np.zeros(3), self.preload
-        amplitude = self.relief_amplitude * (1.0 - sweep / self.relief_time)
+        a0, a1 = self.relief_amplitude, self.relief_floor
+        amplitude = a0 + (a1 - a0) * sweep / self.relief_time
         return np.zeros(3), self.preload + amplitude * math.sin(
             2.0 * math.pi * self.relief_frequency * sweep)
 
