@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 
 from visalign_opt.exceptions import CalibrationError, InputError, ParameterError
-from visalign_opt.vision import Camera, calibrate_camera, calibrate_cameras
+from visalign_opt.vision import (
+    NOMINAL,
+    Camera,
+    MarkSpec,
+    calibrate_camera,
+    calibrate_cameras,
+    detect_marks,
+    render_marks,
+)
 
 
 def test_image_centre_maps_to_position():
@@ -127,3 +135,24 @@ def test_calibration_skips_nan_rows_and_rejects_too_few():
     assert cal.n_images == len(poses) // 2
     with pytest.raises(CalibrationError):
         calibrate_camera(poses[:1], px[1:2])
+
+
+def test_calibration_from_rendered_images():
+    """Ring centres detected in rendered noisy frames calibrate within 1 µm and 20 µrad."""
+    rng = np.random.default_rng(4)
+    true = Camera(position=(0.0601, 0.0002), rotation=0.0025, pixel_pitch=10e-6)
+    home = np.array([0.06, 0.0])
+    poses = _moves(home)
+    pix = _observe(true, home, poses, rng, 0.0)
+    spec = MarkSpec.paper()
+    found = []
+    for p in pix:
+        img, _ = render_marks(spec, circle=p, rng=rng, **NOMINAL)
+        det = detect_marks(img, spec)
+        assert det.status == "cross_missing"  # only the ring is in these frames
+        found.append(det.circle)
+    cal = calibrate_camera(poses, np.array(found))
+    assert np.hypot(*np.subtract(cal.camera.position, true.position)) < 1e-6
+    assert abs(cal.camera.rotation - true.rotation) < 20e-6
+    assert cal.camera.pixel_pitch == pytest.approx(true.pixel_pitch, rel=1e-4)
+    assert cal.residual_rms < 0.05 * 10e-6

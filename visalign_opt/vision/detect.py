@@ -17,8 +17,8 @@ status                  meaning
 ======================  ==========================================================
 ``ok``                  both marks found
 ``no_marks``            nothing mark-like (blank, constant or noise-only frame)
-``circle_missing``      only the cross was found
-``cross_missing``       only the ring was found
+``circle_missing``      only the cross was found (``cross`` is set)
+``cross_missing``       only the ring was found (``circle`` is set)
 ``out_of_fov``          a mark (or a mark-sized blob) is cut by the image border
 ``ambiguous``           labels that are not one ring and one cross, or a fit that
                         does not match the mark geometry
@@ -46,6 +46,7 @@ from .labeling import Blob
 from .marks import MarkSpec
 from .preprocess import as_float_image, downsample, noise_level, segment
 from .subpixel import (
+    NO_ZONE,
     CrossRefiner,
     EdgeSampler,
     Illumination,
@@ -127,6 +128,9 @@ def _classify(blobs: list[Blob], spec: MarkSpec, branch: list[str]
               ) -> tuple[Blob | None, Blob | None, Blob | None]:
     """Fig. 10 decisions on the label list: (ring blob, cross blob, merged blob).
 
+    Either the merged blob alone, or the ring and/or the cross blob (one of them None when
+    only one mark is in view).
+
     Raises:
         _Stop: with the status when the labels are not one ring and one cross.
     """
@@ -160,9 +164,9 @@ def _classify(blobs: list[Blob], spec: MarkSpec, branch: list[str]
     if b.at_border:
         raise _Stop("out_of_fov", "the only label is cut by the image border")
     if labeling.looks_like_ring(b, spec):
-        raise _Stop("cross_missing", "only the ring was found")
+        return b, None, None
     if labeling.looks_like_cross(b, spec):
-        raise _Stop("circle_missing", "only the cross was found")
+        return None, b, None
     if labeling.looks_merged(b, spec):
         return None, None, b
     raise _Stop("ambiguous", "one label that is neither mark nor the two touching")
@@ -223,8 +227,13 @@ class MarkDetector:
             return MarkDetection(None, None, None, stop.status, self.method, tuple(branch),
                                  timer.done(), message=stop.message)
         circle, cross, angle, radii = out
-        return MarkDetection(circle, cross, angle, "ok", self.method, tuple(branch),
-                             timer.done(), radii)
+        status, message = "ok", ""
+        if circle is None and self.method != "hough":
+            status, message = "circle_missing", "only the cross was found"
+        elif cross is None and self.method != "hough":
+            status, message = "cross_missing", "only the ring was found"
+        return MarkDetection(circle, cross, angle, status, self.method, tuple(branch),
+                             timer.done(), radii, message)
 
     # ------------------------------------------------------------------------------------
     def _min_contrast(self, small: np.ndarray) -> float:
@@ -248,7 +257,9 @@ class MarkDetector:
         ring, crs, merged = _classify(blobs, spec, branch)
         if merged is None:
             branch.append("centroids")
-            return ring.centroid, crs.centroid, self._paper_angle(labels, crs), None
+            return (None if ring is None else ring.centroid,
+                    None if crs is None else crs.centroid,
+                    None if crs is None else self._paper_angle(labels, crs), None)
         branch.append("gtm")
         sel = labels == merged.index
         x0, y0, w, h = (int(v) for v in merged.bbox)
@@ -307,8 +318,8 @@ class MarkDetector:
         timer.lap("label")
         ring_b, crs_b, merged = _classify(blobs, spec, branch)
         if merged is None:
-            ring_c = np.array(ring_b.centroid)
-            cross_c, angle = self._cross_coarse(labels, crs_b)
+            ring_c = None if ring_b is None else np.array(ring_b.centroid)
+            cross_c, angle = (None, 0.0) if crs_b is None else self._cross_coarse(labels, crs_b)
         else:
             branch.append("split")
             bb = tuple(int(round(v / f)) for v in merged.bbox)
@@ -330,48 +341,64 @@ class MarkDetector:
                                    (ys + y0) * float(f) + 0.5 * (f - 1))
         return c, a
 
-    def _refine(self, img: np.ndarray, ring_c: np.ndarray, cross_c: np.ndarray, angle: float):
+    def _refine(self, img: np.ndarray, ring_c: np.ndarray | None,
+                cross_c: np.ndarray | None, angle: float):
+        """Edge fits of the marks given (None = that mark is not in view)."""
         spec = self.spec
         sampler = EdgeSampler(img)
         ro, ri = spec.ring_outer_radius, spec.ring_inner_radius
         hl, hw = 0.5 * spec.cross_length, 0.5 * spec.cross_width
         m = 5.0  # margin around a mark's coarse outline [px]
+        ring = crs = None
 
-        # ring: illumination and level around it, then edge fits avoiding the coarse cross
-        near_cross = cross_zone(cross_c, angle, hl + m + 3.0, hw + m + 3.0)
-        light_r = self._light(img, ring_c, ro + 14.0,
-                              np.vstack([ring_zone(ring_c, ri - m, ro + m), near_cross]))
-        level_r = self._level(light_r, img, ro,
-                              np.vstack([ring_zone(ring_c, ri + m, ro - m), near_cross]))
-        ring = self.ring.refine(sampler, ring_c, light_r, level_r, (6.0, 3.5), near_cross)
-        if ring is None:
-            raise _Stop("ambiguous", "too few clean ring edge profiles")
-        c = ring.center
-        light_c = self._light(img, cross_c, spec.cross_extent + 14.0,
-                              np.vstack([cross_zone(cross_c, angle, hl + m, hw + m),
-                                         ring_zone(c, ri - m, ro + m)]))
-        level_c = self._level(light_c, img, spec.cross_extent,
-                              np.vstack([cross_zone(cross_c, angle, hl - m, hw - m),
-                                         ring_zone(c, ri - m, ro + m)]))
-        crs = self.cross.refine(sampler, cross_c, angle, light_c, level_c, (6.0, 3.5),
-                                ring_zone(c, ring.r_in - 3.5, ring.r_out + 3.5))
-        if crs is None:
-            raise _Stop("ambiguous", "too few clean cross edge profiles")
+        # ring: illumination and level around it, then edge fits avoiding the (coarse) cross
+        near_cross = (NO_ZONE if cross_c is None
+                      else cross_zone(cross_c, angle, hl + m + 3.0, hw + m + 3.0))
+        if ring_c is not None:
+            light_r = self._light(img, ring_c, ro + 14.0,
+                                  np.vstack([ring_zone(ring_c, ri - m, ro + m), near_cross]))
+            level_r = self._level(light_r, img, ro,
+                                  np.vstack([ring_zone(ring_c, ri + m, ro - m), near_cross]))
+            ring = self._need(self.ring.refine(sampler, ring_c, light_r, level_r, (6.0, 3.5),
+                                               near_cross), "ring")
+        if cross_c is not None:
+            near_ring = (NO_ZONE if ring is None
+                         else ring_zone(ring.center, ri - m, ro + m))
+            light_c = self._light(img, cross_c, spec.cross_extent + 14.0,
+                                  np.vstack([cross_zone(cross_c, angle, hl + m, hw + m),
+                                             near_ring]))
+            level_c = self._level(light_c, img, spec.cross_extent,
+                                  np.vstack([cross_zone(cross_c, angle, hl - m, hw - m),
+                                             near_ring]))
+            crs = self._need(self.cross.refine(sampler, cross_c, angle, light_c, level_c,
+                                               (6.0, 3.5), self._ring_band(ring)), "cross")
         # final narrow passes, each avoiding the other mark at its refined position
-        ring = self.ring.refine(sampler, c, light_r, level_r, (2.5,),
-                                cross_zone(crs.center, crs.angle, hl + 3.5, hw + 3.5),
-                                ring.r_out, ring.r_in)
-        if ring is None:
-            raise _Stop("ambiguous", "too few clean ring edge profiles")
-        crs = self.cross.refine(sampler, crs.center, crs.angle, light_c, level_c, (2.5,),
-                                ring_zone(ring.center, ring.r_in - 3.5, ring.r_out + 3.5),
-                                crs.half_width)
-        if crs is None:
-            raise _Stop("ambiguous", "too few clean cross edge profiles")
+        if ring is not None:
+            avoid = (NO_ZONE if crs is None
+                     else cross_zone(crs.center, crs.angle, hl + 3.5, hw + 3.5))
+            ring = self._need(self.ring.refine(sampler, ring.center, light_r, level_r, (2.5,),
+                                               avoid, ring.r_out, ring.r_in), "ring")
+        if crs is not None:
+            crs = self._need(self.cross.refine(sampler, crs.center, crs.angle, light_c,
+                                               level_c, (2.5,), self._ring_band(ring),
+                                               crs.half_width), "cross")
         self._check(img, ring, crs)
-        return ((float(ring.center[0]), float(ring.center[1])),
-                (float(crs.center[0]), float(crs.center[1])), float(crs.angle),
-                (ring.r_out, ring.r_in))
+        return (None if ring is None else (float(ring.center[0]), float(ring.center[1])),
+                None if crs is None else (float(crs.center[0]), float(crs.center[1])),
+                None if crs is None else float(crs.angle),
+                None if ring is None else (ring.r_out, ring.r_in))
+
+    @staticmethod
+    def _ring_band(ring) -> np.ndarray:
+        if ring is None:
+            return NO_ZONE
+        return ring_zone(ring.center, ring.r_in - 3.5, ring.r_out + 3.5)
+
+    @staticmethod
+    def _need(fit, name: str):
+        if fit is None:
+            raise _Stop("ambiguous", f"too few clean {name} edge profiles")
+        return fit
 
     @staticmethod
     def _light(img: np.ndarray, center: np.ndarray, half: float,
@@ -392,21 +419,24 @@ class MarkDetector:
         spec = self.spec
         h, w = img.shape
         ro, ri = spec.ring_outer_radius, spec.ring_inner_radius
-        if not (abs(ring.r_out - ro) < 0.1 * ro + 1 and abs(ring.r_in - ri) < 0.1 * ri + 1
-                and ring.rms < 0.6):
-            raise _Stop("ambiguous", f"ring fit does not match the spec (radii {ring.r_out:.2f},"
-                                     f" {ring.r_in:.2f} px, rms {ring.rms:.2f} px)")
-        if not (abs(2 * crs.half_width - spec.cross_width) < 0.25 * spec.cross_width + 1
-                and crs.rms < 0.6):
-            raise _Stop("ambiguous", f"cross fit does not match the spec (width "
-                                     f"{2 * crs.half_width:.2f} px, rms {crs.rms:.2f} px)")
-        cx, cy = ring.center
-        if cx - ro < 0 or cy - ro < 0 or cx + ro > w - 1 or cy + ro > h - 1:
-            raise _Stop("out_of_fov", "the ring is cut by the image border")
-        e = spec.cross_extent
-        px, py = crs.center
-        if px - e < 0 or py - e < 0 or px + e > w - 1 or py + e > h - 1:
-            raise _Stop("out_of_fov", "the cross is cut by the image border")
+        if ring is not None:
+            if not (abs(ring.r_out - ro) < 0.1 * ro + 1 and abs(ring.r_in - ri) < 0.1 * ri + 1
+                    and ring.rms < 0.6):
+                raise _Stop("ambiguous", f"ring fit does not match the spec (radii "
+                                         f"{ring.r_out:.2f}, {ring.r_in:.2f} px, rms "
+                                         f"{ring.rms:.2f} px)")
+            cx, cy = ring.center
+            if cx - ro < 0 or cy - ro < 0 or cx + ro > w - 1 or cy + ro > h - 1:
+                raise _Stop("out_of_fov", "the ring is cut by the image border")
+        if crs is not None:
+            if not (abs(2 * crs.half_width - spec.cross_width) < 0.25 * spec.cross_width + 1
+                    and crs.rms < 0.6):
+                raise _Stop("ambiguous", f"cross fit does not match the spec (width "
+                                         f"{2 * crs.half_width:.2f} px, rms {crs.rms:.2f} px)")
+            e = spec.cross_extent
+            px, py = crs.center
+            if px - e < 0 or py - e < 0 or px + e > w - 1 or py + e > h - 1:
+                raise _Stop("out_of_fov", "the cross is cut by the image border")
 
 
 @functools.lru_cache(maxsize=32)
