@@ -44,8 +44,9 @@ def quintic(stage, t: float, start: Pose2D, goal: Pose2D, duration: float = 0.3)
 
 @pytest.mark.parametrize("stage", [paper_stage(), GENERAL], ids=["paper", "general"])
 def test_mujoco_joints_agree_with_inverse_kinematics_over_a_motion(stage):
-    """Over a PD-driven move the MuJoCo carriage slides equal Stage.inverse(platform) ≤ 0.01 µm."""
-    sim = MujocoStage(stage)
+    """Over a PD-driven move the MuJoCo carriage slides equal Stage.inverse(platform) ≤ 0.01 µm
+    (friction off: it is not kinematics, and MuJoCo's soft friction rows loosen the chain)."""
+    sim = MujocoStage(stage, PlantParams(**NO_COULOMB))
     start = Pose2D(0.3e-3, -0.2e-3, 1e-3)
     sim.reset(start)
     np.testing.assert_allclose(sim.carriage, stage.inverse(start), atol=1e-15)
@@ -62,7 +63,7 @@ def test_mujoco_joints_agree_with_inverse_kinematics_over_a_motion(stage):
 @pytest.mark.parametrize("stage", [paper_stage(), GENERAL], ids=["paper", "general"])
 def test_mujoco_internal_mode_forcing_moves_nothing(stage):
     """Motor forces u = s·n (n of this stage's Jᵀ) leave the MuJoCo platform still."""
-    sim = MujocoStage(stage)
+    sim = MujocoStage(stage, PlantParams(**NO_COULOMB))
     sim.reset()
     n = stage.internal_mode(Pose2D())
     for _ in range(200):
@@ -100,3 +101,27 @@ def test_mujoco_step_rejects_a_period_off_its_time_grid():
     """A control period that is not a multiple of the MuJoCo time step is refused."""
     with pytest.raises(ParameterError, match="dt"):
         MujocoStage().step(np.zeros(4), 1.1e-4)
+
+
+@pytest.mark.parametrize("axis_pair, u, slides", [((0, 2), 7.25, True), ((1, 3), 7.25, True),
+                                                  ((0, 2), 6.5, False)])
+def test_friction_breakaway_and_sliding_agree_with_mujoco(axis_pair, u, slides):
+    """Two carriages pushing the same way against 7 N friction each: above it both plants
+    slide the same way at the same speed (0.2 %); below it ours is exactly still and MuJoCo's
+    friction (noslip, stiff reference) creeps less than 1 nm."""
+    params = PlantParams(friction_coulomb=7.0, friction_static=7.0, encoder_resolution=0.0)
+    ours, theirs = StagePlant(paper_stage(), params), MujocoStage(paper_stage(), params)
+    force = np.zeros(4)
+    force[axis_pair[0]], force[axis_pair[1]] = u, -u  # U and −W (V and −X) push the same way
+    for _ in range(300):
+        state = ours.step(force)
+        theirs.step(force)
+    direction = axis_pair[0]  # U pushes +x, V pushes +y
+    v_ours, v_theirs = state.velocity[direction], theirs.velocity[direction]
+    if slides:
+        assert v_ours > 1e-3
+        assert v_ours == pytest.approx(v_theirs, rel=2e-3)
+        assert v_ours < (u - 7.0) / params.friction_viscous  # still short of terminal speed
+    else:
+        assert state.pose == Pose2D()
+        assert np.abs(theirs.pose.as_array()).max() < 1e-9

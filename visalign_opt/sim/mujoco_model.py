@@ -7,7 +7,11 @@ the platform has slide x, slide y and hinge z joints. The carriage slide's posit
 joint coordinate q_i of :meth:`Stage.inverse` (its body sits at the home corner and the
 joint's ``ref`` is the home value of q_i). Following
 DESIGN §5: constraints are stiffened (solref/solimp), the time step is 0.25 ms, noslip
-iterations are on, and readings are taken after ``mj_forward``.
+iterations are on, and readings are taken after ``mj_forward``. Measured: without friction
+the connect residual (carriage slide vs Stage.inverse of the platform) stays near 1 nm during
+PD-driven moves; with ``frictionloss`` on it grows to ~30 nm (the friction rows share the soft
+solver), and without noslip a 6.5 N push against 7 N friction creeps by 0.6 mm in 0.3 s
+(5e-11 m with noslip and the stiff friction reference used here).
 
 ``mujoco`` is an optional dependency (the ``test`` extra); it is imported on first use.
 """
@@ -38,9 +42,10 @@ def _vec(v: Any) -> str:
 
 def build_mjcf(stage: Stage | None = None, params: PlantParams | None = None, *,
                timestep: float = TIMESTEP) -> str:
-    """MJCF text of ``stage`` with the masses, force limit and viscous friction of ``params``.
+    """MJCF text of ``stage`` with the masses, force limit and friction of ``params``.
 
-    Coulomb friction, backlash, end stops and limb compliance are not modelled here.
+    Friction is MuJoCo's joint ``frictionloss`` at the static level (no Stribeck drop) plus the
+    viscous term; backlash, end stops and limb compliance are not modelled here.
     """
     stage = paper_stage() if stage is None else stage
     p = PlantParams() if params is None else params
@@ -57,7 +62,8 @@ def build_mjcf(stage: Stage | None = None, params: PlantParams | None = None, *,
         limbs_xml.append(f"""
     <body name="carriage{i}" pos="{_vec(limb.attach)} 0">
       <joint name="q{i}" type="slide" axis="{_vec(a)} 0" ref="{q_home[i]:.17g}"
-             damping="{p.friction_viscous}"/>
+             damping="{p.friction_viscous}" frictionloss="{p.friction_static}"
+             solreffriction="{SOLREF}" solimpfriction="{SOLIMP}"/>
       <inertial pos="0 0 0" mass="{p.carriage_mass}" diaginertia="1e-4 1e-4 1e-4"/>
       <body name="slider{i}">
         <joint name="s{i}" type="slide" axis="{_vec(perp)} 0"/>
