@@ -12,6 +12,8 @@ _LAZY = {
     "PlantState": "plant",
     "Scene": "scene",
     "Capture": "scene",
+    "MujocoStage": "mujoco_model",
+    "build_mjcf": "mujoco_model",
 }
 
 
