@@ -255,15 +255,17 @@ def test_bad_arguments_raise_parameter_errors():
         quintic_trajectory(STAGE, (0, 0, 0), Pose2D())
     with pytest.raises(ParameterError):
         TrajectoryPlanner(STAGE.perturbed(h_scale=1.001), LIMITS)
+    with pytest.raises(ParameterError):
+        TrajectoryPlanner(STAGE, LIMITS, dynamics=200.0)
 
 
 # -- motor-force limits ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def force_planners() -> dict[str, TrajectoryPlanner]:
     """Minimum-time planners for the 4-axis and the 3-axis (X passive) stage."""
-    return {name: TrajectoryPlanner(STAGE, FAST_LIMITS,
-                                    dynamics=DynamicLimits.from_params(params))
-            for name, params in (("4", PlantParams()), ("3", PlantParams.three_axis()))}
+    return {"4": TrajectoryPlanner(STAGE, FAST_LIMITS,
+                                   dynamics=DynamicLimits.from_params(PlantParams())),
+            "3": TrajectoryPlanner(STAGE, FAST_LIMITS, dynamics=PlantParams.three_axis())}
 
 
 def test_four_axes_beat_three_on_y_and_phi_equal_on_x(force_planners):

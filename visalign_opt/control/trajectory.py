@@ -18,7 +18,9 @@ The limits then read |s'| ≤ κ_v T, |s''| ≤ κ_a T², |s'''| ≤ κ_j T³ an
 (T³ − 3T_k²T + 2T_k³ = (T − T_k)²(T + 2T_k) ≥ 0), so every iterate is feasible for the true
 limits. The resulting LP (minimum time) or QP (minimum jerk at fixed T) is a CasADi ``qpsol``
 built once with parameters for the move, the limits and T_k; ``plan`` updates T_k until it is
-stationary (a Newton iteration on T, 2-4 solves), each solve warm-started from the last.
+stationary (a Newton iteration on T), each solve given the previous solution as initial guess.
+The first T_k is the exact 1-D bound of the line times the last plan's grid ratio, so one LP
+usually suffices (the loss from the tangents is ≈ ((T − T_k)/T)²/2).
 """
 
 from __future__ import annotations
@@ -353,7 +355,7 @@ def _feedforward(stage: Stage, dyn: DynamicLimits, pose: np.ndarray, acc: np.nda
         f = np.einsum("kij,kj->ki", jac, np.linalg.solve(
             np.einsum("kij,kil->kjl", jac, jac), wrench[..., None])[..., 0])  # J⁺ᵀ w
         base = carriage + f
-        n = stage.internal_mode(pose)  # (K, 4)
+        n = stage.internal_mode(Pose2D())  # (4,): pose-independent on the paper stage
         limit = dyn.force_limit
         lo = np.max(np.where(n > 0, (-limit - base) / n, (limit - base) / n), axis=1)
         hi = np.min(np.where(n > 0, (limit - base) / n, (-limit - base) / n), axis=1)
@@ -519,7 +521,8 @@ class TrajectoryPlanner:
     Args:
         stage: the paper-geometry stage (joint limits act on its U, V, W, X; stroke from it).
         limits: per-joint velocity, acceleration and jerk limits.
-        dynamics: motor-force limits through the rigid model (None: kinematic limits only).
+        dynamics: motor-force limits through the rigid model, a :class:`DynamicLimits` or a
+            ``sim.PlantParams`` (None: kinematic limits only, ``u_ff`` zeros).
         objective: ``"min_time"`` or ``"min_jerk"`` (needs ``duration``).
         duration: the fixed move time for ``"min_jerk"`` [s] (``plan`` may override it).
         n_intervals: grid segments N (accuracy ~0.1 % of the bound at 40).
@@ -532,7 +535,7 @@ class TrajectoryPlanner:
     """
 
     def __init__(self, stage: Stage, limits: KinematicLimits, *,
-                 dynamics: DynamicLimits | None = None, objective: str = "min_time",
+                 dynamics: DynamicLimits | Any = None, objective: str = "min_time",
                  duration: float | None = None, n_intervals: int = 40, solver: str | None = None,
                  solver_options: dict[str, Any] | None = None, tol: float = 1e-6,
                  max_iterations: int = 30) -> None:
@@ -545,6 +548,12 @@ class TrajectoryPlanner:
         if not (isinstance(n_intervals, int) and 4 <= n_intervals <= 1000):
             raise ParameterError(f"n_intervals must be an int in [4, 1000], got {n_intervals!r}",
                                  name="n_intervals", value=n_intervals)
+        if dynamics is not None and not isinstance(dynamics, DynamicLimits):
+            try:  # a sim.PlantParams
+                dynamics = DynamicLimits.from_params(dynamics)
+            except AttributeError as err:
+                raise ParameterError("dynamics must be a DynamicLimits or a PlantParams, got "
+                                     f"{type(dynamics).__name__}", name="dynamics") from err
         self.stage, self.limits, self.dynamics = stage, limits, dynamics
         self.objective, self.n = objective, n_intervals
         self.duration = None if duration is None else positive(duration, "duration")
