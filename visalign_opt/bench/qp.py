@@ -1,6 +1,6 @@
 """``visalign bench qp``: allocation-QP backends, controller step time, closed-loop internal force.
 
-Three tables:
+Four tables:
 
 1. **Backends** on a recorded closed-loop sequence of allocation QPs (a move with a 50 µm base
    error on U, hold and relief, plus a move aimed beyond the stroke so that the stroke rows
@@ -14,6 +14,8 @@ Three tables:
    50 µm base-point error on limb U, then a hold; the true internal force nᵀf at the end of
    the hold and its peak during the hold, for each controller, with the plant's friction
    nominal and 20 % off the controller's value.
+4. **Relief statistics**: |final internal force| of the QP controller over 15 seeded random
+   moves, with and without the relief, friction nominal and ±20 %.
 """
 
 from __future__ import annotations
@@ -230,6 +232,27 @@ def internal_force_table(stage: Stage, params: PlantParams, fast: bool) -> list[
     return rows
 
 
+def relief_statistics(stage: Stage, params: PlantParams, fast: bool) -> list[dict[str, Any]]:
+    """Final internal force over random moves (seeded), with and without the relief."""
+    rng = np.random.default_rng(2005)
+    count = 2 if fast else 15
+    goals = [Pose2D(*rng.uniform([-1e-3, -1e-3, -0.005], [1e-3, 1e-3, 0.005]))
+             for _ in range(count)]
+    rows = []
+    for friction in ((1.0,) if fast else (1.0, 1.2, 0.8)):
+        for relief in (True, False):
+            finals = []
+            for goal in goals:
+                ctrl = RedundantQPController(stage, params, relief=relief)
+                plant = make_plant(stage, params, friction=friction)
+                out = run_closed_loop(ctrl, plant, QuinticMove(stage, Pose2D(), goal, 0.6), 2.4)
+                finals.append(abs(out["final_internal_N"]))
+            rows.append({"relief": relief, "plant_friction": friction, "moves": count,
+                         "median_abs_N": float(np.median(finals)),
+                         "max_abs_N": float(np.max(finals))})
+    return rows
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; print Markdown tables; write JSON with ``--json PATH``."""
     args = parse_args("Allocation-QP backends, controller step time and internal force.", argv)
@@ -252,11 +275,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                                   "err_phi_urad", "stop_hit"],
                          ["controller", "plant friction ×", "final N", "peak in hold N",
                           "finished s", "err x µm", "err y µm", "err φ µrad", "hard stop"]))
+    stats = relief_statistics(stage, params, args.fast)
+    print("\n## RedundantQP: |final internal force| over random moves (50 µm U base error)\n")
+    print(markdown_table(stats, ["relief", "plant_friction", "moves", "median_abs_N",
+                                 "max_abs_N"],
+                         ["relief", "plant friction ×", "moves", "median |nᵀf| N",
+                          "max |nᵀf| N"]))
     write_json(args.json, {"benchmark": "qp", "fast": args.fast,
                            "scenario": {"target": TARGET.as_array(), "base_error_m": BASE_ERROR,
                                         "rise_time_s": 0.6, "hold_end_s": 3.2},
                            "backends": backends, "controller_step": steps,
-                           "internal_force": forces})
+                           "internal_force": forces, "relief_statistics": stats})
     return 0
 
 
