@@ -1,0 +1,68 @@
+"""``visalign detect IMAGE [--json] [--overlay OUT.png]``: find the marks in an image file."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+METHODS = ("subpixel", "paper", "ncc", "ncc_rot", "pc", "hough")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Register the detect arguments."""
+    parser.add_argument("image", help="PNG, TIFF or BMP file (8 or 16 bit; colour -> grey)")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    parser.add_argument("--overlay", metavar="OUT.png",
+                        help="write a picture with the detected ring, cross and angle")
+    parser.add_argument("--method", choices=METHODS, default="subpixel",
+                        help="detector (default: subpixel)")
+    parser.add_argument("--pitch-um", type=float, default=10.0,
+                        help="object-side pixel pitch [µm/px] (default 10)")
+    parser.add_argument("--polarity", choices=("dark", "bright"), default="dark",
+                        help="marks darker or brighter than the background (default dark)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Detect, print px and µm, optionally write the overlay; exit 0 only when found."""
+    from ..vision import Camera, MarkSpec, detect_marks
+    from ..vision.imageio import overlay, read_image, write_image
+
+    spec = MarkSpec(polarity=args.polarity, pixel_pitch=args.pitch_um * 1e-6)
+    image = read_image(args.image)
+    det = detect_marks(image, spec, method=args.method)
+    cam = Camera(pixel_pitch=spec.pixel_pitch, shape=image.shape)
+    result = det.to_dict()
+    result["image"] = str(args.image)
+    result["shape"] = list(image.shape)
+    result["dtype"] = str(image.dtype)
+    for key in ("circle", "cross"):
+        p = getattr(det, key)
+        # µm in the camera frame: origin at the image centre, x right, y up
+        result[f"{key}_um"] = None if p is None else [v * 1e6 for v in cam.to_stage(p)]
+    if det.circle is not None and det.cross is not None:
+        result["offset_um"] = [(b - a) for a, b in zip(result["circle_um"], result["cross_um"],
+                                                       strict=True)]
+    if args.overlay:
+        write_image(args.overlay, overlay(image, det, spec))
+        result["overlay"] = args.overlay
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"{args.image}: {image.shape[1]}x{image.shape[0]} {image.dtype}, "
+              f"method {det.method}, status {det.status}"
+              + (f" ({det.message})" if det.message else ""))
+        for key, name in (("circle", "ring "), ("cross", "cross")):
+            p = getattr(det, key)
+            if p is not None:
+                um = result[f"{key}_um"]
+                print(f"  {name} centre  x = {p[0]:9.3f} px  y = {p[1]:9.3f} px   "
+                      f"({um[0]:9.2f}, {um[1]:9.2f}) µm")
+        if det.cross_angle is not None:
+            print(f"  cross angle  {det.cross_angle * 180 / 3.141592653589793:.4f} deg")
+        if "offset_um" in result:
+            dx, dy = result["offset_um"]
+            print(f"  cross - ring   ({dx:.2f}, {dy:.2f}) µm")
+        print(f"  time {det.timings.get('total', 0.0):.2f} ms")
+        if args.overlay:
+            print(f"  overlay written to {args.overlay}")
+    return 0 if det.ok else 1
