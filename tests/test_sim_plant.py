@@ -92,14 +92,23 @@ def test_saturation_and_unpowered_axis():
 
 
 def test_backdriven_axis_follows_the_platform():
-    """An unpowered X carriage is dragged along by the platform through its limb."""
-    plant = StagePlant(params=PlantParams.three_axis())
-    # push V (+y): the platform moves +y, X = −Δy must move negative
-    state = run(plant, np.array([0.0, 60.0, 0.0, 0.0]), 0.02)
-    assert state.pose.y > 1e-6
-    assert state.carriage[3] < -1e-6
-    # X carries only its friction and inertia: |f_X| stays below static friction + m a
-    assert abs(state.limb_forces[3]) < 60.0
+    """An unpowered X carriage is dragged by its limb: over 20 ms its momentum change equals
+    the impulse of −(f_X + F_fric(ċ_X)) (Newton's law for the carriage)."""
+    params = PlantParams.three_axis()
+    plant = StagePlant(params=params)
+    u = np.array([0.0, 30.0, 0.0, 0.0])  # push V (+y): X = −Δy must follow negative
+    run(plant, u, 0.01)
+    states = [plant.state] + [plant.step(u) for _ in range(20)]
+    assert states[-1].pose.y > 1e-6 and states[-1].carriage[3] < -1e-6
+    assert not states[-1].stop_hit.any()
+    v = np.array([s.carriage_velocity[3] for s in states])
+    f = np.array([s.limb_forces[3] for s in states])
+    assert np.all(np.abs(v) > 20 * params.stribeck_velocity)  # sliding, Stribeck term gone
+    friction = np.sign(v) * params.friction_coulomb + params.friction_viscous * v
+    impulse = np.trapezoid(-(f + friction), dx=1e-3)
+    momentum = params.carriage_mass * (v[-1] - v[0])
+    assert momentum == pytest.approx(impulse, rel=0.02)
+    assert np.mean(np.abs(f)) > params.friction_coulomb  # it carries friction and inertia
 
 
 def test_energy_is_conserved_without_friction_and_damping():
