@@ -527,7 +527,7 @@ class TrajectoryPlanner:
         duration: the fixed move time for ``"min_jerk"`` [s] (``plan`` may override it).
         n_intervals: grid segments N (accuracy ~0.1 % of the bound at 40).
         solver: CasADi conic plugin for the LP/QP; default ``"highs"`` for the minimum-time LP
-            and ``"osqp"`` (tight tolerances, polished) for the minimum-jerk QP, on which
+            and ``"osqp"`` (tolerance 1e-6, polished) for the minimum-jerk QP, on which
             HiGHS and qrqp stop early here.
         solver_options: extra options for that plugin.
         tol: accepted relative loss of optimality from the tangents of T², T³ (stops the
@@ -638,7 +638,7 @@ class TrajectoryPlanner:
         if solver is None:
             solver = "highs" if self.objective == "min_time" else "osqp"
             if solver == "osqp":
-                opts["osqp"] = {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10,
+                opts["osqp"] = {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
                                 "max_iter": 100000, "polish": True}
         if solver == "qrqp":
             opts.update(print_iter=False, print_header=False, print_info=False)
