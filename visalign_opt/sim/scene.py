@@ -32,7 +32,7 @@ DEFAULT_MARKS = ((-0.06, 0.0), (0.06, 0.0))
 DEFAULT_RENDER = {"gradient": (0.25, 0.10), "vignetting": 0.10, "blur_sigma": 1.0}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Capture:
     """Two camera frames of one instant, with their ground truth.
 
@@ -56,7 +56,7 @@ class Capture:
     t_exposure: float | None = None
 
 
-@dataclass
+@dataclass(eq=False)  # holds arrays and a generator: compare by identity
 class Scene:
     """Two cameras over the mask (platform) and panel marks.
 
