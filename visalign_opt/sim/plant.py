@@ -49,7 +49,7 @@ from .params import PlantParams
 DEFAULT_COURANT = 0.01
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class PlantState:
     """The plant's true state after a step (all arrays are fresh copies).
 
