@@ -87,6 +87,26 @@ def test_min_time_within_1pct_above_ruckig(planner, rng):
         assert bound * (1 - 1e-9) <= T <= 1.01 * bound
 
 
+def test_per_joint_limits_bounds(rng):
+    """With unequal per-joint limits T ≥ ruckig's per-joint bound and ≤ 1.01× the line's bound."""
+    limits = KinematicLimits(velocity=[0.05, 0.03, 0.05, 0.02], acceleration=[2.0, 1.0, 3.0, 2.0],
+                             jerk=[100.0, 50.0, 100.0, 200.0])
+    planner = TrajectoryPlanner(STAGE, limits)
+    for p0, p1 in random_moves(rng, 4):
+        q0, q1 = STAGE.inverse(p0), STAGE.inverse(p1)
+        # ruckig falls back from phase to time synchronisation here (closure not kept), so
+        # its duration is only a lower bound; the line's own bound is the 1-D time of s
+        d = np.abs(q1 - q0)
+        line = min_time_1d(1.0, *(float(np.min(row / d)) for row in limits.as_matrix()))
+        traj = planner.plan(p0, p1)
+        assert ruckig_duration(q0, q1, limits) * (1 - 1e-9) <= traj.duration
+        assert line * (1 - 1e-9) <= traj.duration <= 1.01 * line
+        assert traj.closure_drift() <= 1e-9
+        arr = traj.sample_many(dense(traj))
+        assert np.all(np.abs(arr.qd) <= limits.velocity * (1 + REL))
+        assert np.all(np.abs(arr.qdd) <= limits.acceleration * (1 + REL))
+
+
 def test_kinematic_limits_hold_on_dense_sampling(planner, rng):
     """Velocity, acceleration, jerk and stroke stay within 0.1 % at 10× the grid."""
     v, a, j = LIMITS.as_matrix()

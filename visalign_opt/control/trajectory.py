@@ -6,9 +6,12 @@ z = (x, y, c) with c(φ) = h(cos φ + sin φ − 1)/2:  q = M z,  M rows (1,0,1)
 q(t) = q0 + s(t)(q1 − q0), with one scalar time law s: [0, T] → [0, 1]. Both ends satisfy the
 closure U + W = V + X and the closure is linear in q, so it holds on the whole move by
 construction (the rounding of one multiply-add, ~1e-19 m). The pose follows from z by the exact
-inverse of c(φ). With purely kinematic limits the straight line is also time-optimal: its
-limiting joint is the one with the largest |Δqᵢ|/limitᵢ, and no path can move that joint faster
-than its own one-dimensional bound (the ruckig phase-synchronised duration).
+inverse of c(φ). With purely kinematic limits that are equal for all joints (the default) the
+straight line is also time-optimal: its limiting joint is the one with the largest |Δqᵢ|, and no
+path can move that joint faster than its own one-dimensional bound (the ruckig
+phase-synchronised duration). With unequal per-joint limits, different joints may bind
+velocity, acceleration and jerk; the line is then optimal only among straight-line moves
+(ruckig falls back to time synchronisation there, which breaks the closure by up to ~0.1 mm).
 
 The planner (:class:`TrajectoryPlanner`) discretises s on a fixed grid of ``n_intervals`` equal
 segments of normalised time τ = t/T with piecewise-constant jerk, in scaled variables
@@ -725,8 +728,10 @@ class TrajectoryPlanner:
         T_estimate = min_time_1d(1.0, kappa[0], acc, kappa[2])
         Tk = T_fixed if T_fixed is not None else T_estimate * self._ratio
         warm = self._warm or {}
-        s_nodes = np.linspace(0.0, 1.0, self.n + 1)
-        s1_nodes = np.zeros(self.n + 1)
+        # where the force rows are first linearised: the quintic's s(τ) and s'(τ)
+        tau = np.linspace(0.0, 1.0, self.n + 1)
+        s_nodes = tau**3 * (10 + tau * (-15 + 6 * tau))
+        s1_nodes = 30 * tau**2 * (1 - tau) ** 2
         x0 = warm.get("x")
         status: list[str] = []
         for it in range(1, self.max_iterations + 1):
@@ -757,7 +762,7 @@ class TrajectoryPlanner:
             # the tangents' loss of optimality is about ((T − T_k)/T)²/2
             done = 0.5 * ((T_new - Tk) / T_new) ** 2 <= self.tol
             if done and usable is not None:  # force rows re-evaluated at the new solution
-                done = self._force_excess(x, dq, z0, dz, usable) <= 1e-6
+                done = self._force_excess(x, dq, z0, dz, usable) <= 1e-4  # 0.02 N at 200 N
             _, s_nodes, s1_nodes, _, _, _ = self._unpack(x)
             Tk = T_new
             if done:
