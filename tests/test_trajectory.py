@@ -330,3 +330,7 @@ def test_feedforward_forces_obey_limits_and_newton(force_planners, rng):
             limb = arr.u_ff - p.carriage_mass * arr.qdd - dyn.friction(arr.qd)
             wrench = np.einsum("kij,ki->kj", STAGE.jacobian(arr.pose), limb)
             np.testing.assert_allclose(wrench, arr.acceleration * mass, atol=1e-6)
+            quintic = fastest_quintic(STAGE, p0, p1, FAST_LIMITS, dynamics=dyn)
+            assert quintic.duration >= traj.duration
+            u_q = quintic.sample_many(np.linspace(0, quintic.duration, 401)).u_ff
+            assert np.all(np.abs(u_q) <= p.force_limit * (1 + REL))

@@ -417,6 +417,7 @@ def _max_scale(a: np.ndarray, n: np.ndarray, usable: np.ndarray, powered: np.nda
         (k,) = np.flatnonzero(~powered)
         eff = np.abs(a - n * a[k] / n[k])[powered]
         return float(np.min(usable[powered] / np.maximum(eff, 1e-300)))
+
     def feasible(lam: float) -> bool:
         lo = np.where(n > 0, (-usable - lam * a) / n, (usable - lam * a) / n)
         hi = np.where(n > 0, (usable - lam * a) / n, (-usable - lam * a) / n)
@@ -500,10 +501,11 @@ def min_time_1d(distance: float, velocity: float, acceleration: float, jerk: flo
 
 
 def kinematic_bound(stage: Stage, p0: Pose2D, p1: Pose2D, limits: KinematicLimits) -> float:
-    """The minimum duration of any rest-to-rest move p0 → p1 under per-joint limits [s].
+    """A lower bound on the duration of any rest-to-rest move p0 → p1 under per-joint limits [s].
 
-    Each joint alone needs at least its 1-D time; the straight joint-space line scaled to the
-    slowest joint attains the largest of them, so it is the bound.
+    Each joint alone needs at least its 1-D time, so the largest of them bounds every path.
+    With limits equal for all joints the straight joint-space line attains it (it is then the
+    ruckig phase-synchronised duration).
     """
     q0, q1 = _ends(stage, p0, p1)
     v, a, j = limits.as_matrix()
