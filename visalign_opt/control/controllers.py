@@ -140,10 +140,13 @@ class _JointPID(_Controller):
 
     def __init__(self, stage: Stage, params: PlantParams | None, dt: float, *,
                  axes: tuple[int, ...], integral: bool, bandwidth: float,
-                 velocity_cutoff: float, rest_window: float, settle_max: float) -> None:
+                 velocity_cutoff: float, rest_window: float, settle_max: float,
+                 settle_tolerance: float) -> None:
         super().__init__(stage, params, dt, bandwidth=bandwidth, velocity_cutoff=velocity_cutoff,
                          rest_window=rest_window, settle_max=settle_max)
         self.axes = axes
+        self.settle_tolerance = positive(settle_tolerance, "settle_tolerance")
+        self._err_max = math.inf
         self.integral = bool(integral)
         mass = nominal_joint_mass(stage, self.params)
         gains = np.array([pid_gains(m, bandwidth, integral=integral) for m in mass])
@@ -159,6 +162,7 @@ class _JointPID(_Controller):
     def reset(self, reference: Reference, encoders: object, t: float = 0.0) -> None:
         """Start following ``reference`` from the current ``encoders`` [m] at time ``t`` [s]."""
         enc = self._begin(reference, encoders, t)
+        self._err_max = math.inf
         self._integ[:] = 0.0
         self._prev = enc.copy()
         self._qd[:] = 0.0
@@ -170,6 +174,7 @@ class _JointPID(_Controller):
         self._qd += self._alpha * ((enc - self._prev) / self.dt - self._qd)
         self._prev = enc.copy()
         err = ref.q - enc
+        self._err_max = float(np.max(np.abs(err[list(self.axes)])))
         if self.integral:  # clamped integrator (anti-windup at the force limit)
             np.clip(self._integ + err * self.dt, -self._integ_limit, self._integ_limit,
                     out=self._integ)
@@ -180,10 +185,11 @@ class _JointPID(_Controller):
         return self._u
 
     def finished(self, t: float) -> bool:
-        """The reference has ended and the encoders are at rest (or ``settle_max`` passed)."""
+        """Reference ended, encoders at rest within ``settle_tolerance`` (or ``settle_max``)."""
         if self.reference is None or not self._move_over(t):
             return False
-        return self._at_rest or t - self._t0 >= self._duration + self.settle_max
+        settled = self._at_rest and self._err_max <= self.settle_tolerance
+        return settled or t - self._t0 >= self._duration + self.settle_max
 
 
 class ThreeAxisPID(_JointPID):
@@ -197,14 +203,16 @@ class ThreeAxisPID(_JointPID):
         velocity_cutoff: low-pass cutoff of the encoder velocity estimate [Hz].
         rest_window: encoders still for this long count as at rest [s].
         settle_max: after the reference ends, report finished after this long anyway [s].
+        settle_tolerance: largest joint error [m] at which a move at rest counts settled.
     """
 
     def __init__(self, stage: Stage, params: PlantParams | None = None, dt: float = 1e-3, *,
                  bandwidth: float = 40.0, velocity_cutoff: float = 200.0,
-                 rest_window: float = 0.02, settle_max: float = 0.3) -> None:
+                 rest_window: float = 0.02, settle_max: float = 0.3,
+                 settle_tolerance: float = 0.3e-6) -> None:
         super().__init__(stage, params, dt, axes=(0, 1, 2), integral=True, bandwidth=bandwidth,
                          velocity_cutoff=velocity_cutoff, rest_window=rest_window,
-                         settle_max=settle_max)
+                         settle_max=settle_max, settle_tolerance=settle_tolerance)
 
 
 class FourAxisPID(_JointPID):
@@ -213,14 +221,21 @@ class FourAxisPID(_JointPID):
     With a geometric error the four targets are inconsistent and, with ``integral=True``,
     the integrators fight through the stiff limbs (the internal force grows to the force
     limit). Arguments as :class:`ThreeAxisPID`, plus ``integral`` (PID or PD).
+
+    The default bandwidth is lower (25 Hz) than the other controllers' (40 Hz): along the
+    internal mode the four loops push only the carriages (3 kg, against the ~400 Hz limb
+    mode), not the 7–8 kg each gain was designed for, so that mode runs ~1.6× faster than
+    stated; at 40 Hz it locks into a force-limit cycle after fast moves.
     """
 
     def __init__(self, stage: Stage, params: PlantParams | None = None, dt: float = 1e-3, *,
-                 integral: bool = True, bandwidth: float = 40.0, velocity_cutoff: float = 200.0,
-                 rest_window: float = 0.02, settle_max: float = 0.3) -> None:
+                 integral: bool = True, bandwidth: float = 25.0, velocity_cutoff: float = 200.0,
+                 rest_window: float = 0.02, settle_max: float = 0.3,
+                 settle_tolerance: float = 0.3e-6) -> None:
         super().__init__(stage, params, dt, axes=(0, 1, 2, 3), integral=integral,
                          bandwidth=bandwidth, velocity_cutoff=velocity_cutoff,
-                         rest_window=rest_window, settle_max=settle_max)
+                         rest_window=rest_window, settle_max=settle_max,
+                         settle_tolerance=settle_tolerance)
 
 
 @njit(cache=True)
