@@ -163,6 +163,9 @@ def force_case(n_moves: int, seed: int = 7) -> dict[str, Any]:
     return {"limits": FORCE_CASE, "force_limit_N": PlantParams().force_limit,
             "rows": rows, "ratio_random_median": float(np.median(randoms)),
             "ratio_random_min": float(randoms.min()), "ratio_random_max": float(randoms.max()),
+            # moves long enough to be velocity-limited are equal: the forces do not bind
+            "random_4axis_faster_by_0p1pct": int(np.sum(randoms > 1.001)),
+            "random_moves": int(randoms.size),
             "plan_4axis": summary_us(np.array(times[4])),
             "plan_3axis": summary_us(np.array(times[3]))}
 
@@ -231,7 +234,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "move": f"random ({len(force['rows']) - 3}) median", "ratio_3_over_4":
         force["ratio_random_median"]}], ["move", "T4_ms", "T3_ms", "ratio_3_over_4",
                                          "peak_u4_N", "peak_u3_N"]))
-    print(f"\nforce-limited plan time median: 4-axis {force['plan_4axis']['median_us'] / 1e3:.1f}"
+    print(f"\n4-axis faster by > 0.1 % on {force['random_4axis_faster_by_0p1pct']} of "
+          f"{force['random_moves']} random moves (the rest are velocity-limited: equal)")
+    print(f"force-limited plan time median: 4-axis {force['plan_4axis']['median_us'] / 1e3:.1f}"
           f" ms, 3-axis {force['plan_3axis']['median_us'] / 1e3:.1f} ms; min-jerk at 1.2× bound "
           f"({mj['solver']}): median {mj['plan']['median_us'] / 1e3:.1f} ms, utilisation max "
           f"{mj['utilisation_max']:.4f}")
