@@ -14,6 +14,7 @@ _LAZY = {
     "HoldReference": "reference",
     "RedundantAllocator": "allocation",
     "AllocationResult": "allocation",
+    "AllocationProblem": "allocation",
     "TrajectoryPlanner": "trajectory",
     "Trajectory": "trajectory",
     "KinematicLimits": "trajectory",
