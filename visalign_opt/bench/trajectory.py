@@ -9,12 +9,12 @@ limits. ``ruckig`` is a peer for this benchmark only.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import ruckig
 
 from ..pose import Pose2D
 from ..sim.params import PlantParams
@@ -26,13 +26,16 @@ DEFAULT_JSON = "results/trajectory_benchmark.json"
 FORCE_CASE = {"velocity": 0.1, "acceleration": 50.0, "jerk": 1e4}
 
 
-def _ruckig(q0: np.ndarray, q1: np.ndarray, limits: Any, sync: Any) -> tuple[Any, Any]:
+def _ruckig(q0: np.ndarray, q1: np.ndarray, limits: Any, sync: str) -> tuple[Any, Any, Any]:
+    """A ruckig problem for the rest-to-rest joint move; ``sync`` is "Phase" or "Time"."""
+    import ruckig
+
     otg, inp, traj = ruckig.Ruckig(4), ruckig.InputParameter(4), ruckig.Trajectory(4)
     inp.current_position, inp.target_position = list(q0), list(q1)
     inp.max_velocity = list(limits.velocity)
     inp.max_acceleration = list(limits.acceleration)
     inp.max_jerk = list(limits.jerk)
-    inp.synchronization = sync
+    inp.synchronization = getattr(ruckig.Synchronization, sync)
     return otg, inp, traj
 
 
@@ -75,7 +78,7 @@ def kinematic_case(n_moves: int, n_cold: int, seed: int = 6) -> dict[str, Any]:
     rows: list[dict[str, Any]] = []
     for p0, p1 in moves:
         q0, q1 = stage.inverse(p0), stage.inverse(p1)
-        otg, inp, rtraj = _ruckig(q0, q1, limits, ruckig.Synchronization.Phase)
+        otg, inp, rtraj = _ruckig(q0, q1, limits, "Phase")
         t_ruckig = time_calls(lambda otg=otg, inp=inp, rtraj=rtraj: otg.calculate(inp, rtraj),
                               20, warmup=2)
         bound = rtraj.duration
@@ -101,7 +104,7 @@ def kinematic_case(n_moves: int, n_cold: int, seed: int = 6) -> dict[str, Any]:
     time_sync_drift = []
     for p0, p1 in moves[:10]:
         otg, inp, rtraj = _ruckig(stage.inverse(p0), stage.inverse(p1), limits,
-                                  ruckig.Synchronization.Time)
+                                  "Time")
         otg.calculate(inp, rtraj)
         time_sync_drift.append(_ruckig_closure(rtraj))
     cold = []
@@ -197,6 +200,12 @@ def run(fast: bool) -> dict[str, Any]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the tables and write JSON (default ``results/trajectory_benchmark.json``)."""
     args = parse_args(__doc__.splitlines()[0], argv)
+    try:
+        import ruckig  # noqa: F401  (the peer; in the test extra)
+    except ImportError:
+        print("the trajectory benchmark needs ruckig: pip install 'visalign_opt[test]'",
+              file=sys.stderr)
+        return 2
     res = run(args.fast)
     kin, force, mj = res["kinematic"], res["force"], res["min_jerk"]
     print(f"## Minimum time vs ruckig bound ({kin['n_moves']} moves, 50 mm/s, 2 m/s², "
