@@ -20,6 +20,11 @@ newtons. P is refreshed when an entry moved by more than 1e-12 and the unit-norm
 when an entry moved by more than 1e-6 (the braking prediction is then off by at most
 1e-6 relative, far below its neglect of friction), so the solver refactors rarely.
 
+Weights: ρ = 0.01 by default (not DESIGN §6's ρ = 2 that makes the Hessian 2I): the internal
+force is a secondary objective, so when a force bound binds, or an actuator has failed, the
+wrench is tracked first. The Hessian's condition number is then ~100, harmless for the exact
+active-set backends; OSQP runs at eps 1e-9.
+
 The QP is built once; each step overwrites preallocated arrays, updates a persistent solver
 and warm-starts it. Backends: ``"daqp"`` (persistent ``daqp.Model``, the default),
 ``"osqp"`` (persistent ``osqp.OSQP``, ``update`` + warm start) and ``"qpsolvers:NAME"``
