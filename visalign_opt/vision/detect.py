@@ -193,6 +193,7 @@ class MarkDetector:
         self.spec = spec
         self.method = method
         self.factor = int(factor)
+        self.final_half = 2.0  # half width of the final edge-profile window [px]
         stroke = math.sqrt(2.0) * max(spec.ring_width, spec.cross_width)
         if method == "subpixel":
             k = int(math.ceil(stroke / self.factor)) + 2
@@ -376,12 +377,13 @@ class MarkDetector:
         if ring is not None:
             avoid = (NO_ZONE if crs is None
                      else cross_zone(crs.center, crs.angle, hl + 3.5, hw + 3.5))
-            ring = self._need(self.ring.refine(sampler, ring.center, light_r, level_r, (2.5,),
-                                               avoid, ring.r_out, ring.r_in), "ring")
+            ring = self._need(self.ring.refine(sampler, ring.center, light_r, level_r,
+                                               (self.final_half,), avoid, ring.r_out,
+                                               ring.r_in), "ring")
         if crs is not None:
             crs = self._need(self.cross.refine(sampler, crs.center, crs.angle, light_c,
-                                               level_c, (2.5,), self._ring_band(ring),
-                                               crs.half_width), "cross")
+                                               level_c, (self.final_half,), self._ring_band(ring),
+                                               crs.half_width, crs.half_length), "cross")
         self._check(img, ring, crs)
         return (None if ring is None else (float(ring.center[0]), float(ring.center[1])),
                 None if crs is None else (float(crs.center[0]), float(crs.center[1])),

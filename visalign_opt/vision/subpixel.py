@@ -9,9 +9,9 @@ from frame to frame), so gradients and vignetting do not shift the edges.
 
 - Ring: profiles along N rays across both edges; a concentric circle fit (centre, two radii)
   linearised about the current centre, with robust rejection, iterated with narrowing windows.
-- Cross: profiles across both long edges of each bar, at stations between the crossing and
-  the bar ends; per bar a joint line fit (centre-line offset, half width, slope); the centre is
-  the intersection of the two centre lines and the angle their mean direction.
+- Cross: profiles across both long edges of each bar (between the crossing and the bar ends)
+  and across the four end caps; one linearised rigid fit of the outline (centre shift,
+  rotation, half width, half length), iterated with narrowing windows.
 
 Where the marks touch, profiles that sample the other mark are dropped.
 """
@@ -41,7 +41,8 @@ class RingFit:
 
 @dataclass
 class CrossFit:
-    """Refined cross: centre (x, y) [px], angle [rad], half width [px], residual, profiles."""
+    """Refined cross: centre (x, y) [px], angle [rad], half width [px], residual RMS [px],
+    profiles used per bar, profiles tried, half length [px]."""
 
     center: np.ndarray
     angle: float
@@ -49,6 +50,7 @@ class CrossFit:
     rms: float
     used: tuple[int, int]
     total: int
+    half_length: float
 
 
 # A "zone" is a row (kind, cx, cy, a, b, c, d): kind 1 = annulus a <= r² <= b about
@@ -335,74 +337,90 @@ class RingRefiner:
 
 
 class CrossRefiner:
-    """Line fits to the long edges of both cross bars."""
+    """Rigid fit of the cross outline: long edges of both bars and their end caps.
+
+    Every profile starts at a point p of the nominal outline (cross frame) with outward
+    normal n. A small move (Δc, δ) of the cross and a change of half width Δw and half
+    length Δl shift that edge outward by n·Δc + δ n·(J p) + Δw [long edge] + Δl [end cap]
+    (J = rotation by 90°), so all profiles together give one linear least-squares problem.
+    """
 
     def __init__(self, spec: MarkSpec, station_step: float = 0.75, step: float = 0.5,
-                 gap: float = 3.0, end: float = 4.0) -> None:
+                 gap: float = 2.0, end: float = 3.0, cap_inset: float = 3.0) -> None:
         self.spec = spec
         self.step = step
         hl, hw = 0.5 * spec.cross_length, 0.5 * spec.cross_width
         t = np.arange(hw + gap, hl - end + 1e-9, station_step)
         t = np.concatenate([-t[::-1], t])
-        # per bar: every station on both sides
-        self.t = np.concatenate([t, t])
-        self.side = np.concatenate([np.ones(t.size), -np.ones(t.size)])
-        self.A0 = np.column_stack([np.ones(self.t.size), self.side, self.t])
+        v = np.arange(-hw + cap_inset, hw - cap_inset + 1e-9, station_step)
+        rows = []  # (t along, across, n_u, n_v, is_long, is_cap, bar) in the cross frame
+        for sgn in (1.0, -1.0):
+            for tt in t:
+                rows.append((tt, sgn, 0.0, sgn, 1, 0, 0))  # bar A long edges: p=(t, s*hw)
+                rows.append((sgn, tt, sgn, 0.0, 1, 0, 1))  # bar B long edges: p=(s*hw, t)
+            for vv in v:
+                rows.append((sgn, vv, sgn, 0.0, 0, 1, 0))  # bar A caps: p=(s*hl, v)
+                rows.append((vv, sgn, 0.0, sgn, 0, 1, 1))  # bar B caps: p=(v, s*hl)
+        r = np.array(rows)
+        self.a_, self.b_ = r[:, 0], r[:, 1]
+        self.nu, self.nv = r[:, 2], r[:, 3]
+        self.long = r[:, 4].astype(bool)
+        self.cap = r[:, 5].astype(bool)
+        self.bar = r[:, 6].astype(int)
+
+    def _outline(self, hw: float, hl: float) -> tuple[np.ndarray, np.ndarray]:
+        """Nominal outline points (u, v) in the cross frame for the current sizes."""
+        a, b = self.a_, self.b_
+        # long edges of bar A: (t, s*hw); bar B: (s*hw, t); caps A: (s*hl, v); caps B: (v, s*hl)
+        pu = np.where(self.long & (self.bar == 0), a,
+                      np.where(self.long, a * hw, np.where(self.bar == 0, a * hl, a)))
+        pv = np.where(self.long & (self.bar == 0), b * hw,
+                      np.where(self.long, b, np.where(self.bar == 0, b, b * hl)))
+        return pu, pv
 
     def refine(self, sampler: EdgeSampler, center: np.ndarray, angle: float,
                light: Illumination, level: float, halves: tuple[float, ...],
-               zones: np.ndarray, half_width: float | None = None) -> CrossFit | None:
-        """One pass per window half width; None when a bar has too few profiles."""
+               zones: np.ndarray, half_width: float | None = None,
+               half_length: float | None = None) -> CrossFit | None:
+        """One pass per window half width; None when too few profiles constrain the fit."""
         c = np.asarray(center, dtype=float).copy()
         a = float(angle)
         hw = 0.5 * self.spec.cross_width if half_width is None else half_width
+        hl = 0.5 * self.spec.cross_length if half_length is None else half_length
         fit = None
-        t, side = self.t, self.side
         for half in halves:
-            rows, rhs, sq, used, hws = [], [], 0.0, [], []
-            slopes = []
-            for bar in (0, 1):
-                ab = a + 0.5 * math.pi * bar
-                ux, uy = math.cos(ab), math.sin(ab)
-                nx, ny = -uy, ux
-                bx = c[0] + t * ux
-                by = c[1] + t * uy
-                de, ok = sampler.edge_offsets(bx, by, side * nx, side * ny,
-                                              np.full(t.size, hw), half,
-                                              _step(half, self.step), light, level, zones)
-                sides = side[ok]
-                m = hw + de[ok]  # outward distance of the edge from the current axis
-                n_pos, n_neg = int((sides > 0).sum()), int((sides < 0).sum())
-                if min(n_pos, n_neg) >= 6:
-                    A = self.A0[ok]
-                    sol, keep = _robust_lstsq(A, sides * m)
-                    if (sides[keep] > 0).sum() < 4 or (sides[keep] < 0).sum() < 4:
-                        return None
-                    res = sides[keep] * m[keep] - A[keep] @ sol
-                elif max(n_pos, n_neg) >= 12:
-                    # one edge hidden by the other mark: keep the width, fit offset and slope
-                    A = self.A0[ok][:, [0, 2]]
-                    part, keep = _robust_lstsq(A, sides * m - sides * hw)
-                    sol = np.array([part[0], hw, part[1]])
-                    res = sides[keep] * (m[keep] - hw) - A[keep] @ part
-                else:
-                    return None
-                sq += float(np.sum(res**2))
-                used.append(int(keep.sum()))
-                # centre line: (n - beta u) . (p - c) = c_n
-                rows.append([nx - sol[2] * ux, ny - sol[2] * uy])
-                rhs.append(sol[0])
-                hws.append(sol[1])
-                slopes.append(sol[2])
-            try:
-                delta = np.linalg.solve(np.array(rows), np.array(rhs))
-            except np.linalg.LinAlgError:
+            pu, pv = self._outline(hw, hl)
+            ca, sa = math.cos(a), math.sin(a)
+            bx = c[0] + ca * pu - sa * pv
+            by = c[1] + sa * pu + ca * pv
+            nx = ca * self.nu - sa * self.nv
+            ny = sa * self.nu + ca * self.nv
+            de, ok = sampler.edge_offsets(bx, by, nx, ny, np.zeros(pu.size), half,
+                                          _step(half, self.step), light, level, zones)
+            lng = self.long[ok]
+            if lng.sum() < 12:
                 return None
-            c = c + delta
-            a = a + 0.5 * (math.atan(slopes[0]) + math.atan(slopes[1]))
-            hw = float(0.5 * (hws[0] + hws[1]))
-            fit = CrossFit(c.copy(), a % (0.5 * math.pi), hw,
-                           math.sqrt(sq / max(sum(used), 1)), (used[0], used[1]), 2 * t.size)
+            rot = self.nu[ok] * (-pv[ok]) + self.nv[ok] * pu[ok]  # n · (J p)
+            cols = [nx[ok], ny[ok], rot, lng.astype(float)]
+            fit_len = self.cap[ok].sum() >= 6
+            if fit_len:
+                cols.append(self.cap[ok].astype(float))
+            A = np.column_stack(cols)
+            # both bars and both sides of the fit must be represented to fix Δc, δ, Δw
+            if np.linalg.matrix_rank(A.T @ A, tol=1e-6 * np.trace(A.T @ A)) < A.shape[1]:
+                return None
+            sol, keep = _robust_lstsq(A, de[ok])
+            if keep.sum() < A.shape[1] + 8:
+                return None
+            res = de[ok][keep] - A[keep] @ sol
+            c = c + sol[:2]
+            a = a + float(sol[2])
+            hw = hw + float(sol[3])
+            if fit_len:
+                hl = hl + float(sol[4])
+            bar = self.bar[ok][keep]
+            fit = CrossFit(c.copy(), a % (0.5 * math.pi), hw, float(np.sqrt(np.mean(res**2))),
+                           (int((bar == 0).sum()), int((bar == 1).sum())), pu.size, hl)
         return fit
 
 
