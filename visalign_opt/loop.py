@@ -89,6 +89,7 @@ class Cycle:
         trajectory: the planned reference, or None.
         traces: signals of the move, or None.
         timing: tact-time parts of this cycle [s]: capture, vision, planning, motion, settling.
+        settled: the controller reported the move finished within ``settle_timeout``.
     """
 
     index: int
@@ -102,6 +103,7 @@ class Cycle:
     trajectory: Any = None
     traces: Traces | None = None
     timing: dict[str, float] = field(default_factory=dict)
+    settled: bool = True
 
 
 @dataclass
@@ -110,12 +112,13 @@ class AlignmentResult:
 
     Attributes:
         success: the measured misalignment met the tolerance.
-        reason: ``"aligned"``, ``"max_cycles"``, ``"lost_marks"``, ``"stroke"``,
-            ``"plan_infeasible"`` or ``"not_settled"``.
+        reason: ``"aligned"``, ``"max_cycles"``, ``"lost_marks"``, ``"stroke"`` or
+            ``"plan_infeasible"``.
         message: human-readable detail for a failure.
         cycles: every look, in order.
         tolerance: the tolerance used.
         controller: the controller's class name.
+        hold: traces of the post-alignment hold (``final_hold``), or None.
     """
 
     success: bool
@@ -124,6 +127,7 @@ class AlignmentResult:
     cycles: list[Cycle]
     tolerance: Tolerance
     controller: str
+    hold: Traces | None = None
 
     @property
     def n_moves(self) -> int:
@@ -199,7 +203,7 @@ def measure_misalignment(scene: Any, images: tuple[np.ndarray, ...], detector: C
     for camera, image in zip(scene.cameras, images, strict=True):
         det = detector(image)
         detections.append(det)
-        if det.circle is None or det.cross is None:
+        if not det.ok or det.circle is None or det.cross is None:
             raise MarkNotFound(f"camera at {camera.position}: marks not found ({det.status})",
                                status=det.status, detection=det)
         mask.append(camera.to_stage(det.circle))
@@ -220,7 +224,10 @@ def align(
     tolerance: Tolerance | None = None,
     max_cycles: int = 4,
     dt: float = 1e-3,
-    settle_timeout: float = 1.0,
+    settle_timeout: float = 0.5,
+    coarse_fraction: float = 0.01,
+    final_hold: float = 0.0,
+    free_running: bool = False,
     strict: bool = False,
     keep_images: bool = True,
 ) -> AlignmentResult:
@@ -237,7 +244,18 @@ def align(
         tolerance: alignment tolerance (default 1 µm, 5 µrad).
         max_cycles: maximum number of moves.
         dt: control period [s].
-        settle_timeout: time allowed after a trajectory's end to settle [s].
+        settle_timeout: time allowed after a trajectory's end to settle [s]; the next look
+            is taken then even if the controller has not reported the move finished.
+        coarse_fraction: a move counts as settled once the controller is at rest within this
+            fraction of the move's length (never tighter than the controller's own
+            ``settle_tolerance``): a coarse first move need not settle to the final
+            tolerance, the next look corrects what is left.
+        final_hold: after alignment, hold the pose this long [s] (the same for every
+            controller, so internal forces are compared at the same moment); a controller
+            with a friction-aware relief (``relief`` attribute) runs it during the hold. The
+            hold is not part of the tact time; its traces are in ``AlignmentResult.hold``.
+        free_running: cameras run free at the scene's frame rate (a capture waits for the next
+            frame start); default triggered cameras (exposure starts on request).
         strict: raise :class:`AlignmentFailed` (with the result) instead of returning a failure.
         keep_images: keep the camera frames in the result.
 
@@ -257,13 +275,17 @@ def align(
             return detect_marks(image, spec)
 
     stage = controller.stage
+    fine_tolerance = getattr(controller, "settle_tolerance", None)
     cycles: list[Cycle] = []
     reason, message = "max_cycles", ""
+    clock = 0.0  # tact clock [s]: the frame timing depends on when a capture is asked for
     for index in range(int(max_cycles) + 1):
+        if cycles:
+            clock += sum(cycles[-1].timing.values())
         state = plant.state
         pose_est = stage.forward(state.encoders)
         assert isinstance(pose_est, Pose2D)
-        capture = scene.capture(state.pose)
+        capture = scene.capture(state.pose, t=clock if free_running else None)
         images = tuple(capture.images)
         timing = {"capture": float(capture.t_frame)}
         t0 = time.perf_counter()
@@ -300,25 +322,30 @@ def align(
             break
         cycle.timing["planning"] = time.perf_counter() - t0
         cycle.trajectory = reference
+        if fine_tolerance is not None:
+            controller.settle_tolerance = max(
+                fine_tolerance, coarse_fraction * _move_length(target, pose_est, stage))
         settled, traces, t_motion, t_settle = _track(plant, controller, reference, dt,
                                                      settle_timeout)
         cycle.traces = traces
         cycle.timing["motion"] = t_motion
         cycle.timing["settling"] = t_settle
-        if not settled:
-            reason = "not_settled"
-            message = f"stage did not settle within {settle_timeout} s after the move"
-            break
+        cycle.settled = settled  # if not, the next look measures where the stage is anyway
+    if fine_tolerance is not None:
+        controller.settle_tolerance = fine_tolerance
+    hold = None
+    if reason == "aligned" and final_hold > 0 and cycles[-1].pose_estimate is not None:
+        hold = _hold(plant, controller, stage, cycles[-1].pose_estimate, dt, final_hold)
     result = AlignmentResult(reason == "aligned", reason, message, cycles, tolerance,
-                             type(controller).__name__)
+                             type(controller).__name__, hold)
     if strict and not result.success:
         raise AlignmentFailed(f"alignment failed: {reason}. {message}".strip(), result=result,
                               reason=reason)
     return result
 
 
-def _track(plant: Any, controller: Any, reference: Any, dt: float,
-           settle_timeout: float) -> tuple[bool, Traces, float, float]:
+def _track(plant: Any, controller: Any, reference: Any, dt: float, settle_timeout: float, *,
+           stop_when_done: bool = True) -> tuple[bool, Traces, float, float]:
     """Run the controller through one move; return (settled, traces, motion [s], settle [s])."""
     state = plant.state
     t_start = state.t
@@ -331,7 +358,8 @@ def _track(plant: Any, controller: Any, reference: Any, dt: float,
         t = state.t
         if t - t_start >= reference.duration and controller.finished(t):
             settled = True
-            break
+            if stop_when_done:
+                break
         u = controller.step(t, state.encoders)
         state = plant.step(u, dt)
         rec["t"].append(state.t)
@@ -345,3 +373,24 @@ def _track(plant: Any, controller: Any, reference: Any, dt: float,
     elapsed = plant.state.t - t_start
     motion = min(reference.duration, elapsed)
     return settled, traces, motion, elapsed - motion
+
+
+def _move_length(target: Pose2D, start: Pose2D, stage: Stage) -> float:
+    """Largest joint stroke of a move [m]."""
+    return float(np.max(np.abs(stage.inverse(target, check=False)
+                               - stage.inverse(start, check=False))))
+
+
+def _hold(plant: Any, controller: Any, stage: Stage, pose: Pose2D, dt: float,
+          duration: float) -> Traces:
+    """Hold ``pose`` for ``duration`` [s], with the controller's relief where it has one."""
+    from .control.reference import HoldReference
+
+    allocator = getattr(controller, "allocator", None)
+    if hasattr(controller, "relief"):
+        controller.relief = not getattr(allocator, "failed", ())
+    reference = HoldReference(stage, pose)
+    state = plant.state
+    controller.reset(reference, state.encoders, t=state.t)
+    _, traces, _, _ = _track(plant, controller, reference, dt, duration, stop_when_done=False)
+    return traces

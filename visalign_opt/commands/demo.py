@@ -1,46 +1,52 @@
-"""``visalign demo``: the main job on the built-in simulated stage.
+"""``visalign demo``: one full alignment of the default scenario on the simulated stage.
 
-Until the closed loop is part of this build, the demo runs what exists: the paper's Fig. 14
-case through the kinematics (IK of the misalignment, 3-axis FK back, the internal mode).
+The default scenario is the paper's Fig. 14 start (Δx 750 µm, Δy 25 µm, Δφ ≈ −8.2 mrad),
+aligned by the 4-axis QP controller; ``--compare`` adds the paper's 3-axis recipe. Writes
+``demo_report/`` with figures and an ``index.html``.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
-
-import numpy as np
-
-from ..pose import Pose2D
-from ..stage import paper_stage
+import time
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Register the demo arguments."""
     parser.add_argument("--compare", action="store_true",
-                        help="also run the paper's 3-axis recipe (closed loop only)")
-
-
-def fig14_pose(h: float = 0.15) -> Pose2D:
-    """The paper's Fig. 14 start: Δx 750 µm, Δy 25 µm, Δφ with h(cos + sin − 1)/2 = −617.6 µm."""
-    c = -617.6e-6
-    phi = math.asin((1 + 2 * c / h) / math.sqrt(2)) - math.pi / 4
-    return Pose2D(750e-6, 25e-6, phi)
+                        help="also run the paper's 3-axis recipe on the same stage")
+    parser.add_argument("--out", default="demo_report", metavar="DIR",
+                        help="report folder (default: demo_report)")
+    parser.add_argument("--no-report", action="store_true", help="print only, write no files")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print the Fig. 14 kinematics report."""
-    stage = paper_stage()
-    pose = fig14_pose()
-    q = stage.inverse(pose)
-    print("visalign demo — kinematics only (the closed loop is not part of this build yet)")
-    print(f"misalignment: Δx {pose.x * 1e6:.1f} µm, Δy {pose.y * 1e6:.1f} µm, "
-          f"Δφ {pose.phi * 1e3:.4f} mrad")
-    print("IK (U, V, W, X) [µm]: " + ", ".join(f"{v * 1e6:.1f}" for v in q))
-    back = stage.forward_3axis(q[:3])
-    print(f"3-axis FK from (U, V, W): Δx {back.x * 1e6:.2f} µm, Δy {back.y * 1e6:.2f} µm "
-          "(paper Fig. 14: 750.0, 25.0)")
-    u, v, w, x = q
-    print(f"closure U + W − V − X = {(u + w - v - x) * 1e6:.2e} µm; internal mode n = "
-          f"{np.array2string(stage.internal_mode(pose), precision=3)}")
-    return 0
+    """Align, print the per-cycle report, write the HTML report."""
+    from ..experiments import CONTROLLERS, Scenario, run_scenario
+
+    scenario = Scenario()
+    names = ["qp4", "pid3"] if args.compare else ["qp4"]
+    results = {}
+    print("visalign demo — default scenario (paper Fig. 14 start): "
+          f"Δx {scenario.dx * 1e6:.1f} µm, Δy {scenario.dy * 1e6:.1f} µm, "
+          f"Δφ {scenario.dphi * 1e3:.4f} mrad; simulated 4PPR stage, 15 fps cameras")
+    for name in names:
+        t0 = time.perf_counter()
+        result, m = run_scenario(scenario, name, keep_images=True)
+        label = f"{name}: {CONTROLLERS[name]}"
+        results[label] = result
+        print(f"\n== {label}  (computed in {time.perf_counter() - t0:.1f} s)")
+        print(result.report())
+        if "final_internal_N" in m:
+            print(f"internal force: final {m['final_internal_N']:.2f} N, "
+                  f"peak {m['peak_internal_N']:.1f} N; peak motor force {m['peak_motor_N']:.1f} N")
+    if len(names) > 1:
+        fast, slow = (results[k].tact["total"] for k in results)
+        print(f"\ntact time: 4-axis QP {fast * 1e3:.0f} ms vs paper recipe {slow * 1e3:.0f} ms "
+              f"({slow / fast:.1f}× slower)")
+    if not args.no_report:
+        from ..report_html import write_report
+
+        index = write_report(results, args.out)
+        print(f"\nreport: {index}")
+    return 0 if all(r.success for r in results.values()) else 1

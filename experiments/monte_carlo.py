@@ -1,0 +1,49 @@
+"""Monte-Carlo alignment sweep: success rate and tact-time percentiles per controller.
+
+Random worlds (misalignment ±1 mm, ±0.5°; base-point and h errors; friction spread) run
+through joblib (``--n-jobs``, ``--backend``: loky, threading, or dask/ray once registered).
+Every finished run is appended to ``--results`` (JSON lines) at once; rerunning the same
+command after an interruption resumes without redoing finished runs.
+"""
+
+import argparse
+import sys
+
+from visalign_opt.bench.report import is_fast, markdown_table, write_json
+from visalign_opt.experiments import CONTROLLERS, random_scenarios, summarise, sweep_task
+from visalign_opt.sweep import run_sweep
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--n", type=int, default=1000, help="number of random scenarios")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS),
+                        choices=list(CONTROLLERS))
+    parser.add_argument("--n-jobs", type=int, default=-1, help="joblib workers (-1: all cores)")
+    parser.add_argument("--backend", default=None, help="joblib backend (default loky)")
+    parser.add_argument("--results", default="results/monte_carlo.jsonl",
+                        help="JSON-lines file the runs are appended to")
+    parser.add_argument("--json", default="results/monte_carlo.json", help="summary JSON")
+    parser.add_argument("--fast", action="store_true", help="a handful of scenarios")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    n = 3 if is_fast(args.fast) else args.n
+    scenarios = random_scenarios(n, args.seed)
+    items = [(s.to_dict(), c) for s in scenarios for c in args.controllers]
+    keys = [f"seed{args.seed}/{s.name}/{c}" for s in scenarios for c in args.controllers]
+    rows = run_sweep(sweep_task, items, keys, results_path=args.results, n_jobs=args.n_jobs,
+                     backend=args.backend, progress=not args.no_progress)
+    summary = summarise(rows)
+    print(markdown_table(summary, ["controller", "runs", "success_rate", "tact_p50_s",
+                                   "tact_p90_s", "tact_p99_s", "moves_mean",
+                                   "final_internal_abs_p90_N"],
+                         ["controller", "runs", "success", "tact p50 [s]", "tact p90 [s]",
+                          "tact p99 [s]", "moves (mean)", "|final nᵀf| p90 [N]"]))
+    write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
+                           "results_file": args.results})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,72 @@
+"""``visalign compare``: 3-axis vs 4-axis control on the same simulated scenarios.
+
+Runs every controller of :data:`~visalign_opt.experiments.CONTROLLERS` on the standard
+scenarios (nominal; geometry error; friction ×2; backlash 2 µm; camera noise ×2), prints a
+table, writes JSON and figures (joint references and errors per cycle, as the paper's
+Figs. 14-15, and internal-force traces). Also ``experiments/compare_axes.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..bench.report import is_fast, markdown_table, write_json
+
+COLUMNS = ["scenario", "controller", "success", "cycles", "tact_s", "residual_xy_um",
+           "residual_phi_urad", "peak_internal_N", "rms_internal_N", "final_internal_N",
+           "peak_motor_N", "stroke_margin_um", "qp_median_us"]
+HEADERS = ["scenario", "controller", "ok", "moves", "tact [s]", "resid xy [µm]",
+           "resid φ [µrad]", "peak |nᵀf| [N]", "RMS nᵀf [N]", "final nᵀf [N]", "peak |u| [N]",
+           "stroke margin [µm]", "QP median [µs]"]
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Register the compare arguments."""
+    parser.add_argument("--json", metavar="PATH", default="results/compare_axes.json",
+                        help="write results as JSON (default results/compare_axes.json)")
+    parser.add_argument("--plots", metavar="DIR", default="results/compare_axes",
+                        help="folder for the figures (default results/compare_axes)")
+    parser.add_argument("--fast", action="store_true", help="two scenarios only (smoke run)")
+
+
+def compare(fast: bool = False, plots: str | Path | None = None) -> dict:
+    """Run the comparison; return rows and per-scenario results."""
+    from ..experiments import CONTROLLERS, STANDARD_SCENARIOS, run_scenario
+
+    scenarios = STANDARD_SCENARIOS[:2] if fast else STANDARD_SCENARIOS
+    rows, runs = [], {}
+    for scenario in scenarios:
+        runs[scenario.name] = {}
+        for name in CONTROLLERS:
+            result, m = run_scenario(scenario, name)
+            rows.append({"scenario": scenario.name, "controller": name, **m})
+            runs[scenario.name][name] = result
+    if plots:
+        from ..plots import plot_internal_force, plot_joints, plot_misalignment
+
+        out = Path(plots)
+        for sname, by_ctrl in runs.items():
+            slug = sname.replace(" ", "_")
+            plot_misalignment(by_ctrl, out / f"{slug}_misalignment.png")
+            plot_internal_force(by_ctrl, out / f"{slug}_internal_force.png")
+            for cname, res in by_ctrl.items():
+                plot_joints(res, out / f"{slug}_{cname}_joints.png", title=f"{sname}: {cname}")
+    return {"rows": rows, "controllers": CONTROLLERS,
+            "scenarios": [s.to_dict() for s in scenarios], "fast": fast}
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print the table, write JSON and figures."""
+    results = compare(is_fast(args.fast), args.plots)
+    print(markdown_table(results["rows"], COLUMNS, HEADERS))
+    write_json(args.json, results)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``experiments/compare_axes.py``."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    configure(parser)
+    return run(parser.parse_args(argv))

@@ -1,0 +1,268 @@
+"""Scenarios, controller set-ups and metrics shared by the experiment scripts and the CLI.
+
+A :class:`Scenario` says what the world is like (misalignment, geometry and friction errors,
+backlash, camera noise); :func:`build_setup` turns it and a controller name into a plant, a
+scene, a controller and a planner; :func:`run_scenario` aligns and returns the metrics.
+The same scenario with a different controller runs on identical simulated hardware.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from .exceptions import ParameterError
+from .loop import AlignmentResult, Tolerance, align
+from .pose import Pose2D
+from .sim.params import PlantParams
+from .stage import Stage, paper_stage
+
+#: the paper's Fig. 14 rotation: h(cos φ + sin φ − 1)/2 = −617.6 µm at h = 0.15 m
+FIG14_PHI = math.asin((1.0 - 2.0 * 617.6e-6 / 0.15) / math.sqrt(2.0)) - math.pi / 4.0
+
+CONTROLLERS: dict[str, str] = {
+    "qp4": "RedundantQPController, 4 axes, minimum-time plan",
+    "qp3": "RedundantQPController with X failed (3 axes), minimum-time plan",
+    "pid4": "FourAxisPID: four independent joint PIDs, minimum-time plan",
+    "pid3": "ThreeAxisPID: the paper's recipe, X unpowered, quintic 0.6 s",
+}
+
+#: post-alignment hold [s]: every controller is held this long after alignment, so that
+#: internal forces are compared at the same moment (the QP controller runs its relief then)
+FINAL_HOLD = 1.2
+
+#: the QP controller's tuning in the look-and-move loop: a 60 Hz task bandwidth lands a
+#: 1 mm move within the tolerance in one move more often than not; a move that has not
+#: reached its settle tolerance 60 ms after the reference ends is measured as it is
+QP_LOOP_OPTIONS: dict[str, Any] = {"bandwidth": 60.0, "settle_max": 0.06}
+
+#: kinematic limits for our planned moves [m/s, m/s², m/s³]: the drives' real capability
+#: (≈ 14 m/s² in y with X passive, 28 m/s² with four axes; DESIGN §7) less a margin
+FAST_LIMITS = (0.05, 8.0, 2000.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One simulated world.
+
+    Attributes:
+        name: label in reports.
+        dx, dy, dphi: the initial misalignment (the correction the stage must make)
+            [m, m, rad]; default the paper's Fig. 14 start.
+        base_offset_u: true base-point error of limb U along its axis [m].
+        h_scale: true stage size relative to nominal (1.003 = +0.3 %).
+        friction_scale: true friction relative to the controller's nominal value.
+        backlash: true backlash per limb [m].
+        camera_noise_scale: camera noise relative to the default σ.
+        seed: seed of the scenario's randomness (camera noise).
+    """
+
+    name: str = "nominal"
+    dx: float = 750e-6
+    dy: float = 25e-6
+    dphi: float = FIG14_PHI
+    base_offset_u: float = 0.0
+    h_scale: float = 1.0
+    friction_scale: float = 1.0
+    backlash: float = 0.0
+    camera_noise_scale: float = 1.0
+    seed: int = 0
+
+    @property
+    def misalignment(self) -> Pose2D:
+        """The initial correction as a pose."""
+        return Pose2D(self.dx, self.dy, self.dphi)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return asdict(self)
+
+
+STANDARD_SCENARIOS: tuple[Scenario, ...] = (
+    Scenario("nominal"),
+    Scenario("geometry", base_offset_u=50e-6, h_scale=1.003),
+    Scenario("friction x2", friction_scale=2.0),
+    Scenario("backlash 2 um", backlash=2e-6),
+    Scenario("camera noise x2", camera_noise_scale=2.0),
+)
+
+
+def random_scenarios(n: int, seed: int = 0) -> list[Scenario]:
+    """``n`` random worlds: misalignment ±1 mm, ±0.5°; geometry errors; friction spread."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(int(n)):
+        out.append(Scenario(
+            name=f"mc{i:05d}",
+            dx=float(rng.uniform(-1e-3, 1e-3)), dy=float(rng.uniform(-1e-3, 1e-3)),
+            dphi=float(rng.uniform(-math.radians(0.5), math.radians(0.5))),
+            base_offset_u=float(rng.normal(0.0, 20e-6)),
+            h_scale=float(1.0 + rng.normal(0.0, 1e-3)),
+            friction_scale=float(rng.uniform(0.8, 1.25)),
+            seed=int(rng.integers(2**31))))
+    return out
+
+
+@dataclass
+class Setup:
+    """Everything one alignment run needs."""
+
+    stage: Stage
+    plant: Any
+    scene: Any
+    controller: Any
+    plan: Any
+    params: PlantParams
+
+
+def plant_params(scenario: Scenario, controller: str) -> tuple[PlantParams, PlantParams]:
+    """(nominal, true) plant parameters; 3-axis controllers leave X unpowered on both."""
+    three_axis = controller in ("pid3", "qp3")
+    powered = (True, True, True, not three_axis)
+    nominal = PlantParams(powered=powered)
+    true = replace(nominal, friction_coulomb=nominal.friction_coulomb * scenario.friction_scale,
+                   friction_static=nominal.friction_static * scenario.friction_scale,
+                   friction_viscous=nominal.friction_viscous * scenario.friction_scale,
+                   backlash=scenario.backlash)
+    return nominal, true
+
+
+@lru_cache(maxsize=4)
+def _planner(powered: tuple[bool, ...]) -> Any:
+    """The minimum-time planner, built once per process and actuator set."""
+    from .control.trajectory import KinematicLimits, TrajectoryPlanner
+
+    v, a, j = FAST_LIMITS
+    return TrajectoryPlanner(paper_stage(), KinematicLimits(velocity=v, acceleration=a, jerk=j))
+
+
+def make_controller(name: str, stage: Stage, params: PlantParams, dt: float) -> Any:
+    """The controller called ``name`` (see :data:`CONTROLLERS`) for the nominal model."""
+    from .control import controllers as c
+
+    if name == "qp4":  # the relief runs once, in the hold after alignment (see align)
+        return c.RedundantQPController(stage, params, dt, relief=False, **QP_LOOP_OPTIONS)
+    if name == "qp3":
+        return c.RedundantQPController(stage, params, dt, failed=("X",), **QP_LOOP_OPTIONS)
+    if name == "pid4":
+        return c.FourAxisPID(stage, params, dt)
+    if name == "pid3":
+        return c.ThreeAxisPID(stage, params, dt)
+    raise ParameterError(f"controller must be one of {sorted(CONTROLLERS)}, got {name!r}",
+                         name="controller", value=name)
+
+
+def make_plan(name: str, powered: tuple[bool, ...]) -> Any:
+    """How each move is planned: the paper's quintic for ``pid3``, minimum time otherwise."""
+    from .control.trajectory import quintic_trajectory
+
+    if name == "pid3":
+        return lambda stage, p0, p1: quintic_trajectory(stage, p0, p1, duration=0.6)
+    planner = _planner(powered)
+    return lambda stage, p0, p1: planner.plan(p0, p1)
+
+
+def build_setup(scenario: Scenario, controller: str, *, dt: float = 1e-3) -> Setup:
+    """Plant, scene, controller and planner for one scenario and controller name."""
+    from .sim.plant import StagePlant
+    from .sim.scene import Scene
+
+    if controller not in CONTROLLERS:
+        raise ParameterError(f"controller must be one of {sorted(CONTROLLERS)}, got "
+                             f"{controller!r}", name="controller", value=controller)
+    stage = paper_stage()
+    nominal, true = plant_params(scenario, controller)
+    true_stage = stage.perturbed(axis_offsets=[scenario.base_offset_u, 0.0, 0.0, 0.0],
+                                 h_scale=scenario.h_scale)
+    rng = np.random.default_rng(scenario.seed)
+    plant = StagePlant(stage, true, true_stage=true_stage, rng=rng)
+    scene = Scene(stage, panel_offset=scenario.misalignment,
+                  noise_sigma=5.0 * scenario.camera_noise_scale, rng=rng)
+    _warm_up_detector(scene)
+    return Setup(stage, plant, scene, make_controller(controller, stage, nominal, dt),
+                 make_plan(controller, nominal.powered), nominal)
+
+
+@lru_cache(maxsize=1)
+def _warm_up_detector(scene: Any) -> None:
+    """Run the detector once per process, so compile time is not counted as vision time."""
+    from .vision import detect_marks
+
+    for image in scene.capture(Pose2D()).images:
+        detect_marks(image, scene.spec)
+
+
+def run_scenario(scenario: Scenario, controller: str, *, tolerance: Tolerance | None = None,
+                 max_cycles: int = 5, keep_images: bool = False,
+                 final_hold: float = FINAL_HOLD) -> tuple[AlignmentResult, dict[str, Any]]:
+    """Align one scenario with one controller; return the result and its metrics."""
+    setup = build_setup(scenario, controller)
+    result = align(setup.plant, setup.scene, setup.controller, setup.plan, tolerance=tolerance,
+                   max_cycles=max_cycles, keep_images=keep_images, final_hold=final_hold)
+    return result, metrics(result, setup)
+
+
+def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
+    """The comparison metrics of one run (SI units, with µm/µrad copies for reports)."""
+    traces = result.traces()
+    final = result.final_true
+    out: dict[str, Any] = {
+        "success": bool(result.success), "reason": result.reason, "cycles": result.n_moves,
+        "tact_s": result.tact["total"], **{f"tact_{k}_s": v for k, v in result.tact.items()
+                                           if k != "total"},
+        "residual_x_um": final.x * 1e6, "residual_y_um": final.y * 1e6,
+        "residual_phi_urad": final.phi * 1e6,
+        "residual_xy_um": math.hypot(final.x, final.y) * 1e6,
+    }
+    if traces is not None and traces.t.size:
+        f_int = traces.internal_force
+        out.update(
+            peak_internal_N=float(np.max(np.abs(f_int))),
+            rms_internal_N=float(np.sqrt(np.mean(f_int**2))),
+            final_internal_N=float(f_int[-1]),
+            peak_motor_N=float(np.max(np.abs(traces.u))),
+            stroke_margin_um=float((setup.stage.stroke - np.max(np.abs(traces.encoders))) * 1e6),
+        )
+    if result.hold is not None and result.hold.t.size:
+        f_hold = result.hold.internal_force
+        out["hold_final_internal_N"] = float(f_hold[-1])
+        out["hold_peak_internal_N"] = float(np.max(np.abs(f_hold)))
+        drift = result.hold.pose[-1] - result.hold.pose[0]
+        out["hold_drift_um"] = float(math.hypot(drift[0], drift[1]) * 1e6)
+    qp_times = getattr(setup.controller, "qp_times", None)
+    if qp_times is not None and len(qp_times):
+        out["qp_median_us"] = float(np.median(qp_times) * 1e6)
+    return out
+
+
+def sweep_task(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
+    """One Monte-Carlo task (picklable): ``(scenario.to_dict(), controller)`` → metrics row."""
+    scenario_dict, controller = item
+    scenario = Scenario(**scenario_dict)
+    _, m = run_scenario(scenario, controller)
+    return {"scenario": scenario.name, "controller": controller, **m}
+
+
+def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per controller: success rate and tact-time percentiles of the successful runs."""
+    out = []
+    for name in CONTROLLERS:
+        mine = [r for r in rows if r.get("controller") == name]
+        if not mine:
+            continue
+        ok = [r for r in mine if r["success"]]
+        tact = np.array([r["tact_s"] for r in ok]) if ok else np.array([np.nan])
+        out.append({
+            "controller": name, "runs": len(mine), "success_rate": len(ok) / len(mine),
+            "tact_p50_s": float(np.percentile(tact, 50)),
+            "tact_p90_s": float(np.percentile(tact, 90)),
+            "tact_p99_s": float(np.percentile(tact, 99)),
+            "moves_mean": float(np.mean([r["cycles"] for r in mine])),
+            "final_internal_abs_p90_N": float(np.percentile(
+                [abs(r.get("final_internal_N", 0.0)) for r in mine], 90)),
+        })
+    return out

@@ -1,0 +1,112 @@
+"""Figures of alignment runs (matplotlib, headless): frames, misalignment, joints, internal force.
+
+Each function takes results and a path, writes one PNG and returns the path. The ``Agg``
+backend is selected here, so nothing needs a display.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .loop import AlignmentResult  # noqa: E402
+
+JOINTS = ("U", "V", "W", "X")
+
+
+def _save(fig: plt.Figure, path: str | Path) -> Path:
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_frames(result: AlignmentResult, path: str | Path) -> Path:
+    """The two camera frames of the first and last look, detections drawn (ring: circle + dot,
+    cross: its two bars at the detected angle)."""
+    looks = [result.cycles[0], result.cycles[-1]] if len(result.cycles) > 1 else result.cycles
+    looks = [c for c in looks if c.images]
+    fig, axes = plt.subplots(max(len(looks), 1), 2, figsize=(10, 3.8 * max(len(looks), 1)),
+                             squeeze=False)
+    for row, cycle in enumerate(looks):
+        for cam, image in enumerate(cycle.images):
+            ax = axes[row, cam]
+            ax.imshow(image, cmap="gray", interpolation="nearest")
+            det = cycle.detections[cam] if cam < len(cycle.detections) else None
+            if det is not None and det.circle is not None:
+                cx, cy = det.circle
+                ax.plot(cx, cy, "c+", ms=10)
+                radii = getattr(det, "circle_radii", None)
+                radius = radii[0] if radii else 100.0
+                ax.add_patch(plt.Circle((cx, cy), radius, fill=False, color="c", lw=0.8))
+            if det is not None and det.cross is not None:
+                x, y = det.cross
+                ang = float(getattr(det, "cross_angle", 0.0) or 0.0)
+                for a in (ang, ang + np.pi / 2):
+                    dx, dy = 60 * np.cos(a), 60 * np.sin(a)
+                    ax.plot([x - dx, x + dx], [y - dy, y + dy], "m-", lw=0.8)
+            ax.set_title(f"look {cycle.index}, camera {cam + 1}", fontsize=9)
+            ax.set_axis_off()
+    return _save(fig, path)
+
+
+def plot_misalignment(results: Mapping[str, AlignmentResult], path: str | Path) -> Path:
+    """True |Δx|, |Δy| [µm] and |Δφ| [µrad] at each look, one line per controller (log scale)."""
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    for name, res in results.items():
+        looks = [c.index for c in res.cycles]
+        for ax, attr, scale in zip(axes, ("x", "y", "phi"), (1e6, 1e6, 1e6), strict=True):
+            vals = [max(abs(getattr(c.true, attr)) * scale, 1e-3) for c in res.cycles]
+            ax.semilogy(looks, vals, "o-", label=name)
+    for ax, label, tol in zip(axes, ("|Δx| [µm]", "|Δy| [µm]", "|Δφ| [µrad]"), (1, 1, 5),
+                              strict=True):
+        ax.axhline(tol, color="k", ls=":", lw=0.8)
+        ax.set_xlabel("look")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("true misalignment per look (dotted: tolerance)", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_joints(result: AlignmentResult, path: str | Path, *, title: str = "") -> Path:
+    """Joint references and encoder readings [µm] over time (paper Fig. 14), and the joint
+    tracking errors [µm] (paper Fig. 15)."""
+    tr = result.traces()
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    if tr is not None and tr.t.size:
+        for i, name in enumerate(JOINTS):
+            line, = axes[0].plot(tr.t, tr.q_ref[:, i] * 1e6, "--", lw=0.9)
+            axes[0].plot(tr.t, tr.encoders[:, i] * 1e6, color=line.get_color(), lw=1.2,
+                         label=name)
+            axes[1].plot(tr.t, (tr.q_ref[:, i] - tr.encoders[:, i]) * 1e6, lw=0.9, label=name)
+    axes[0].set_ylabel("joint [µm] (dashed: reference)")
+    axes[1].set_ylabel("reference − encoder [µm]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, ncol=4)
+    axes[0].set_title(title or f"joints — {result.controller}", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_internal_force(results: Mapping[str, AlignmentResult], path: str | Path) -> Path:
+    """Internal force nᵀf [N] over time, one line per controller."""
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    for name, res in results.items():
+        tr = res.traces()
+        if tr is not None and tr.t.size:
+            ax.plot(tr.t, tr.internal_force, lw=1.0, label=name)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("internal force nᵀf [N]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
