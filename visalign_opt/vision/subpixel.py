@@ -317,16 +317,19 @@ class RingRefiner:
         fit = None
         dx, dy = self.sign * self.cos, self.sign * self.sin
         for half in halves:
-            radius = np.where(self.outer, ro, ri)
-            s0 = self.sign * radius  # distance along the (signed) direction from the centre
-            bx = np.full(self.cos.size, c[0])
-            by = np.full(self.cos.size, c[1])
-            de, ok = sampler.edge_offsets(bx, by, dx, dy, s0, half, _step(half, self.step),
-                                          light, level, zones)
-            if ok[self.outer].sum() < 20 or ok[~self.outer].sum() < 20:
+            # the wide first passes only centre the windows: every third ray is enough
+            sub = slice(None, None, 3 if half > 3.0 else 1)
+            outer, sign = self.outer[sub], self.sign[sub]
+            radius = np.where(outer, ro, ri)
+            s0 = sign * radius  # distance along the (signed) direction from the centre
+            bx = np.full(radius.size, c[0])
+            by = np.full(radius.size, c[1])
+            de, ok = sampler.edge_offsets(bx, by, dx[sub], dy[sub], s0, half,
+                                          _step(half, self.step), light, level, zones)
+            if ok[outer].sum() < 12 or ok[~outer].sum() < 12:
                 return None
-            edge = radius[ok] + self.sign[ok] * de[ok]
-            A = self.A0[ok]
+            edge = radius[ok] + sign[ok] * de[ok]
+            A = self.A0[sub][ok]
             sol, keep = _robust_lstsq(A, edge)
             c = c + sol[:2]
             ro, ri = float(sol[2]), float(sol[3])
