@@ -22,7 +22,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Align, print the per-cycle report, write the HTML report."""
-    from ..experiments import CONTROLLERS, Scenario, run_scenario
+    from ..experiments import CONTROLLERS, FINAL_HOLD, Scenario, run_scenario
 
     scenario = Scenario()
     names = ["qp4", "pid3"] if args.compare else ["qp4"]
@@ -37,9 +37,13 @@ def run(args: argparse.Namespace) -> int:
         results[label] = result
         print(f"\n== {label}  (computed in {time.perf_counter() - t0:.1f} s)")
         print(result.report())
-        if "final_internal_N" in m:
-            print(f"internal force: final {m['final_internal_N']:.2f} N, "
-                  f"peak {m['peak_internal_N']:.1f} N; peak motor force {m['peak_motor_N']:.1f} N")
+        if "peak_internal_N" in m:
+            print(f"during the moves: peak internal force {m['peak_internal_N']:.1f} N, "
+                  f"peak motor force {m['peak_motor_N']:.1f} N")
+        if "hold_final_internal_N" in m:
+            print(f"after a {FINAL_HOLD:g} s hold{' with relief' if name == 'qp4' else ''}: "
+                  f"internal force {m['hold_final_internal_N']:.2f} N (true plant value), "
+                  f"platform drift {m['hold_drift_um'] * 1e3:.0f} nm")
     if len(names) > 1:
         fast, slow = (results[k].tact["total"] for k in results)
         print(f"\ntact time: 4-axis QP {fast * 1e3:.0f} ms vs paper recipe {slow * 1e3:.0f} ms "
