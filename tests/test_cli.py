@@ -48,3 +48,21 @@ def test_console_script_runs():
     out = subprocess.run([sys.executable, "-m", "visalign_opt.cli", "--version"],
                          capture_output=True, text=True, check=True)
     assert __version__ in out.stdout
+
+
+def test_align_command_aligns_and_writes_json(tmp_path, capsys):
+    """`visalign align` with flags in µm aligns the simulated stage and writes its metrics."""
+    import json
+
+    out = tmp_path / "m.json"
+    assert main(["align", "--dx-um", "300", "--dy-um", "-40", "--dphi-urad", "1000",
+                 "--json", str(out)]) == 0
+    assert "aligned" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert data["metrics"]["success"] and abs(data["scenario"]["dx"] - 300e-6) < 1e-15
+
+
+def test_align_command_beyond_stroke_fails_cleanly(capsys):
+    """A correction beyond the stroke exits non-zero with the reason, no traceback."""
+    assert main(["align", "--dx-um", "2500", "--dy-um", "0", "--dphi-urad", "7000"]) == 1
+    assert "stroke" in capsys.readouterr().out

@@ -1,0 +1,45 @@
+"""``visalign align``: one look-and-move alignment on the simulated stage, from the flags."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Register the align arguments (misalignment in µm and µrad)."""
+    from ..experiments import CONTROLLERS, Scenario
+
+    d = Scenario()
+    parser.add_argument("--dx-um", type=float, default=d.dx * 1e6, help="initial Δx [µm]")
+    parser.add_argument("--dy-um", type=float, default=d.dy * 1e6, help="initial Δy [µm]")
+    parser.add_argument("--dphi-urad", type=float, default=d.dphi * 1e6,
+                        help="initial Δφ [µrad]")
+    parser.add_argument("--controller", choices=sorted(CONTROLLERS), default="qp4")
+    parser.add_argument("--base-offset-um", type=float, default=0.0,
+                        help="true base-point error of limb U along its axis [µm]")
+    parser.add_argument("--friction-scale", type=float, default=1.0,
+                        help="true friction relative to nominal")
+    parser.add_argument("--backlash-um", type=float, default=0.0, help="true backlash [µm]")
+    parser.add_argument("--max-cycles", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", metavar="PATH", help="write the metrics as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Align and print the per-cycle report; exit 0 only when aligned."""
+    from ..experiments import Scenario, run_scenario
+
+    scenario = Scenario("cli", dx=args.dx_um * 1e-6, dy=args.dy_um * 1e-6,
+                        dphi=args.dphi_urad * 1e-6, base_offset_u=args.base_offset_um * 1e-6,
+                        friction_scale=args.friction_scale, backlash=args.backlash_um * 1e-6,
+                        seed=args.seed)
+    result, metrics = run_scenario(scenario, args.controller, max_cycles=args.max_cycles)
+    print(result.report())
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"scenario": scenario.to_dict(),
+                                               "controller": args.controller,
+                                               "metrics": metrics}, indent=2) + "\n")
+    return 0 if result.success else 1
