@@ -113,7 +113,7 @@ def test_four_axis_pid_integrators_fight_a_geometric_error():
 
 
 def test_finished_only_after_the_move_and_at_rest():
-    """finished() is False during the move and True after the relief, at rest."""
+    """finished() is False during the move, True after the relief and within settle_budget."""
     plant = make_plant(STAGE, PARAMS)
     ctrl = RedundantQPController(STAGE, PARAMS)
     flags = []
@@ -121,6 +121,8 @@ def test_finished_only_after_the_move_and_at_rest():
                     on_step=lambda k: flags.append((k * 1e-3, ctrl.finished(k * 1e-3))))
     assert not any(f for t, f in flags if t < 0.6)
     assert flags[-1][1]
+    first = next(t for t, f in flags if f)
+    assert first - 0.6 <= ctrl.settle_budget  # the budget a loop should wait for
     assert ctrl.phase == "done"
     res = ctrl.last_allocation
     assert res is not None and res.found and res.solve_time > 0
