@@ -58,6 +58,8 @@ class Scenario:
         friction_scale: true friction relative to the controller's nominal value.
         backlash: true backlash per limb [m].
         camera_noise_scale: camera noise relative to the default σ.
+        qp_preload: internal-force preload the QP controllers hold [N]; a stage known to
+            have backlash is run with one (it takes up the play).
         seed: seed of the scenario's randomness (camera noise).
     """
 
@@ -70,6 +72,7 @@ class Scenario:
     friction_scale: float = 1.0
     backlash: float = 0.0
     camera_noise_scale: float = 1.0
+    qp_preload: float = 0.0
     seed: int = 0
 
     @property
@@ -82,11 +85,14 @@ class Scenario:
         return asdict(self)
 
 
+#: preload [N] the QP controllers hold on a stage with backlash
+BACKLASH_PRELOAD = 30.0
+
 STANDARD_SCENARIOS: tuple[Scenario, ...] = (
     Scenario("nominal"),
     Scenario("geometry", base_offset_u=50e-6, h_scale=1.003),
     Scenario("friction x2", friction_scale=2.0),
-    Scenario("backlash 2 um", backlash=2e-6),
+    Scenario("backlash 2 um", backlash=2e-6, qp_preload=BACKLASH_PRELOAD),
     Scenario("camera noise x2", camera_noise_scale=2.0),
 )
 
@@ -117,6 +123,7 @@ class Setup:
     controller: Any
     plan: Any
     params: PlantParams
+    estimator: Any = None
 
 
 def plant_params(scenario: Scenario, controller: str) -> tuple[PlantParams, PlantParams]:
@@ -140,12 +147,14 @@ def _planner(powered: tuple[bool, ...]) -> Any:
     return TrajectoryPlanner(paper_stage(), KinematicLimits(velocity=v, acceleration=a, jerk=j))
 
 
-def make_controller(name: str, stage: Stage, params: PlantParams, dt: float) -> Any:
+def make_controller(name: str, stage: Stage, params: PlantParams, dt: float, *,
+                    preload: float = 0.0) -> Any:
     """The controller called ``name`` (see :data:`CONTROLLERS`) for the nominal model."""
     from .control import controllers as c
 
     if name == "qp4":  # the relief runs once, in the hold after alignment (see align)
-        return c.RedundantQPController(stage, params, dt, relief=False, **QP_LOOP_OPTIONS)
+        return c.RedundantQPController(stage, params, dt, relief=False, preload=preload,
+                                       **QP_LOOP_OPTIONS)
     if name == "qp3":
         return c.RedundantQPController(stage, params, dt, failed=("X",), **QP_LOOP_OPTIONS)
     if name == "pid4":
@@ -183,8 +192,10 @@ def build_setup(scenario: Scenario, controller: str, *, dt: float = 1e-3) -> Set
     scene = Scene(stage, panel_offset=scenario.misalignment,
                   noise_sigma=5.0 * scenario.camera_noise_scale, rng=rng)
     _warm_up_detector(scene)
-    return Setup(stage, plant, scene, make_controller(controller, stage, nominal, dt),
-                 make_plan(controller, nominal.powered), nominal)
+    estimator = (lambda enc: stage.forward_3axis(enc[:3])) if controller == "pid3" else None
+    return Setup(stage, plant, scene,
+                 make_controller(controller, stage, nominal, dt, preload=scenario.qp_preload),
+                 make_plan(controller, nominal.powered), nominal, estimator)
 
 
 @lru_cache(maxsize=1)
@@ -201,7 +212,8 @@ def run_scenario(scenario: Scenario, controller: str, *, tolerance: Tolerance | 
                  final_hold: float = FINAL_HOLD) -> tuple[AlignmentResult, dict[str, Any]]:
     """Align one scenario with one controller; return the result and its metrics."""
     setup = build_setup(scenario, controller)
-    result = align(setup.plant, setup.scene, setup.controller, setup.plan, tolerance=tolerance,
+    result = align(setup.plant, setup.scene, setup.controller, setup.plan,
+                   estimator=setup.estimator, tolerance=tolerance,
                    max_cycles=max_cycles, keep_images=keep_images, final_hold=final_hold)
     return result, metrics(result, setup)
 
@@ -233,9 +245,9 @@ def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
         out["hold_peak_internal_N"] = float(np.max(np.abs(f_hold)))
         drift = result.hold.pose[-1] - result.hold.pose[0]
         out["hold_drift_um"] = float(math.hypot(drift[0], drift[1]) * 1e6)
-    qp_times = getattr(setup.controller, "qp_times", None)
-    if qp_times is not None and len(qp_times):
-        out["qp_median_us"] = float(np.median(qp_times) * 1e6)
+        qp_times = traces.qp_time[np.isfinite(traces.qp_time)]
+        if qp_times.size:
+            out["qp_median_us"] = float(np.median(qp_times) * 1e6)
     return out
 
 

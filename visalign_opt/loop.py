@@ -62,6 +62,8 @@ class Traces:
         u: motor forces applied [N], (N, 4).
         limb_forces: limb forces [N], (N, 4).
         internal_force: nᵀf [N], (N,).
+        qp_time: the allocation QP's solve time per step [s], (N,); NaN for controllers
+            without one.
     """
 
     t: np.ndarray
@@ -71,6 +73,7 @@ class Traces:
     u: np.ndarray
     limb_forces: np.ndarray
     internal_force: np.ndarray
+    qp_time: np.ndarray
 
 
 @dataclass
@@ -221,6 +224,7 @@ def align(
     plan: PlanFn,
     *,
     detector: Callable | None = None,
+    estimator: Callable[[np.ndarray], Pose2D] | None = None,
     tolerance: Tolerance | None = None,
     max_cycles: int = 4,
     dt: float = 1e-3,
@@ -241,6 +245,10 @@ def align(
         plan: ``plan(stage, p0, p1) -> Reference`` for each move (the planner or a quintic).
         detector: ``detector(image) -> MarkDetection``; default the sub-pixel detector for the
             scene's mark spec.
+        estimator: encoders (4,) [m] → platform pose, the estimate each correction is added
+            to; default the least-squares FK of all four encoders. It must be the estimate
+            the controller positions by (``forward_3axis`` of U, V, W for a 3-axis joint
+            controller), or geometry errors make the corrections drift.
         tolerance: alignment tolerance (default 1 µm, 5 µrad).
         max_cycles: maximum number of moves.
         dt: control period [s].
@@ -275,6 +283,7 @@ def align(
             return detect_marks(image, spec)
 
     stage = controller.stage
+    estimate = stage.forward if estimator is None else estimator
     fine_tolerance = getattr(controller, "settle_tolerance", None)
     cycles: list[Cycle] = []
     reason, message = "max_cycles", ""
@@ -283,7 +292,7 @@ def align(
         if cycles:
             clock += sum(cycles[-1].timing.values())
         state = plant.state
-        pose_est = stage.forward(state.encoders)
+        pose_est = estimate(state.encoders)
         assert isinstance(pose_est, Pose2D)
         capture = scene.capture(state.pose, t=clock if free_running else None)
         images = tuple(capture.images)
@@ -351,8 +360,7 @@ def _track(plant: Any, controller: Any, reference: Any, dt: float, settle_timeou
     t_start = state.t
     controller.reset(reference, state.encoders, t=t_start)
     n_max = int(np.ceil((reference.duration + settle_timeout) / dt)) + 1
-    rec = {k: [] for k in ("t", "pose", "encoders", "q_ref", "u", "limb_forces",
-                           "internal_force")}
+    rec: dict[str, list] = {k: [] for k in Traces.__dataclass_fields__}
     settled = False
     for _ in range(n_max):
         t = state.t
@@ -369,6 +377,8 @@ def _track(plant: Any, controller: Any, reference: Any, dt: float, settle_timeou
         rec["u"].append(state.u_applied)
         rec["limb_forces"].append(state.limb_forces)
         rec["internal_force"].append(state.internal_force)
+        allocation = getattr(controller, "last_allocation", None)
+        rec["qp_time"].append(np.nan if allocation is None else allocation.solve_time)
     traces = Traces(**{k: np.asarray(v, dtype=float) for k, v in rec.items()})
     elapsed = plant.state.t - t_start
     motion = min(reference.duration, elapsed)
