@@ -24,7 +24,11 @@ _LAZY = {
     "detect_marks": "detect",
     "detect_marks_strict": "detect",
     "MarkDetection": "detect",
+    "MarkDetector": "detect",
     "METHODS": "detect",
+    "STATUSES": "detect",
+    "read_image": "imageio",
+    "overlay": "imageio",
 }
 
 

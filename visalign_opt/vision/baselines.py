@@ -25,7 +25,7 @@ from .gtm import _peak
 from .marks import MarkSpec
 from .render import render_marks
 
-MIN_SCORE = 0.5  # correlation below this is "not found"
+MIN_SCORE = 0.6  # normalised correlation below this is "not found" (wrong matches score ~0.5)
 
 
 def _template(spec: MarkSpec, kind: str, angle: float = 0.0) -> tuple[np.ndarray, int]:
