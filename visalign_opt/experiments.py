@@ -97,19 +97,45 @@ STANDARD_SCENARIOS: tuple[Scenario, ...] = (
 )
 
 
+#: half field of view of the default cameras (640 × 480 px at 10 µm) [m]
+HALF_FOV = (3.2e-3, 2.4e-3)
+#: how far inside the field of view a whole mark must stay [m]: ring radius 1 mm + 0.2 mm
+FOV_MARGIN = 1.2e-3
+
+
+def marks_in_view(scenario: Scenario, marks: tuple = ((-0.06, 0.0), (0.06, 0.0))) -> bool:
+    """Whether every mark stays whole in its camera's view at the start and when aligned.
+
+    Pre-alignment puts the marks into the cameras' fields of view (the paper, §2.1); a world
+    whose panel marks lie so far out that the ring, once aligned onto them, would be cut by
+    the image border is not one the visual alignment is asked to solve.
+    """
+    home = np.array(marks)
+    panel = scenario.misalignment.apply(home)
+    off = np.abs(panel - home)
+    return bool(np.all(off[:, 0] <= HALF_FOV[0] - FOV_MARGIN)
+                and np.all(off[:, 1] <= HALF_FOV[1] - FOV_MARGIN))
+
+
 def random_scenarios(n: int, seed: int = 0) -> list[Scenario]:
-    """``n`` random worlds: misalignment ±1 mm, ±0.5°; geometry errors; friction spread."""
+    """``n`` random worlds: misalignment ±1 mm, ±0.5°; geometry errors; friction spread.
+
+    Worlds that put a mark out of the cameras' view are redrawn (see :func:`marks_in_view`).
+    """
     rng = np.random.default_rng(seed)
-    out = []
-    for i in range(int(n)):
-        out.append(Scenario(
+    out: list[Scenario] = []
+    while len(out) < int(n):
+        i = len(out)
+        candidate = Scenario(
             name=f"mc{i:05d}",
             dx=float(rng.uniform(-1e-3, 1e-3)), dy=float(rng.uniform(-1e-3, 1e-3)),
             dphi=float(rng.uniform(-math.radians(0.5), math.radians(0.5))),
             base_offset_u=float(rng.normal(0.0, 20e-6)),
             h_scale=float(1.0 + rng.normal(0.0, 1e-3)),
             friction_scale=float(rng.uniform(0.8, 1.25)),
-            seed=int(rng.integers(2**31))))
+            seed=int(rng.integers(2**31)))
+        if marks_in_view(candidate):
+            out.append(candidate)
     return out
 
 

@@ -1,0 +1,30 @@
+"""Scenarios: the default is the paper's Fig. 14 start; random worlds keep marks in view."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from visalign_opt import paper_stage
+from visalign_opt.experiments import Scenario, marks_in_view, random_scenarios
+
+
+def test_default_scenario_is_paper_fig14_start():
+    """The default misalignment has IK (U, V, W) = (132.4, −592.6, −1367.6) µm (paper Fig. 14)."""
+    q = paper_stage().inverse(Scenario().misalignment) * 1e6
+    assert np.allclose(q[:3], [132.4, -592.6, -1367.6], atol=1e-9)
+
+
+def test_marks_in_view():
+    """A panel 1 mm and 0.5° off puts the aligned ring past the 2.4 mm half-height: rejected."""
+    assert marks_in_view(Scenario())
+    assert not marks_in_view(Scenario(dx=0.0, dy=1e-3, dphi=np.radians(0.5)))
+    assert not marks_in_view(Scenario(dx=2.5e-3, dy=0.0, dphi=0.0))
+
+
+def test_random_scenarios_reproducible_and_in_range():
+    """Same seed, same worlds; all within ±1 mm, ±0.5° and in view."""
+    a, b = random_scenarios(50, seed=3), random_scenarios(50, seed=3)
+    assert a == b and len({s.name for s in a}) == 50
+    for s in a:
+        assert abs(s.dx) <= 1e-3 and abs(s.dy) <= 1e-3 and abs(s.dphi) <= np.radians(0.5)
+        assert marks_in_view(s)
