@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from ._lazy import lazy_getattr
 from ._version import __version__
 from .exceptions import (
     AlignmentFailed,
@@ -32,19 +33,16 @@ from .pose import Pose2D
 from .stage import Limb, Stage, misalignment, misalignment_paper, paper_stage
 
 _LAZY = {
-    "align": "visalign_opt.loop",
-    "AlignmentResult": "visalign_opt.loop",
-    "vision": "visalign_opt.vision",
-    "control": "visalign_opt.control",
-    "sim": "visalign_opt.sim",
+    "align": "loop",
+    "AlignmentResult": "loop",
 }
+_load_lazy = lazy_getattr(__name__, _LAZY)
 
 
 def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        module = importlib.import_module(_LAZY[name])
-        return module if module.__name__.endswith(name) else getattr(module, name)
-    raise AttributeError(f"module 'visalign_opt' has no attribute {name!r}")
+    if name in ("vision", "control", "sim"):  # subpackages, imported on first use
+        return importlib.import_module(f"{__name__}.{name}")
+    return _load_lazy(name)
 
 
 __all__ = [
