@@ -265,15 +265,15 @@ def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
             peak_motor_N=float(np.max(np.abs(traces.u))),
             stroke_margin_um=float((setup.stage.stroke - np.max(np.abs(traces.encoders))) * 1e6),
         )
+        qp_times = traces.qp_time[np.isfinite(traces.qp_time)]
+        if qp_times.size:
+            out["qp_median_us"] = float(np.median(qp_times) * 1e6)
     if result.hold is not None and result.hold.t.size:
         f_hold = result.hold.internal_force
         out["hold_final_internal_N"] = float(f_hold[-1])
         out["hold_peak_internal_N"] = float(np.max(np.abs(f_hold)))
         drift = result.hold.pose[-1] - result.hold.pose[0]
         out["hold_drift_um"] = float(math.hypot(drift[0], drift[1]) * 1e6)
-        qp_times = traces.qp_time[np.isfinite(traces.qp_time)]
-        if qp_times.size:
-            out["qp_median_us"] = float(np.median(qp_times) * 1e6)
     return out
 
 

@@ -293,7 +293,6 @@ def align(
             clock += sum(cycles[-1].timing.values())
         state = plant.state
         pose_est = estimate(state.encoders)
-        assert isinstance(pose_est, Pose2D)
         capture = scene.capture(state.pose, t=clock if free_running else None)
         images = tuple(capture.images)
         timing = {"capture": float(capture.t_frame)}

@@ -36,7 +36,8 @@ def compare(fast: bool = False, plots: str | Path | None = None) -> dict:
     from ..experiments import CONTROLLERS, STANDARD_SCENARIOS, run_scenario
 
     scenarios = STANDARD_SCENARIOS[:2] if fast else STANDARD_SCENARIOS
-    rows, runs = [], {}
+    rows: list[dict] = []
+    runs: dict[str, dict] = {}
     for scenario in scenarios:
         runs[scenario.name] = {}
         for name in CONTROLLERS:

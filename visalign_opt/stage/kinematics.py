@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal, overload
 
 import numpy as np
 
@@ -201,6 +202,14 @@ class Stage:
             joints=joints, q=qa, excess=amounts, limit=self.stroke)
 
     # -- forward kinematics ------------------------------------------------------------
+    @overload
+    def forward(self, q: object, *, return_report: Literal[False] = False,
+                max_inconsistency: float | None = None) -> Pose2D: ...
+
+    @overload
+    def forward(self, q: object, *, return_report: Literal[True],
+                max_inconsistency: float | None = None) -> ForwardResult: ...
+
     def forward(self, q: object, *, return_report: bool = False,
                 max_inconsistency: float | None = None) -> Pose2D | ForwardResult:
         """Platform pose from all joint readings (least squares when they disagree).
@@ -245,9 +254,7 @@ class Stage:
 
     def closure_residual(self, q: object) -> float:
         """Signed inconsistency of joint readings [m] along n (paper: (U + W − V − X)/2)."""
-        report = self.forward(q, return_report=True)
-        assert isinstance(report, ForwardResult)
-        return report.closure
+        return self.forward(q, return_report=True).closure
 
     def _phi_from_c(self, c: float) -> float:
         assert self.paper_h is not None
