@@ -208,12 +208,16 @@ def test_bad_input_raises_input_error(bad):
 
 
 def test_bad_method_and_options():
-    """An unknown method or option raises ParameterError."""
+    """An unknown method, option, option value or a non-MarkSpec spec raises ParameterError."""
     img = np.zeros((48, 64), np.uint8)
     with pytest.raises(ParameterError):
         detect_marks(img, SPEC, method="magic")
     with pytest.raises(ParameterError):
         detect_marks(img, SPEC, bogus=1)
+    with pytest.raises(ParameterError):
+        detect_marks(img, SPEC, factor="four")
+    with pytest.raises(ParameterError):
+        detect_marks(img, "paper")  # the spec, not the method
 
 
 def test_timings_and_dict():

@@ -187,9 +187,12 @@ class MarkDetector:
         if method not in METHODS:
             raise ParameterError(f"method must be one of {METHODS}, got {method!r}",
                                  name="method", value=method)
-        if int(factor) < 1 or int(factor) > 8:
-            raise ParameterError(f"factor must be in 1..8, got {factor}", name="factor",
-                                 value=factor)
+        if not isinstance(factor, int | np.integer) or not 1 <= factor <= 8:
+            raise ParameterError(f"factor must be an integer in 1..8, got {factor!r}",
+                                 name="factor", value=factor)
+        if not isinstance(n_rays, int | np.integer) or n_rays < 36:
+            raise ParameterError(f"n_rays must be an integer >= 36, got {n_rays!r}",
+                                 name="n_rays", value=n_rays)
         self.spec = spec
         self.method = method
         self.factor = int(factor)
@@ -243,8 +246,7 @@ class MarkDetector:
         return max(6.0 * sigma, 0.04 * float(np.median(sample)), 1e-12)
 
     def _too_small(self, img: np.ndarray) -> None:
-        need = 2.0 * self.spec.ring_outer_radius * 0.5
-        if min(img.shape) < need:
+        if min(img.shape) < self.spec.ring_outer_radius:
             raise _Stop("no_marks", f"image {img.shape} is too small to hold the marks")
 
     def _paper(self, img: np.ndarray, timer: _Timer, branch: list[str]):
