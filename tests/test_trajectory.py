@@ -334,3 +334,18 @@ def test_feedforward_forces_obey_limits_and_newton(force_planners, rng):
             assert quintic.duration >= traj.duration
             u_q = quintic.sample_many(np.linspace(0, quintic.duration, 401)).u_ff
             assert np.all(np.abs(u_q) <= p.force_limit * (1 + REL))
+
+
+def test_scalar_sample_equals_vectorised_sample():
+    """sample(t) (scalar fast path) equals sample_many([t]) before, during and after a move."""
+    stage = paper_stage()
+    p0, p1 = Pose2D(1e-4, -2e-4, 3e-3), Pose2D(-6e-4, 4e-4, -5e-3)
+    planner = TrajectoryPlanner(stage, KinematicLimits())
+    for traj in (planner.plan(p0, p1), quintic_trajectory(stage, p0, p1, 0.6)):
+        for t in np.concatenate([[-0.1, 0.0], np.linspace(0, traj.duration, 37)[1:-1],
+                                 [traj.duration, traj.duration + 1.0]]):
+            one, many = traj.sample(t), traj.sample_many([t])
+            assert np.allclose(one.pose.as_array(), many.pose[0], rtol=0, atol=1e-15)
+            for name in ("velocity", "acceleration", "q", "qd", "qdd"):
+                assert np.allclose(getattr(one, name), getattr(many, name)[0], rtol=1e-12,
+                                   atol=1e-15), name

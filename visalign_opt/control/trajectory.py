@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any
 
 import casadi as ca
@@ -226,6 +227,18 @@ class _QuinticLaw:
         sddd = np.where(inside, 60 * (1 - 6 * tau + 6 * tau**2), 0.0) / T**3
         return np.vstack([s, sd, sdd, sddd])
 
+    def evaluate_at(self, t: float) -> tuple[float, float, float, float]:
+        """(s, ṡ, s̈, s⃛) at one time ``t`` [s] (the scalar form of :meth:`evaluate`)."""
+        T = self.duration
+        if T == 0:
+            return (1.0 if t >= 0 else 0.0), 0.0, 0.0, 0.0
+        tau = min(max(t / T, 0.0), 1.0)
+        s = tau**3 * (10 + tau * (-15 + 6 * tau))
+        sd = 30 * tau**2 * (1 - tau) ** 2 / T
+        sdd = 60 * tau * (1 - tau) * (1 - 2 * tau) / T**2
+        sddd = 60 * (1 - 6 * tau + 6 * tau**2) / T**3 if 0 < t < T else 0.0
+        return s, sd, sdd, sddd
+
 
 class _JerkLaw:
     """Piecewise-constant jerk on N equal segments; nodes in scaled variables (s, s', s'')."""
@@ -252,6 +265,21 @@ class _JerkLaw:
         out[:, end] = 0.0
         out[0, end] = 1.0
         return out
+
+    def evaluate_at(self, t: float) -> tuple[float, float, float, float]:
+        """(s, ṡ, s̈, s⃛) at one time ``t`` [s] (the scalar form of :meth:`evaluate`)."""
+        T, n = self.duration, self.jerk.size
+        if t <= 0:
+            return 0.0, 0.0, 0.0, 0.0
+        if t >= T:
+            return 1.0, 0.0, 0.0, 0.0
+        tau = t / T
+        k = min(int(tau * n), n - 1)
+        dt = tau - k / n
+        s0, s1, s2 = (float(v) for v in self.nodes[k])
+        j = float(self.jerk[k])
+        return (s0 + dt * (s1 + dt * (s2 / 2 + dt * j / 6)), (s1 + dt * (s2 + dt * j / 2)) / T,
+                (s2 + dt * j) / T**2, j / T**3)
 
 
 # -- the trajectory -----------------------------------------------------------------------------
@@ -306,11 +334,44 @@ class Trajectory:
         return float(self.law.duration)
 
     def sample(self, t: float) -> TrajectorySample:
-        """The reference at time ``t`` [s]; the start before 0, the goal after ``duration``."""
-        arr = self.sample_many(np.array([float(t)]))
-        return TrajectorySample(float(t), Pose2D(*arr.pose[0]), arr.velocity[0],
-                                arr.acceleration[0], arr.q[0], arr.qd[0], arr.qdd[0],
-                                arr.u_ff[0])
+        """The reference at time ``t`` [s]; the start before 0, the goal after ``duration``.
+
+        Without dynamics this is a scalar fast path (a few µs, once per control period);
+        it equals ``sample_many([t])``.
+        """
+        t = float(t)
+        if self.dynamics is not None:
+            arr = self.sample_many(np.array([t]))
+            return TrajectorySample(t, Pose2D(*arr.pose[0]), arr.velocity[0],
+                                    arr.acceleration[0], arr.q[0], arr.qd[0], arr.qdd[0],
+                                    arr.u_ff[0])
+        s, sd, sdd, _ = self.law.evaluate_at(t)
+        dq = self._line[0]
+        if t >= self.duration:
+            return TrajectorySample(t, self.goal, np.zeros(3), np.zeros(3), self.q1.copy(),
+                                    np.zeros(4), np.zeros(4), np.zeros(4))
+        if t <= 0:
+            return TrajectorySample(t, self.start, np.zeros(3), np.zeros(3), self.q0.copy(),
+                                    np.zeros(4), np.zeros(4), np.zeros(4))
+        h = float(self.stage.paper_h)  # type: ignore[arg-type]
+        z0, dz = self._line[1], self._line[2]
+        c = z0[2] + s * dz[2]
+        phi = math.asin((1.0 + 2.0 * c / h) / math.sqrt(2.0)) - math.pi / 4.0
+        a = 0.5 * h * (math.cos(phi) - math.sin(phi))  # dc/dφ
+        phid = sd * dz[2] / a
+        phidd = (sdd * dz[2] + 0.5 * h * (math.sin(phi) + math.cos(phi)) * phid**2) / a
+        pose = Pose2D(z0[0] + s * dz[0], z0[1] + s * dz[1], phi)
+        vel = np.array((sd * dz[0], sd * dz[1], phid))
+        acc = np.array((sdd * dz[0], sdd * dz[1], phidd))
+        return TrajectorySample(t, pose, vel, acc, self.q0 + s * dq, sd * dq, sdd * dq,
+                                np.zeros(4))
+
+    @cached_property
+    def _line(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q1 − q0, z(start), z(goal) − z(start)) of the straight line, cached."""
+        h = float(self.stage.paper_h)  # type: ignore[arg-type]
+        z0 = _z_of_pose(self.start, h)
+        return self.q1 - self.q0, z0, _z_of_pose(self.goal, h) - z0
 
     def sample_many(self, t: object) -> TrajectoryArrays:
         """The trajectory at the times ``t`` [s], shape (K,) (vectorised :meth:`sample`)."""
