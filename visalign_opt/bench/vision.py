@@ -170,7 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     n = 3 if args.fast else 50
     slow_n = 1 if args.fast else n  # ncc_rot and pc take 0.3-0.7 s per frame
     # warm up caches and compiled kernels before anything is timed
-    for case in CASES:
+    for case in CASES[:1] if args.fast else CASES:
         for img, _ in make_frames(case, 1, spec, 999):
             for m in METHODS:
                 detect_marks(img, spec, method=m)
