@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from visalign_opt.exceptions import InputError, MarkNotFound, ParameterError, VisalignError
 from visalign_opt.vision import (
@@ -293,3 +295,41 @@ def test_fuzz_never_crashes_nor_returns_nan(method):
             for p in (det.circle, det.cross):
                 if p is not None:
                     assert 0 <= p[0] <= w - 1 and 0 <= p[1] <= h - 1
+
+
+@settings(max_examples=40, deadline=None, derandomize=True, database=None)
+@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(["noise", "blobs", "bars", "marks"]),
+       dtype=st.sampled_from([np.uint8, np.uint16, np.float32]),
+       h=st.integers(90, 520), w=st.integers(90, 700))
+def test_fuzz_hypothesis_random_scenes(seed, kind, dtype, h, w):
+    """Random scenes of any size and dtype: a known status, finite in-frame centres, or a
+    library error."""
+    rng = np.random.default_rng(seed)
+    if kind == "marks":
+        img, _ = render_marks(SPEC, circle=(rng.uniform(-50, w + 50), rng.uniform(-50, h + 50)),
+                              cross=(rng.uniform(0, w), rng.uniform(0, h)),
+                              cross_angle=rng.uniform(0, 2), shape=(h, w), rng=rng,
+                              dtype=dtype, **NOMINAL)
+    else:
+        base = rng.normal(150, 20, (h, w))
+        if kind == "blobs":
+            for _ in range(rng.integers(1, 12)):
+                y, x, r = rng.uniform(0, h), rng.uniform(0, w), rng.uniform(3, 120)
+                yy, xx = np.ogrid[:h, :w]
+                base[(yy - y) ** 2 + (xx - x) ** 2 < r * r] = rng.uniform(0, 255)
+        elif kind == "bars":
+            for _ in range(rng.integers(1, 8)):
+                x0, ww = int(rng.uniform(0, w)), int(rng.uniform(2, 40))
+                base[:, x0:x0 + ww] = rng.uniform(0, 255)
+        scale = {np.uint8: 1.0, np.uint16: 257.0, np.float32: 1 / 255}[dtype]
+        img = (np.clip(base, 0, 255) * scale).astype(dtype)
+    try:
+        det = detect_marks(img, SPEC)
+    except VisalignError:
+        return
+    assert det.status in ("ok", "no_marks", "circle_missing", "cross_missing", "out_of_fov",
+                          "ambiguous", "one_label_split")
+    for p in (det.circle, det.cross):
+        if p is not None:
+            assert all(math.isfinite(v) for v in p)
+            assert 0 <= p[0] <= w - 1 and 0 <= p[1] <= h - 1
