@@ -75,6 +75,19 @@ def test_harsh_conditions_and_dust():
     assert _err(det.circle, truth.circle) < 0.08 and _err(det.cross, truth.cross) < 0.08
 
 
+@pytest.mark.parametrize("layout", ["separate", "touching"])
+def test_half_size_marks(layout):
+    """Marks half the paper's size (10-px strokes) are found within 0.05 px."""
+    spec = MarkSpec(ring_outer_radius=50, ring_width=10, cross_length=50, cross_width=10)
+    cross = (400.6, 230.1) if layout == "separate" else (255.2, 250.3)
+    img, truth = render_marks(spec, circle=(200.3, 240.2), cross=cross, cross_angle=0.3,
+                              rng=1, **NOMINAL)
+    assert truth.case == layout
+    det = detect_marks(img, spec)
+    assert det.ok, det.message
+    assert _err(det.circle, truth.circle) < 0.05 and _err(det.cross, truth.cross) < 0.05
+
+
 def test_bright_polarity():
     """Bright marks on a dark background are found when the spec says so."""
     spec = MarkSpec(polarity="bright")

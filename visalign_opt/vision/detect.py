@@ -178,15 +178,19 @@ class MarkDetector:
     Args:
         spec: the marks.
         method: one of :data:`METHODS`.
-        factor: downsampling factor of the coarse segmentation (``subpixel``).
+        factor: downsampling factor of the coarse segmentation (``subpixel``); default: the
+            narrowest stroke over 5 px, within 1..4 (4 for the paper's 20-px strokes), so the
+            3x3 opening of the coarse mask keeps the strokes.
         n_rays: number of rays across the ring (``subpixel``).
     """
 
-    def __init__(self, spec: MarkSpec, method: str = "subpixel", *, factor: int = 4,
+    def __init__(self, spec: MarkSpec, method: str = "subpixel", *, factor: int | None = None,
                  n_rays: int = 360) -> None:
         if method not in METHODS:
             raise ParameterError(f"method must be one of {METHODS}, got {method!r}",
                                  name="method", value=method)
+        if factor is None:
+            factor = max(1, min(4, int(min(spec.ring_width, spec.cross_width) // 5)))
         if not isinstance(factor, int | np.integer) or not 1 <= factor <= 8:
             raise ParameterError(f"factor must be an integer in 1..8, got {factor!r}",
                                  name="factor", value=factor)
@@ -196,7 +200,12 @@ class MarkDetector:
         self.spec = spec
         self.method = method
         self.factor = int(factor)
-        self.final_half = 2.0  # half width of the final edge-profile window [px]
+        stroke_px = min(spec.ring_width, spec.cross_width)
+        # edge-profile windows and keep-out margins [px], scaled down for thin strokes
+        self.halves = (min(6.0, 0.3 * stroke_px), min(3.5, 0.175 * stroke_px))
+        self.final_half = min(2.0, 0.2 * stroke_px)
+        self.margin = min(5.0, 0.25 * stroke_px)
+        self.keep_off = min(3.5, 0.25 * stroke_px)
         stroke = math.sqrt(2.0) * max(spec.ring_width, spec.cross_width)
         if method == "subpixel":
             k = int(math.ceil(stroke / self.factor)) + 2
@@ -351,7 +360,8 @@ class MarkDetector:
         sampler = EdgeSampler(img)
         ro, ri = spec.ring_outer_radius, spec.ring_inner_radius
         hl, hw = 0.5 * spec.cross_length, 0.5 * spec.cross_width
-        m = 5.0  # margin around a mark's coarse outline [px]
+        m = self.margin  # margin around a mark's coarse outline [px]
+        k = self.keep_off  # keep-out margin around the other mark's refined outline [px]
         ring = crs = None
 
         # ring: illumination and level around it, then edge fits avoiding the (coarse) cross
@@ -362,7 +372,7 @@ class MarkDetector:
                                   np.vstack([ring_zone(ring_c, ri - m, ro + m), near_cross]))
             level_r = self._level(light_r, img, ro,
                                   np.vstack([ring_zone(ring_c, ri + m, ro - m), near_cross]))
-            ring = self._need(self.ring.refine(sampler, ring_c, light_r, level_r, (6.0, 3.5),
+            ring = self._need(self.ring.refine(sampler, ring_c, light_r, level_r, self.halves,
                                                near_cross), "ring")
         if cross_c is not None:
             near_ring = (NO_ZONE if ring is None
@@ -374,18 +384,19 @@ class MarkDetector:
                                   np.vstack([cross_zone(cross_c, angle, hl - m, hw - m),
                                              near_ring]))
             crs = self._need(self.cross.refine(sampler, cross_c, angle, light_c, level_c,
-                                               (6.0, 3.5), self._ring_band(ring)), "cross")
+                                               self.halves, self._ring_band(ring, k)), "cross")
         # final narrow passes, each avoiding the other mark at its refined position
         if ring is not None:
             avoid = (NO_ZONE if crs is None
-                     else cross_zone(crs.center, crs.angle, hl + 3.5, hw + 3.5))
+                     else cross_zone(crs.center, crs.angle, hl + k, hw + k))
             ring = self._need(self.ring.refine(sampler, ring.center, light_r, level_r,
                                                (self.final_half,), avoid, ring.r_out,
                                                ring.r_in), "ring")
         if crs is not None:
             crs = self._need(self.cross.refine(sampler, crs.center, crs.angle, light_c,
-                                               level_c, (self.final_half,), self._ring_band(ring),
-                                               crs.half_width, crs.half_length), "cross")
+                                               level_c, (self.final_half,),
+                                               self._ring_band(ring, k), crs.half_width,
+                                               crs.half_length), "cross")
         self._check(img, ring, crs)
         return (None if ring is None else (float(ring.center[0]), float(ring.center[1])),
                 None if crs is None else (float(crs.center[0]), float(crs.center[1])),
@@ -393,10 +404,10 @@ class MarkDetector:
                 None if ring is None else (ring.r_out, ring.r_in))
 
     @staticmethod
-    def _ring_band(ring) -> np.ndarray:
+    def _ring_band(ring, keep_off: float) -> np.ndarray:
         if ring is None:
             return NO_ZONE
-        return ring_zone(ring.center, ring.r_in - 3.5, ring.r_out + 3.5)
+        return ring_zone(ring.center, ring.r_in - keep_off, ring.r_out + keep_off)
 
     @staticmethod
     def _need(fit, name: str):
