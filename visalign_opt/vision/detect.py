@@ -233,7 +233,9 @@ class MarkDetector:
             if self.method == "subpixel":
                 out = self._subpixel(img, timer, branch)
             elif self.method == "paper":
-                out = self._paper(img, timer, branch)
+                # the paper's 8-bit flow: morphology on the integer image is ~6x faster
+                raw = image if image.dtype in (np.uint8, np.uint16) else img
+                out = self._paper(raw, timer, branch)
             else:
                 out = self.baseline.detect(img, timer)
         except _Stop as stop:
