@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from joint_pid import JointPID
 
 from visalign_opt import ParameterError, Pose2D, paper_stage
 from visalign_opt.sim import PlantParams, StagePlant
@@ -13,25 +14,6 @@ GENERAL = paper_stage().perturbed(axis_offsets=[50e-6, 0, 0, 0], axis_tilt=[1e-3
                                   h_scale=1.001)
 NO_COULOMB = dict(friction_coulomb=0.0, friction_static=0.0, encoder_resolution=0.0)
 TARGET = Pose2D(0.5e-3, -0.3e-3, -1e-3)
-
-
-class JointPID:
-    """Joint PIDs on carriage readings with a filtered derivative, 1 ms period."""
-
-    def __init__(self, active: np.ndarray, kp: float = 5e5, kd: float = 1000.0,
-                 ki: float = 1e7) -> None:
-        self.active, self.kp, self.kd, self.ki = active, kp, kd, ki
-        self.prev: np.ndarray | None = None
-        self.integral = np.zeros(4)
-        self.deriv = np.zeros(4)
-
-    def __call__(self, encoders: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-        e = q_ref - encoders
-        de = np.zeros(4) if self.prev is None else (e - self.prev) / 1e-3
-        self.deriv += 0.5 * (de - self.deriv)
-        self.prev = e
-        self.integral += e * 1e-3
-        return self.active * (self.kp * e + self.kd * self.deriv + self.ki * self.integral)
 
 
 def quintic(stage, t: float, start: Pose2D, goal: Pose2D, duration: float = 0.3) -> np.ndarray:
@@ -50,7 +32,7 @@ def test_mujoco_joints_agree_with_inverse_kinematics_over_a_motion(stage):
     start = Pose2D(0.3e-3, -0.2e-3, 1e-3)
     sim.reset(start)
     np.testing.assert_allclose(sim.carriage, stage.inverse(start), atol=1e-15)
-    ctrl = JointPID(np.ones(4), ki=0.0)
+    ctrl = JointPID(ki=0.0)
     worst, moved = 0.0, 0.0
     for k in range(400):
         sim.step(ctrl(sim.carriage, quintic(stage, (k + 1) * 1e-3, start, TARGET)))
@@ -83,7 +65,7 @@ def test_one_controller_on_both_plants_reaches_the_same_pose(powered):
     params = PlantParams(**NO_COULOMB, powered=powered)
     active = np.array(powered, dtype=float)
     ours, theirs = StagePlant(stage, params), MujocoStage(stage, params)
-    c_ours, c_theirs = JointPID(active), JointPID(active)
+    c_ours, c_theirs = JointPID(1e7, active), JointPID(1e7, active)
     gap = 0.0
     for k in range(700):
         q_ref = quintic(stage, (k + 1) * 1e-3, Pose2D(), TARGET)

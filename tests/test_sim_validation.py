@@ -6,32 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from joint_pid import KP, JointPID
 
 from visalign_opt import Pose2D, paper_stage
 from visalign_opt.sim import PlantParams, StagePlant
 
 FRICTIONLESS = dict(friction_coulomb=0.0, friction_static=0.0, friction_viscous=0.0)
-KP, KD, TAU_D = 5e5, 1000.0, 1e-3  # joint PD: [N/m], [N s/m], derivative filter [s]
 OFFSET = 50e-6  # base offset along U's axis [m]
-
-
-class JointPID:
-    """Independent joint PIDs on encoder readings, derivative low-pass filtered (1 ms period)."""
-
-    def __init__(self, ki: float = 0.0, active: tuple[int, ...] = (1, 1, 1, 1)) -> None:
-        self.ki = ki
-        self.active = np.array(active, dtype=float)
-        self.prev: np.ndarray | None = None
-        self.integral = np.zeros(4)
-        self.deriv = np.zeros(4)
-
-    def __call__(self, encoders: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-        e = q_ref - encoders
-        de = np.zeros(4) if self.prev is None else (e - self.prev) / 1e-3
-        self.deriv += 1e-3 / (1e-3 + TAU_D) * (de - self.deriv)
-        self.prev = e
-        self.integral += e * 1e-3
-        return self.active * (KP * e + KD * self.deriv + self.ki * self.integral)
 
 
 def hold(plant: StagePlant, ctrl: JointPID, seconds: float, q_ref: np.ndarray) -> list:
