@@ -37,9 +37,9 @@ def main(argv=None) -> int:
     summary = summarise(rows)
     print(markdown_table(summary, ["controller", "runs", "success_rate", "tact_p50_s",
                                    "tact_p90_s", "tact_p99_s", "moves_mean",
-                                   "final_internal_abs_p90_N"],
+                                   "hold_internal_abs_p90_N"],
                          ["controller", "runs", "success", "tact p50 [s]", "tact p90 [s]",
-                          "tact p99 [s]", "moves (mean)", "|final nᵀf| p90 [N]"]))
+                          "tact p99 [s]", "moves (mean)", "|nᵀf| after hold p90 [N]"]))
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
                            "results_file": args.results})
     return 0

@@ -164,9 +164,15 @@ def plant_params(scenario: Scenario, controller: str) -> tuple[PlantParams, Plan
     return nominal, true
 
 
-@lru_cache(maxsize=4)
-def _planner(powered: tuple[bool, ...]) -> Any:
-    """The minimum-time planner, built once per process and actuator set."""
+@lru_cache(maxsize=1)
+def _planner() -> Any:
+    """The minimum-time planner, built once per process.
+
+    It plans with kinematic limits only (:data:`FAST_LIMITS`): their 8 m/s² is below what the
+    drives can give with three axes as well as four (≈ 12.6 and 26.9 m/s² in y), so the 3- and
+    4-axis stages get the same plan here and differ in how they track it. The force-aware
+    3- vs 4-axis minimum times are compared in ``experiments/trajectory_benchmark.py``.
+    """
     from .control.trajectory import KinematicLimits, TrajectoryPlanner
 
     v, a, j = FAST_LIMITS
@@ -191,13 +197,13 @@ def make_controller(name: str, stage: Stage, params: PlantParams, dt: float, *,
                          name="controller", value=name)
 
 
-def make_plan(name: str, powered: tuple[bool, ...]) -> Any:
+def make_plan(name: str) -> Any:
     """How each move is planned: the paper's quintic for ``pid3``, minimum time otherwise."""
     from .control.trajectory import quintic_trajectory
 
     if name == "pid3":
         return lambda stage, p0, p1: quintic_trajectory(stage, p0, p1, duration=0.6)
-    planner = _planner(powered)
+    planner = _planner()
     return lambda stage, p0, p1: planner.plan(p0, p1)
 
 
@@ -221,16 +227,22 @@ def build_setup(scenario: Scenario, controller: str, *, dt: float = 1e-3) -> Set
     estimator = (lambda enc: stage.forward_3axis(enc[:3])) if controller == "pid3" else None
     return Setup(stage, plant, scene,
                  make_controller(controller, stage, nominal, dt, preload=scenario.qp_preload),
-                 make_plan(controller, nominal.powered), nominal, estimator)
+                 make_plan(controller), nominal, estimator)
 
 
-@lru_cache(maxsize=1)
+_WARMED_UP: set[Any] = set()
+
+
 def _warm_up_detector(scene: Any) -> None:
-    """Run the detector once per process, so compile time is not counted as vision time."""
+    """Run the detector once per process and mark spec, so that compile time is not counted
+    as vision time."""
+    if scene.spec in _WARMED_UP:
+        return
     from .vision import detect_marks
 
     for image in scene.capture(Pose2D()).images:
         detect_marks(image, scene.spec)
+    _WARMED_UP.add(scene.spec)
 
 
 def run_scenario(scenario: Scenario, controller: str, *, tolerance: Tolerance | None = None,
@@ -285,8 +297,15 @@ def sweep_task(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
     return {"scenario": scenario.name, "controller": controller, **m}
 
 
+def _p90_abs(values: list[Any]) -> float:
+    """90th percentile of |v| over the values that exist (NaN if none)."""
+    present = [abs(v) for v in values if v is not None]
+    return float(np.percentile(present, 90)) if present else float("nan")
+
+
 def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per controller: success rate and tact-time percentiles of the successful runs."""
+    """Per controller: success rate, tact-time percentiles of the successful runs, and the
+    90th percentile of |nᵀf| after the post-alignment hold (aligned runs only)."""
     out = []
     for name in CONTROLLERS:
         mine = [r for r in rows if r.get("controller") == name]
@@ -300,7 +319,6 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "tact_p90_s": float(np.percentile(tact, 90)),
             "tact_p99_s": float(np.percentile(tact, 99)),
             "moves_mean": float(np.mean([r["cycles"] for r in mine])),
-            "final_internal_abs_p90_N": float(np.percentile(
-                [abs(r.get("final_internal_N", 0.0)) for r in mine], 90)),
+            "hold_internal_abs_p90_N": _p90_abs([r.get("hold_final_internal_N") for r in mine]),
         })
     return out

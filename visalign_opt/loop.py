@@ -55,7 +55,8 @@ class Traces:
     """Signals of one move, sampled every control period; arrays of N rows.
 
     Attributes:
-        t: time since the start of the alignment [s], (N,).
+        t: plant time after each control step [s], (N,): stage time only; the looks'
+            capture, vision and planning time is not on this clock.
         pose: true platform pose (x, y, φ) [m, m, rad], (N, 3).
         encoders: encoder readings (U, V, W, X) [m], (N, 4).
         q_ref: reference joint positions [m], (N, 4).
@@ -92,7 +93,8 @@ class Cycle:
         trajectory: the planned reference, or None.
         traces: signals of the move, or None.
         timing: tact-time parts of this cycle [s]: capture, vision, planning, motion, settling.
-        settled: the controller reported the move finished within ``settle_timeout``.
+        settled: the controller's ``finished()`` turned true within the settle timeout (a
+            controller may itself give up waiting, e.g. after its ``settle_max``).
     """
 
     index: int
@@ -135,7 +137,7 @@ class AlignmentResult:
     @property
     def n_moves(self) -> int:
         """Number of look-and-move cycles that moved the stage."""
-        return sum(c.target is not None for c in self.cycles)
+        return sum(c.traces is not None for c in self.cycles)
 
     @property
     def final_true(self) -> Pose2D:
@@ -252,8 +254,9 @@ def align(
         tolerance: alignment tolerance (default 1 µm, 5 µrad).
         max_cycles: maximum number of moves.
         dt: control period [s].
-        settle_timeout: time allowed after a trajectory's end to settle [s]; the next look
-            is taken then even if the controller has not reported the move finished.
+        settle_timeout: time allowed after a trajectory's end to settle [s] (at least the
+            controller's ``settle_budget``, if it has one); the next look is taken then even
+            if the controller has not reported the move finished.
         coarse_fraction: a move counts as settled once the controller is at rest within this
             fraction of the move's length (never tighter than the controller's own
             ``settle_tolerance``): a coarse first move need not settle to the final
@@ -271,8 +274,12 @@ def align(
         The :class:`AlignmentResult`; ``success`` tells whether the tolerance was met.
     """
     tolerance = Tolerance() if tolerance is None else tolerance
-    if int(max_cycles) < 1:
-        raise ParameterError("max_cycles must be >= 1", name="max_cycles", value=max_cycles)
+    if not isinstance(max_cycles, int | np.integer) or isinstance(max_cycles, bool) \
+            or max_cycles < 1:
+        raise ParameterError(f"max_cycles must be an integer >= 1, got {max_cycles!r}",
+                             name="max_cycles", value=max_cycles)
+    settle_timeout = max(positive(settle_timeout, "settle_timeout"),
+                         float(getattr(controller, "settle_budget", 0.0)))
     dt = positive(dt, "dt")
     if detector is None:
         from .vision import detect_marks
@@ -287,60 +294,62 @@ def align(
     fine_tolerance = getattr(controller, "settle_tolerance", None)
     cycles: list[Cycle] = []
     reason, message = "max_cycles", ""
-    clock = 0.0  # tact clock [s]: the frame timing depends on when a capture is asked for
-    for index in range(int(max_cycles) + 1):
-        if cycles:
-            clock += sum(cycles[-1].timing.values())
-        state = plant.state
-        pose_est = estimate(state.encoders)
-        capture = scene.capture(state.pose, t=clock if free_running else None)
-        images = tuple(capture.images)
-        timing = {"capture": float(capture.t_frame)}
-        t0 = time.perf_counter()
-        try:
-            measured, detections = measure_misalignment(scene, images, detector, pose_est)
-        except (MarkNotFound, MisalignmentError) as err:
+    try:
+        clock = 0.0  # tact clock [s]: the frame timing depends on when a capture is asked for
+        for index in range(int(max_cycles) + 1):
+            if cycles:
+                clock += sum(cycles[-1].timing.values())
+            state = plant.state
+            pose_est = estimate(state.encoders)
+            capture = scene.capture(state.pose, t=clock if free_running else None)
+            images = tuple(capture.images)
+            timing = {"capture": float(capture.t_frame)}
+            t0 = time.perf_counter()
+            try:
+                measured, detections = measure_misalignment(scene, images, detector, pose_est)
+            except (MarkNotFound, MisalignmentError) as err:
+                timing["vision"] = time.perf_counter() - t0
+                cycles.append(Cycle(index, images if keep_images else (), (), None,
+                                    scene.true_misalignment(state.pose), pose_est, timing=timing))
+                reason, message = "lost_marks", str(err)
+                break
             timing["vision"] = time.perf_counter() - t0
-            cycles.append(Cycle(index, images if keep_images else (), (), None,
-                                scene.true_misalignment(state.pose), pose_est, timing=timing))
-            reason, message = "lost_marks", str(err)
-            break
-        timing["vision"] = time.perf_counter() - t0
-        cycle = Cycle(index, images if keep_images else (), detections, measured,
-                      scene.true_misalignment(state.pose), pose_est, timing=timing)
-        cycles.append(cycle)
-        if tolerance.met(measured):
-            reason = "aligned"
-            break
-        if index == max_cycles:
-            break
-        target = Pose2D(pose_est.x + measured.x, pose_est.y + measured.y,
-                        pose_est.phi + measured.phi)
-        try:
-            cycle.q_target = stage.inverse(target)
-        except StrokeError as err:
-            reason, message = "stroke", str(err)
-            break
-        cycle.target = target
-        t0 = time.perf_counter()
-        try:
-            reference = plan(stage, pose_est, target)
-        except TrajectoryInfeasible as err:
-            reason, message = "plan_infeasible", str(err)
-            break
-        cycle.timing["planning"] = time.perf_counter() - t0
-        cycle.trajectory = reference
+            cycle = Cycle(index, images if keep_images else (), detections, measured,
+                          scene.true_misalignment(state.pose), pose_est, timing=timing)
+            cycles.append(cycle)
+            if tolerance.met(measured):
+                reason = "aligned"
+                break
+            if index == max_cycles:
+                break
+            target = Pose2D(pose_est.x + measured.x, pose_est.y + measured.y,
+                            pose_est.phi + measured.phi)
+            try:
+                cycle.q_target = stage.inverse(target)
+            except StrokeError as err:
+                reason, message = "stroke", str(err)
+                break
+            cycle.target = target
+            t0 = time.perf_counter()
+            try:
+                reference = plan(stage, pose_est, target)
+            except TrajectoryInfeasible as err:
+                reason, message = "plan_infeasible", str(err)
+                break
+            cycle.timing["planning"] = time.perf_counter() - t0
+            cycle.trajectory = reference
+            if fine_tolerance is not None:
+                controller.settle_tolerance = max(
+                    fine_tolerance, coarse_fraction * _move_length(target, pose_est, stage))
+            settled, traces, t_motion, t_settle = _track(plant, controller, reference, dt,
+                                                         settle_timeout)
+            cycle.traces = traces
+            cycle.timing["motion"] = t_motion
+            cycle.timing["settling"] = t_settle
+            cycle.settled = settled  # if not, the next look measures where the stage is anyway
+    finally:
         if fine_tolerance is not None:
-            controller.settle_tolerance = max(
-                fine_tolerance, coarse_fraction * _move_length(target, pose_est, stage))
-        settled, traces, t_motion, t_settle = _track(plant, controller, reference, dt,
-                                                     settle_timeout)
-        cycle.traces = traces
-        cycle.timing["motion"] = t_motion
-        cycle.timing["settling"] = t_settle
-        cycle.settled = settled  # if not, the next look measures where the stage is anyway
-    if fine_tolerance is not None:
-        controller.settle_tolerance = fine_tolerance
+            controller.settle_tolerance = fine_tolerance
     hold = None
     if reason == "aligned" and final_hold > 0 and cycles[-1].pose_estimate is not None:
         hold = _hold(plant, controller, stage, cycles[-1].pose_estimate, dt, final_hold)
@@ -370,9 +379,9 @@ def _track(plant: Any, controller: Any, reference: Any, dt: float, settle_timeou
         u = controller.step(t, state.encoders)
         state = plant.step(u, dt)
         rec["t"].append(state.t)
+        rec["q_ref"].append(reference.sample(state.t - t_start).q)
         rec["pose"].append((state.pose.x, state.pose.y, state.pose.phi))
         rec["encoders"].append(state.encoders)
-        rec["q_ref"].append(reference.sample(t - t_start).q)
         rec["u"].append(state.u_applied)
         rec["limb_forces"].append(state.limb_forces)
         rec["internal_force"].append(state.internal_force)
@@ -396,10 +405,16 @@ def _hold(plant: Any, controller: Any, stage: Stage, pose: Pose2D, dt: float,
     from .control.reference import HoldReference
 
     allocator = getattr(controller, "allocator", None)
-    if hasattr(controller, "relief"):
+    had_relief = getattr(controller, "relief", None)
+    if had_relief is not None:
         controller.relief = not getattr(allocator, "failed", ())
-    reference = HoldReference(stage, pose)
-    state = plant.state
-    controller.reset(reference, state.encoders, t=state.t)
-    _, traces, _, _ = _track(plant, controller, reference, dt, duration, stop_when_done=False)
+    try:
+        reference = HoldReference(stage, pose)
+        state = plant.state
+        controller.reset(reference, state.encoders, t=state.t)
+        _, traces, _, _ = _track(plant, controller, reference, dt, duration,
+                                 stop_when_done=False)
+    finally:
+        if had_relief is not None:
+            controller.relief = had_relief
     return traces
