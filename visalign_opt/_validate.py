@@ -40,8 +40,24 @@ def as_array(
     return arr
 
 
+def finite(value: object, name: str) -> float:
+    """Return ``value`` as a finite float (not a bool), else raise :class:`ParameterError`."""
+    if isinstance(value, bool):
+        raise ParameterError(f"{name} must be a number, got {value!r}", name=name, value=value)
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as err:
+        raise ParameterError(f"{name} must be a number, got {value!r}", name=name,
+                             value=value) from err
+    if not np.isfinite(v):
+        raise ParameterError(f"{name} must be finite, got {value!r}", name=name, value=value)
+    return v
+
+
 def positive(value: float, name: str, *, allow_zero: bool = False) -> float:
     """Return ``value`` as float if it is finite and > 0 (or >= 0), else raise ParameterError."""
+    if isinstance(value, bool):
+        raise ParameterError(f"{name} must be a number, got {value!r}", name=name, value=value)
     try:
         v = float(value)
     except (TypeError, ValueError) as err:

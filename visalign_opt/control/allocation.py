@@ -43,7 +43,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from .._validate import as_array, positive
+from .._validate import as_array, finite, positive
 from ..exceptions import AllocationInfeasible, InputError, ParameterError
 from ..pose import Pose2D
 from ..sim.params import PlantParams
@@ -195,8 +195,10 @@ class _OsqpBackend(_Backend):
         a_pattern = sparse.csc_matrix(np.ones((n + m, n)))
         self._a = np.zeros((n + m, n), order="F")
         self._a[:n] = np.eye(n)
+        # a fixed rho-update interval: OSQP's default (0) derives it from the measured set-up
+        # time, which makes the iterates, and so the answers, differ from run to run
         opts = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": False, "warm_starting": True,
-                "verbose": False, "max_iter": 20000}
+                "verbose": False, "max_iter": 20000, "adaptive_rho_interval": 25}
         opts.update(settings)
         self._solver = osqp.OSQP()
         self._solver.setup(P=p_pattern, q=np.zeros(n), A=a_pattern, l=-np.ones(n + m),
@@ -225,7 +227,8 @@ class _QpsolversBackend(_Backend):
         self._solver = solver
         self._n = n
         self._sparse = solver not in qpsolvers.dense_solvers
-        defaults = {"osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": False},
+        defaults = {"osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": False,
+                             "adaptive_rho_interval": 25},
                     "proxqp": {"eps_abs": 1e-10}}
         self._settings = {**defaults.get(solver, {}), **settings}
         self.exact = solver in ("daqp", "quadprog", "proxqp")
@@ -743,10 +746,7 @@ class RedundantAllocator:
         if not isinstance(pose, Pose2D):
             raise InputError(f"pose must be a Pose2D, got {type(pose).__name__}", name="pose")
         w = as_array(wrench, "wrench", (3,))
-        f = float(internal_target)
-        if not math.isfinite(f):
-            raise InputError(f"internal_target must be finite, got {internal_target!r}",
-                             name="internal_target")
+        f = finite(internal_target, "internal_target")  # [N]
         if (q is None) != (qd is None):
             raise InputError("q and qd must be given together (stroke rows need both)",
                              name="q")
@@ -842,7 +842,8 @@ def _failed_indices(failed: Iterable[int | str], names: tuple[str, ...]) -> tupl
                 raise ParameterError(f"unknown actuator {item!r}; names are {names}",
                                      name="failed", value=item)
             out.append(names.index(item))
-        elif isinstance(item, int | np.integer) and 0 <= int(item) < len(names):
+        elif (isinstance(item, int | np.integer) and not isinstance(item, bool)
+              and 0 <= int(item) < len(names)):
             out.append(int(item))
         else:
             raise ParameterError(f"failed actuators are indices 0..{len(names) - 1} or names "

@@ -30,7 +30,7 @@ from collections.abc import Iterable
 import numpy as np
 from numba import njit
 
-from .._validate import as_array, positive
+from .._validate import as_array, finite, positive
 from ..exceptions import InputError, ParameterError
 from ..pose import Pose2D
 from ..sim.params import PlantParams
@@ -361,9 +361,7 @@ class RedundantQPController(_Controller):
         p = self.params
         self.allocator = RedundantAllocator(stage, p, dt, backend=backend, failed=failed,
                                             **allocator_options)
-        self.preload = float(preload)
-        if not math.isfinite(self.preload):
-            raise ParameterError("preload must be finite [N]", name="preload", value=preload)
+        self.preload = finite(preload, "preload")  # [N]
         self.relief = bool(relief) and not self.allocator.failed
         self.integral = bool(integral)
         self.settle_tolerance = positive(settle_tolerance, "settle_tolerance")
