@@ -41,7 +41,7 @@ def test_rotation_centre_matters(rng):
     true = Pose2D(-3e-4, 1e-4, 4e-3)
     panel = move_about(mask, true, center)
     pose = misalignment(panel, mask, center=center)
-    assert np.allclose(pose.as_array(), true.as_array(), atol=1e-13)
+    assert np.allclose(pose.as_array(), true.as_array(), rtol=0, atol=1e-13)
 
 
 def test_paper_equations_on_midpoint_case():
@@ -49,8 +49,9 @@ def test_paper_equations_on_midpoint_case():
     mask = np.array([[-0.06, 0.0], [0.06, 0.0]])
     true = Pose2D(1e-4, -2e-4, 1e-3)
     panel = move_about(mask, true, np.zeros(2))
-    assert np.allclose(misalignment_paper(panel, mask).as_array(), true.as_array(), atol=1e-13)
-    assert np.allclose(misalignment(panel, mask).as_array(), true.as_array(), atol=1e-13)
+    assert np.allclose(misalignment_paper(panel, mask).as_array(), true.as_array(),
+            rtol=0, atol=1e-13)
+    assert np.allclose(misalignment(panel, mask).as_array(), true.as_array(), rtol=0, atol=1e-13)
 
 
 def test_least_squares_residual_with_noise(rng):

@@ -25,7 +25,7 @@ def test_compose_matches_matrix_product(rng):
         a, b = random_pose(rng), random_pose(rng)
         m = homogeneous(a) @ homogeneous(b)
         ab = a @ b
-        assert np.allclose(homogeneous(ab)[:2, 2], m[:2, 2], atol=1e-14)
+        assert np.allclose(homogeneous(ab)[:2, 2], m[:2, 2], rtol=0, atol=1e-14)
         assert math.isclose(math.cos(ab.phi), m[0, 0], abs_tol=1e-14)
         assert math.isclose(math.sin(ab.phi), m[1, 0], abs_tol=1e-14)
 
@@ -35,8 +35,8 @@ def test_inverse_gives_identity(rng):
     pts = rng.normal(size=(10, 2))
     for _ in range(20):
         p = random_pose(rng)
-        assert np.allclose((p @ p.inverse()).apply(pts), pts, atol=1e-13)
-        assert np.allclose((p.inverse() @ p).apply(pts), pts, atol=1e-13)
+        assert np.allclose((p @ p.inverse()).apply(pts), pts, rtol=0, atol=1e-13)
+        assert np.allclose((p.inverse() @ p).apply(pts), pts, rtol=0, atol=1e-13)
 
 
 def test_apply_matches_matrix(rng):
@@ -44,9 +44,9 @@ def test_apply_matches_matrix(rng):
     p = random_pose(rng)
     pts = rng.normal(size=(7, 2))
     want = (homogeneous(p) @ np.c_[pts, np.ones(7)].T).T[:, :2]
-    assert np.allclose(p.apply(pts), want, atol=1e-14)
+    assert np.allclose(p.apply(pts), want, rtol=0, atol=1e-14)
     assert p.apply(pts[0]).shape == (2,)
-    assert np.allclose(p.apply(pts[0]), want[0], atol=1e-14)
+    assert np.allclose(p.apply(pts[0]), want[0], rtol=0, atol=1e-14)
 
 
 def test_frozen_and_array_roundtrip():

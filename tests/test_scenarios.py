@@ -11,7 +11,7 @@ from visalign_opt.experiments import Scenario, marks_in_view, random_scenarios
 def test_default_scenario_is_paper_fig14_start():
     """The default misalignment has IK (U, V, W) = (132.4, −592.6, −1367.6) µm (paper Fig. 14)."""
     q = paper_stage().inverse(Scenario().misalignment) * 1e6
-    assert np.allclose(q[:3], [132.4, -592.6, -1367.6], atol=1e-9)
+    assert np.allclose(q[:3], [132.4, -592.6, -1367.6], rtol=0, atol=1e-9)
 
 
 def test_marks_in_view():

@@ -37,7 +37,7 @@ def general_paper_stage() -> Stage:
 def test_inverse_equals_paper_eqs_13_16(stage, rng):
     """Stage.inverse equals eqs. 13-16 for random poses."""
     for p in poses_within_stroke(stage, rng, 200):
-        assert np.allclose(stage.inverse(p), paper_ik(*p), atol=1e-15)
+        assert np.allclose(stage.inverse(p), paper_ik(*p), rtol=0, atol=1e-15)
 
 
 def test_general_limb_model_equals_closed_form(stage, rng):
@@ -45,8 +45,9 @@ def test_general_limb_model_equals_closed_form(stage, rng):
     general = general_paper_stage()
     for p in poses_within_stroke(stage, rng, 100):
         q = general.inverse(p)
-        assert np.allclose(q, paper_ik(*p), atol=1e-15)
-        assert np.allclose(general.forward(q).as_array(), stage.forward(q).as_array(), atol=1e-13)
+        assert np.allclose(q, paper_ik(*p), rtol=0, atol=1e-15)
+        assert np.allclose(general.forward(q).as_array(), stage.forward(q).as_array(),
+                rtol=0, atol=1e-13)
 
 
 @pytest.mark.parametrize("which", ["paper", "general", "perturbed"])
@@ -74,7 +75,7 @@ def test_jacobian_matches_central_differences(rng):
                 e[k] = step
                 fd = (stage.inverse(p + e, check=False) - stage.inverse(p - e, check=False)) / (
                     2 * step)
-                assert np.allclose(jac[:, k], fd, atol=1e-9)
+                assert np.allclose(jac[:, k], fd, rtol=0, atol=1e-9)
 
 
 def test_paper_jacobian_is_eq_17(stage, rng):
@@ -82,7 +83,7 @@ def test_paper_jacobian_is_eq_17(stage, rng):
     for phi in rng.uniform(-0.04, 0.04, 20):
         a = H * (math.cos(phi) - math.sin(phi)) / 2
         want = np.array([[1, 0, a], [0, 1, a], [-1, 0, a], [0, -1, a]])
-        assert np.allclose(stage.jacobian(Pose2D(0, 0, phi)), want, atol=1e-15)
+        assert np.allclose(stage.jacobian(Pose2D(0, 0, phi)), want, rtol=0, atol=1e-15)
 
 
 def test_internal_mode_and_closure_identity(stage, rng):
@@ -90,8 +91,8 @@ def test_internal_mode_and_closure_identity(stage, rng):
     for p in poses_within_stroke(stage, rng, 200):
         n = stage.internal_mode(p)
         assert math.isclose(np.linalg.norm(n), 1.0, abs_tol=1e-14)
-        assert np.allclose(stage.jacobian(p).T @ n, 0.0, atol=1e-15)
-        assert np.allclose(n, [0.5, -0.5, 0.5, -0.5], atol=1e-15)
+        assert np.allclose(stage.jacobian(p).T @ n, 0.0, rtol=0, atol=1e-15)
+        assert np.allclose(n, [0.5, -0.5, 0.5, -0.5], rtol=0, atol=1e-15)
         u, v, w, x = stage.inverse(p)
         assert abs((u + w) - (v + x)) < 1e-16
 
@@ -103,7 +104,7 @@ def test_internal_mode_general_geometry(rng):
     for p in rng.uniform([-2e-3, -2e-3, -0.02], [2e-3, 2e-3, 0.02], (20, 3)):
         n = true.internal_mode(p)
         assert math.isclose(np.linalg.norm(n), 1.0, abs_tol=1e-14)
-        assert np.allclose(true.jacobian(p).T @ n, 0.0, atol=1e-14)
+        assert np.allclose(true.jacobian(p).T @ n, 0.0, rtol=0, atol=1e-14)
 
 
 def test_paper_fig14_forward_3axis(stage):
@@ -123,7 +124,7 @@ def test_forward_3axis_general_geometry(rng):
     true = paper_stage().perturbed(base_offsets=rng.normal(0, 1e-4, (4, 2)))
     for p in rng.uniform([-1e-3, -1e-3, -0.01], [1e-3, 1e-3, 0.01], (20, 3)):
         q = true.inverse(p, check=False)
-        assert np.allclose(true.forward_3axis(q[:3]).as_array(), p, atol=1e-12)
+        assert np.allclose(true.forward_3axis(q[:3]).as_array(), p, rtol=0, atol=1e-12)
 
 
 def test_inconsistent_readings_are_reported(stage):
@@ -132,7 +133,8 @@ def test_inconsistent_readings_are_reported(stage):
     report = stage.forward(q, return_report=True)
     u, v, w, x = q
     assert math.isclose(report.closure, (u + w - v - x) / 2, abs_tol=1e-15)
-    assert np.allclose(report.residual, np.array([0.25, -0.25, 0.25, -0.25]) * 1e-6, atol=1e-13)
+    assert np.allclose(report.residual, np.array([0.25, -0.25, 0.25, -0.25]) * 1e-6,
+            rtol=0, atol=1e-13)
     assert math.isclose(stage.closure_residual(q), 0.5e-6, abs_tol=1e-15)
     with pytest.raises(KinematicsError, match="inconsistent"):
         stage.forward(q, max_inconsistency=0.1e-6)
@@ -143,7 +145,8 @@ def test_least_squares_forward_general_equals_paper_on_noise(stage, rng):
     general = general_paper_stage()
     for p in poses_within_stroke(stage, rng, 30):
         q = stage.inverse(p) + rng.normal(0, 1e-7, 4)
-        assert np.allclose(general.forward(q).as_array(), stage.forward(q).as_array(), atol=1e-13)
+        assert np.allclose(general.forward(q).as_array(), stage.forward(q).as_array(),
+                rtol=0, atol=1e-13)
 
 
 def test_vectorised_forms_match_single(stage, rng):
@@ -154,7 +157,7 @@ def test_vectorised_forms_match_single(stage, rng):
     assert q.shape == (50, 4) and jac.shape == (50, 4, 3)
     for i, p in enumerate(poses):
         assert np.allclose(q[i], stage.inverse(p), rtol=0, atol=1e-16)
-        assert np.allclose(jac[i], stage.jacobian(Pose2D(*p)), atol=1e-16)
+        assert np.allclose(jac[i], stage.jacobian(Pose2D(*p)), rtol=0, atol=1e-16)
     assert np.allclose(stage.internal_mode(poses)[7], stage.internal_mode(poses[7]))
 
 
@@ -164,18 +167,19 @@ def test_stroke_error_names_joint_and_excess(stage):
         stage.inverse(Pose2D(3.5e-3, 0.0, 0.0))
     err = info.value
     assert err.joints == ("U", "W")
-    assert np.allclose(err.excess, [0.5e-3, 0.5e-3], atol=1e-15)
+    assert np.allclose(err.excess, [0.5e-3, 0.5e-3], rtol=0, atol=1e-15)
     assert "U by 500.0 µm" in str(err)
     q = stage.inverse(Pose2D(3.5e-3, 0.0, 0.0), check=False)
     assert math.isclose(q[0], 3.5e-3, abs_tol=1e-15)
-    assert np.allclose(stage.stroke_excess(q), [0.5e-3, 0, 0.5e-3, 0], atol=1e-15)
+    assert np.allclose(stage.stroke_excess(q), [0.5e-3, 0, 0.5e-3, 0], rtol=0, atol=1e-15)
 
 
 def test_perturbed_axis_offset_is_encoder_zero_error(stage):
     """A base offset δ along U's axis makes U read δ less at every pose (q0 is kept)."""
     true = stage.perturbed(axis_offsets=[50e-6, 0, 0, 0])
     for p in (Pose2D(), Pose2D(1e-3, 2e-4, 5e-3)):
-        assert np.allclose(true.inverse(p) - stage.inverse(p), [-50e-6, 0, 0, 0], atol=1e-15)
+        assert np.allclose(true.inverse(p) - stage.inverse(p), [-50e-6, 0, 0, 0],
+                rtol=0, atol=1e-15)
 
 
 def test_perturbed_h_scale_changes_rotation_gain(stage):
@@ -223,3 +227,24 @@ def test_unreachable_readings_raise(stage):
     """Readings implying |sin| > 1 raise KinematicsError instead of returning NaN."""
     with pytest.raises(KinematicsError):
         stage.forward(np.full(4, 0.1))
+
+
+@pytest.mark.parametrize("h", [True, "0.15", np.nan, -0.1])
+def test_paper_stage_rejects_non_numbers(h):
+    """paper_stage accepts real numbers only: bools, strings, NaN, negatives are InputError."""
+    with pytest.raises(InputError):
+        paper_stage(h=h)
+
+
+def test_paper_stage_accepts_numpy_scalars():
+    """A numpy float is a real number: the same stage as with a Python float."""
+    assert np.allclose(paper_stage(h=np.float32(0.15)).inverse(Pose2D(1e-4, 0, 1e-3)),
+                       paper_stage(h=0.15).inverse(Pose2D(1e-4, 0, 1e-3)), rtol=0, atol=1e-9)
+
+
+def test_stroke_must_be_a_number():
+    """A stroke given as a string is a StageGeometryError, not a TypeError."""
+    from visalign_opt import StageGeometryError
+
+    with pytest.raises(StageGeometryError):
+        paper_stage(stroke="3e-3")

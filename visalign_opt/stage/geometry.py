@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import as_array
-from ..exceptions import StageGeometryError
+from ..exceptions import InputError, StageGeometryError
 
 JOINT_NAMES: tuple[str, ...] = ("U", "V", "W", "X")
 
@@ -58,8 +58,8 @@ def paper_limbs(h: float = 0.15) -> tuple[Limb, ...]:
     Base points P, Q, R, S and platform corners A, B, C, D at (±h/2, ±h/2); joints
     U = x_B - x_Q, V = y_C - y_R, W = x_S - x_D, X = y_P - y_A.
     """
-    if not (math.isfinite(h) and h > 0):
-        raise StageGeometryError(f"h must be finite and > 0, got {h!r}")
+    if isinstance(h, bool) or not isinstance(h, int | float) or not (math.isfinite(h) and h > 0):
+        raise InputError(f"h must be finite and > 0 [m], got {h!r}", name="h")
     a = h / 2.0
     p, q, r, s = (-a, -a), (a, -a), (a, a), (-a, a)  # base points P Q R S
     corner_a, corner_b, corner_c, corner_d = p, q, r, s  # platform corners A B C D at home

@@ -65,7 +65,7 @@ class Stage:
         limbs = tuple(limbs)
         if len(limbs) < 3:
             raise StageGeometryError(f"a planar stage needs at least 3 limbs, got {len(limbs)}")
-        if not (math.isfinite(stroke) and stroke > 0):
+        if not _positive_real(stroke):
             raise StageGeometryError(f"stroke must be finite and > 0 [m], got {stroke!r}")
         self.limbs = limbs
         self.stroke = float(stroke)
@@ -283,9 +283,16 @@ class Stage:
 
 def paper_stage(h: float = 0.15, stroke: float = 3e-3) -> Stage:
     """The paper's 4PPR stage: base and platform squares of side ``h`` [m], ±``stroke`` [m]."""
-    if not (isinstance(h, int | float) and math.isfinite(h) and h > 0):
+    if not _positive_real(h):
         raise InputError(f"h must be finite and > 0 [m], got {h!r}", name="h")
-    return Stage(paper_limbs(h), stroke, paper_h=float(h))
+    return Stage(paper_limbs(float(h)), stroke, paper_h=float(h))
+
+
+def _positive_real(value: object) -> bool:
+    """True for a finite real number > 0 (Python or numpy), False for bools and the rest."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
+        return False
+    return math.isfinite(float(value)) and float(value) > 0
 
 
 __all__ = ["ForwardResult", "JOINT_NAMES", "Stage", "paper_stage"]
