@@ -188,3 +188,22 @@ def test_bad_inputs_raise_library_errors():
         RedundantAllocator(STAGE, PARAMS, reserve=250.0)
     with pytest.raises(ParameterError):
         RedundantAllocator(STAGE, PARAMS, cbf_rate=1.5)
+
+
+def test_fresh_allocator_ignores_recycled_memory(monkeypatch):
+    """A new allocator solves correctly even if numpy hands it memory full of NaN."""
+    real_empty = np.empty
+
+    def nan_empty(shape, dtype=float, **kwargs):
+        out = real_empty(shape, dtype=dtype, **kwargs)
+        if np.issubdtype(out.dtype, np.floating):
+            out.fill(np.nan)
+        return out
+
+    monkeypatch.setattr(np, "empty", nan_empty)
+    alloc = RedundantAllocator(paper_stage(), PlantParams())
+    monkeypatch.setattr(np, "empty", real_empty)
+    res = alloc.allocate(Pose2D(), [30.0, -10.0, 0.5])
+    clean = RedundantAllocator(paper_stage(), PlantParams()).allocate(Pose2D(), [30.0, -10.0, 0.5])
+    assert res.found and res.status == "optimal"
+    np.testing.assert_allclose(res.u, clean.u, rtol=0, atol=1e-9)

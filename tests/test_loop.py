@@ -26,28 +26,39 @@ def test_default_scenario_aligns_with_the_4axis_qp():
     assert result.n_moves <= 2
     d = true_residual(setup)
     assert abs(d.x) <= 1e-6 and abs(d.y) <= 1e-6 and abs(d.phi) <= 5e-6
-    assert result.final_true == pytest.approx(d)  # the result reports the true state it saw
+    assert result.final_true == d  # the last look reports the simulator's true state
     tact = result.tact
     assert math.isclose(tact["total"], sum(v for k, v in tact.items() if k != "total"))
     assert tact["motion"] > 0 and tact["capture"] >= 2 / 15 - 1e-9
     assert "aligned" in result.report()
 
 
-def test_every_move_is_traced_and_consistent():
-    """Traces cover every control step; encoders track the true carriages to the quantum."""
-    result, _ = run_scenario(Scenario(), "qp4", final_hold=0.0)
+def test_every_control_step_is_traced():
+    """Traces hold one row per plant step (1 ms apart); forces finite and within ±200 N."""
+    setup = build_setup(Scenario(), "qp4")
+    result = align(setup.plant, setup.scene, setup.controller, setup.plan)
     tr = result.traces()
-    assert tr is not None and tr.t.size > 30
-    assert np.all(np.diff(tr.t) > 0)
+    assert tr is not None
+    assert tr.t.size == round(setup.plant.state.t / 1e-3)
+    assert np.allclose(np.diff(tr.t), 1e-3, rtol=0, atol=1e-12)
     assert np.all(np.isfinite(tr.u)) and np.max(np.abs(tr.u)) <= 200.0 + 1e-9
+    # the reference is sampled at the same instants as the encoders: it ends at the target
+    assert np.allclose(tr.q_ref[-1], result.cycles[-2].q_target, rtol=0, atol=1e-15)
 
 
 def test_paper_recipe_aligns_but_slower():
-    """The paper's 3-axis recipe (quintic 0.6 s) also aligns, but takes longer than the QP."""
-    fast, _ = run_scenario(Scenario(), "qp4", final_hold=0.0)
-    slow, _ = run_scenario(Scenario(), "pid3", final_hold=0.0, max_cycles=6)
-    assert slow.tact["motion"] >= 0.6
-    assert slow.tact["total"] > 2 * fast.tact["total"]
+    """On the same worlds the paper's 3-axis recipe (quintic 0.6 s) aligns too, but slower."""
+    from visalign_opt.experiments import random_scenarios
+
+    fast, slow = [], []
+    for scenario in [Scenario(), *random_scenarios(3, seed=5)]:
+        qp, _ = run_scenario(scenario, "qp4", final_hold=0.0)
+        paper, _ = run_scenario(scenario, "pid3", final_hold=0.0, max_cycles=6)
+        assert qp.success and paper.success
+        assert paper.tact["motion"] >= 0.6 * paper.n_moves - 1e-9
+        fast.append(qp.tact["total"])
+        slow.append(paper.tact["total"])
+    assert np.median(slow) > 2 * np.median(fast)
 
 
 def test_relief_hold_leaves_little_internal_force():
@@ -87,6 +98,19 @@ def test_plan_failure_is_reported():
 
     result = align(setup.plant, setup.scene, setup.controller, failing_plan)
     assert result.reason == "plan_infeasible" and not result.success
+    assert result.n_moves == 0 and setup.plant.state.pose == Pose2D()
+
+
+def test_default_qp_controller_with_relief_is_left_as_it_was():
+    """A QP controller with its per-move relief still aligns; align() restores its settings."""
+    from visalign_opt.control import RedundantQPController
+
+    setup = build_setup(Scenario(), "qp4")
+    ctrl = RedundantQPController(setup.stage, setup.params, 1e-3)  # relief after every move
+    before = (ctrl.relief, ctrl.settle_tolerance)
+    result = align(setup.plant, setup.scene, ctrl, setup.plan, final_hold=0.2)
+    assert result.success and all(c.settled for c in result.cycles if c.traces is not None)
+    assert (ctrl.relief, ctrl.settle_tolerance) == before
 
 
 def test_tolerance_validation():

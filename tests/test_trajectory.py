@@ -349,3 +349,16 @@ def test_scalar_sample_equals_vectorised_sample():
             for name in ("velocity", "acceleration", "q", "qd", "qdd"):
                 assert np.allclose(getattr(one, name), getattr(many, name)[0], rtol=1e-12,
                                    atol=1e-15), name
+
+
+def test_plan_does_not_depend_on_earlier_plans():
+    """The same move planned before and after other moves gives the identical trajectory."""
+    planner = TrajectoryPlanner(paper_stage(), KinematicLimits())
+    p0, p1 = Pose2D(), Pose2D(750e-6, 25e-6, -8.2e-3)
+    first = planner.plan(p0, p1)
+    planner.plan(Pose2D(), Pose2D(1e-6, -2e-6, 3e-6))
+    planner.plan(Pose2D(2e-4, 0, 0), Pose2D(-9e-4, 5e-4, 8e-3))
+    again = planner.plan(p0, p1)
+    t = np.linspace(0.0, first.duration, 101)
+    assert again.duration == first.duration
+    assert np.array_equal(again.sample_many(t).q, first.sample_many(t).q)

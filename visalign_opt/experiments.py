@@ -238,10 +238,13 @@ def _warm_up_detector(scene: Any) -> None:
     as vision time."""
     if scene.spec in _WARMED_UP:
         return
-    from .vision import detect_marks
+    from .vision import detect_marks, render_marks
 
-    for image in scene.capture(Pose2D()).images:
-        detect_marks(image, scene.spec)
+    # a frame of its own (not scene.capture): the scene's noise generator stays untouched,
+    # so a run's camera noise does not depend on what ran before it in the process
+    image, _ = render_marks(scene.spec, circle=(320.0, 240.0), cross=(340.0, 230.0),
+                            noise_sigma=5.0, rng=0)
+    detect_marks(image, scene.spec)
     _WARMED_UP.add(scene.spec)
 
 

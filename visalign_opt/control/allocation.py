@@ -633,7 +633,7 @@ class RedundantAllocator:
         jac90 = stage.jacobian(Pose2D(0.0, 0.0, math.pi / 2))
         null0, null90 = _minors(jac0), _minors(jac90)
         self._geo = np.array([jac0[:, 2], jac90[:, 2], null0, null90])
-        self._w = np.empty(3)  # W, per step: 1/‖J col‖² per wrench component
+        self._w = np.zeros(3)  # W, per step: 1/‖J col‖² per wrench component
         self._mass_c = np.full(4, params.carriage_mass)
         rho = self.internal_weight * (1e-2 if self.failed else 1.0)
         self._cfg = np.array([rho, self.smoothness, 1.0 if null0[0] > 0 else -1.0,
@@ -644,9 +644,11 @@ class RedundantAllocator:
         self._backend = make_backend(backend, 4, 4)
         # preallocated per-step data; bounds stacked DAQP-style: (u bounds, row bounds)
         self._jac = jac0.copy()
-        self._n = np.empty(4)
-        self._P = np.empty((4, 4))
-        self._qv = np.empty(4)
+        self._n = np.zeros(4)
+        # zeros, not empty: the fill kernel writes P only where it differs from its previous
+        # value, so a NaN left in recycled memory would never be overwritten
+        self._P = np.zeros((4, 4))
+        self._qv = np.zeros(4)
         self._G = np.zeros((4, 4))
         self._bl = np.concatenate([np.full(4, -umax), np.full(4, -_BIG)])
         self._bu = np.concatenate([np.full(4, umax), np.full(4, _BIG)])
@@ -656,7 +658,7 @@ class RedundantAllocator:
         self._target = 0.0
         self._changed = 3  # P and G changed since the backend last saw them
         self._zeros4 = np.zeros(4)
-        self._scratch = np.empty((4, 4))
+        self._scratch = np.zeros((4, 4))
         self.u_prev = np.zeros(4)
         _fill_kernel(0.0, self._wrench, 0.0, self._zeros4, self._zeros4, True, self._geo,
                      self._w, self._mass_c, self._cfg, self.u_prev, self._jac, self._n,

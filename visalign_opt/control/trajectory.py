@@ -21,9 +21,11 @@ The limits then read |s'| ≤ κ_v T, |s''| ≤ κ_a T², |s'''| ≤ κ_j T³ an
 (T³ − 3T_k²T + 2T_k³ = (T − T_k)²(T + 2T_k) ≥ 0), so every iterate is feasible for the true
 limits. The resulting LP (minimum time) or QP (minimum jerk at fixed T) is a CasADi ``qpsol``
 built once with parameters for the move, the limits and T_k; ``plan`` updates T_k until it is
-stationary (a Newton iteration on T), each solve given the previous solution as initial guess.
-The first T_k is the exact 1-D bound of the line times the last plan's grid ratio, so one LP
-usually suffices (the loss from the tangents is ≈ ((T − T_k)/T)²/2).
+stationary (a Newton iteration on T), each solve given the previous iterate as initial guess.
+The first T_k is the exact 1-D bound of the line times a fixed grid ratio, so one or two LPs
+suffice (the loss from the tangents is ≈ ((T − T_k)/T)²/2). Nothing carries over from one
+``plan`` call to the next: the same move always gives the same trajectory, whatever was
+planned before (a closed-loop run must not depend on the runs before it).
 """
 
 from __future__ import annotations
@@ -631,8 +633,7 @@ class TrajectoryPlanner:
         t0 = time.perf_counter()
         self._build(solver, solver_options or {})
         self.build_time = time.perf_counter() - t0
-        self._warm: dict[str, Any] | None = None
-        self._ratio = 1.0005  # T / T_estimate of the last plan: the next first guess
+        self._ratio = 1.0005  # typical T / T_estimate of the 40-segment grid: the first guess
 
     # decision vector: [T, s (N+1), y1 (N+1), y2 (N+1), y3 (N), σ (N+1, with dynamics)]
     def _build(self, solver: str | None, solver_options: dict[str, Any]) -> None:
@@ -790,7 +791,7 @@ class TrajectoryPlanner:
             acc = min(acc, _force_capacity(self.stage, self.dynamics, usable, q0, q1, p0, p1))
         T_estimate = min_time_1d(1.0, kappa[0], acc, kappa[2])
         Tk = T_fixed if T_fixed is not None else T_estimate * self._ratio
-        warm = self._warm or {}
+        warm: dict[str, Any] = {}
         # where the force rows are first linearised: the quintic's s(τ) and s'(τ)
         tau = np.linspace(0.0, 1.0, self.n + 1)
         s_nodes = tau**3 * (10 + tau * (-15 + 6 * tau))
@@ -834,9 +835,6 @@ class TrajectoryPlanner:
             raise TrajectoryInfeasible(
                 f"{self.objective} plan did not converge in {self.max_iterations} iterations",
                 diagnostics={"statuses": status, "T_k": Tk})
-        self._warm = warm
-        if T_fixed is None:
-            self._ratio = Tk / T_estimate
         _, s_nodes, s1_nodes, s2_nodes, jerk, _ = self._unpack(x)
         law = _JerkLaw(Tk if T_fixed is None else T_fixed,
                        np.column_stack([s_nodes, s1_nodes, s2_nodes]), jerk)
