@@ -24,7 +24,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--json", default="results/paper_fig14.json")
     parser.add_argument("--plots", default="results/paper_fig14")
-    parser.add_argument("--fast", action="store_true", help="accepted for uniformity")
+    parser.add_argument("--fast", action="store_true",
+                        help="accepted for uniformity: the two runs take a few seconds anyway")
     args = parser.parse_args(argv)
     stage = paper_stage()
     rows, runs = [], {}
@@ -53,7 +54,10 @@ def main(argv=None) -> int:
     write_json(args.json, {"rows": rows, "tact": tact,
                            "paper_ik_start_um": PAPER_IK_START_UM,
                            "paper_ik_after_cycle1_um": PAPER_IK_AFTER_1_UM,
-                           "speedup_qp4_vs_paper": tact["pid3"]["total"] / tact["qp4"]["total"]})
+                           "aligned": {k: r.success for k, r in runs.items()},
+                           "speedup_qp4_vs_paper": (tact["pid3"]["total"] / tact["qp4"]["total"]
+                                                    if all(r.success for r in runs.values())
+                                                    else None)})
     return 0
 
 

@@ -272,3 +272,13 @@ def test_reset_beyond_the_end_stops_is_refused():
     with pytest.raises(StrokeError, match="U"):
         plant.reset(Pose2D(3.1e-3, 0.0, 0.0))
     assert plant.state.pose == Pose2D()
+
+
+def test_plant_rejects_params_that_disagree_with_the_stage():
+    """A stage of one size with parameters of another is a ParameterError, not a silent mix."""
+    from visalign_opt import ParameterError
+
+    with pytest.raises(ParameterError, match="disagree"):
+        StagePlant(paper_stage(stroke=2e-3), PlantParams())
+    with pytest.raises(ParameterError, match="disagree"):
+        StagePlant(paper_stage(h=0.2), PlantParams())

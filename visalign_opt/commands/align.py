@@ -22,6 +22,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--friction-scale", type=float, default=1.0,
                         help="true friction relative to nominal")
     parser.add_argument("--backlash-um", type=float, default=0.0, help="true backlash [µm]")
+    parser.add_argument("--preload", type=float, default=0.0,
+                        help="internal-force preload the QP controller holds [N] (takes up "
+                             "backlash; the standard backlash scenario uses 30)")
     parser.add_argument("--max-cycles", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", metavar="PATH", help="write the metrics as JSON")
@@ -34,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = Scenario("cli", dx=args.dx_um * 1e-6, dy=args.dy_um * 1e-6,
                         dphi=args.dphi_urad * 1e-6, base_offset_u=args.base_offset_um * 1e-6,
                         friction_scale=args.friction_scale, backlash=args.backlash_um * 1e-6,
-                        seed=args.seed)
+                        qp_preload=args.preload, seed=args.seed)
     result, metrics = run_scenario(scenario, args.controller, max_cycles=args.max_cycles)
     print(result.report())
     if args.json:

@@ -45,9 +45,13 @@ def run(args: argparse.Namespace) -> int:
                   f"internal force {m['hold_final_internal_N']:.2f} N (true plant value), "
                   f"platform drift {m['hold_drift_um'] * 1e3:.0f} nm")
     if len(names) > 1:
-        fast, slow = (results[k].tact["total"] for k in results)
-        print(f"\ntact time: 4-axis QP {fast * 1e3:.0f} ms vs paper recipe {slow * 1e3:.0f} ms "
-              f"({slow / fast:.1f}× slower)")
+        fast, slow = (results[k] for k in results)
+        if fast.success and slow.success:
+            t_fast, t_slow = fast.tact["total"], slow.tact["total"]
+            print(f"\ntact time: 4-axis QP {t_fast * 1e3:.0f} ms vs paper recipe "
+                  f"{t_slow * 1e3:.0f} ms ({t_slow / t_fast:.1f}× slower)")
+        else:
+            print("\nno tact-time ratio: not every run aligned")
     if not args.no_report:
         from ..report_html import write_report
 

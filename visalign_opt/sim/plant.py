@@ -107,7 +107,8 @@ class StagePlant:
         params: physical parameters; default :class:`PlantParams` (DESIGN §5).
         true_stage: the real geometry (default: ``stage``), e.g.
             ``stage.perturbed(axis_offsets=[50e-6, 0, 0, 0])``.
-        rng: random generator for stochastic effects; the default model is deterministic.
+        rng: random generator kept for stochastic extensions; the model itself is
+            deterministic and draws nothing from it.
         substep: longest integration sub-step [s]; default ``DEFAULT_COURANT / ω_max`` with
             ω_max the stiffest mode (limbs and end stops), about 1.5 µs with the defaults.
 
@@ -129,7 +130,13 @@ class StagePlant:
         self.stage = stage
         self.true_stage = true_stage
         self.params = params
-        self.rng = rng if rng is not None else np.random.default_rng()
+        self.rng = rng
+        if stage.stroke != params.stroke or (stage.paper_h is not None
+                                             and abs(stage.paper_h - params.h) > 1e-12):
+            raise ParameterError(
+                f"stage (h {stage.paper_h}, stroke {stage.stroke}) and params (h {params.h}, "
+                f"stroke {params.stroke}) disagree: build both from the same values",
+                name="params")
         self._geo = _geometry(true_stage)
         self._prm = self._param_vector(params)
         self._powered = np.array(params.powered, dtype=float)
