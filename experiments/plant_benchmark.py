@@ -1,6 +1,8 @@
-"""How fast and how accurate is the stage simulator? Prints tables, writes
-results/plant_benchmark.json (wall time per simulated second, energy drift, sub-step
-refinement error)."""
+"""How fast and how accurate is the stage simulator?
+
+Prints tables, writes results/plant_benchmark.json (wall time per simulated second, energy
+drift, sub-step refinement error).
+"""
 
 import sys
 

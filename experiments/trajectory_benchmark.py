@@ -1,5 +1,7 @@
-"""Minimum-time trajectories vs ruckig's bound and the quintic baselines; 3- vs 4-axis under
-force limits. Prints tables, writes results/trajectory_benchmark.json."""
+"""Minimum-time trajectories vs ruckig's bound and the quintic baselines.
+
+Also 3- vs 4-axis under force limits. Prints tables, writes results/trajectory_benchmark.json.
+"""
 
 import sys
 

@@ -33,7 +33,7 @@ def _move(goal=TARGET, rise=0.6):
 
 @pytest.mark.parametrize("integral", [True, False])
 def test_gains_place_the_closed_loop_poles_at_the_bandwidth(integral):
-    """m s³ + Kd s² + Kp s + Ki (or m s² + Kd s + Kp) has all roots at −2π·bandwidth."""
+    """All roots of m s³ + Kd s² + Kp s + Ki (or m s² + Kd s + Kp) are at −2π·bandwidth."""
     mass, bw = 7.5, 25.0
     kp, kd, ki = pid_gains(mass, bw, integral=integral)
     coeffs = [mass, kd, kp, ki] if integral else [mass, kd, kp]

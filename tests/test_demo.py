@@ -7,7 +7,7 @@ import sys
 
 
 def test_demo_compare_writes_report(tmp_path):
-    """demo --compare exits 0, reports both runs and writes index.html with its figures."""
+    """``demo --compare`` exits 0, reports both runs and writes index.html with its figures."""
     out = tmp_path / "report"
     proc = subprocess.run([sys.executable, "-m", "visalign_opt.cli", "demo", "--compare",
                            "--out", str(out)], capture_output=True, text=True, timeout=300,

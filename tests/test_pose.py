@@ -20,7 +20,7 @@ def random_pose(rng: np.random.Generator) -> Pose2D:
 
 
 def test_compose_matches_matrix_product(rng):
-    """a @ b equals the product of the homogeneous matrices."""
+    """``a @ b`` equals the product of the homogeneous matrices."""
     for _ in range(50):
         a, b = random_pose(rng), random_pose(rng)
         m = homogeneous(a) @ homogeneous(b)
@@ -31,7 +31,7 @@ def test_compose_matches_matrix_product(rng):
 
 
 def test_inverse_gives_identity(rng):
-    """p @ p.inverse() maps every point to itself."""
+    """``p @ p.inverse()`` maps every point to itself."""
     pts = rng.normal(size=(10, 2))
     for _ in range(20):
         p = random_pose(rng)

@@ -26,8 +26,10 @@ def quintic(stage, t: float, start: Pose2D, goal: Pose2D, duration: float = 0.3)
 
 @pytest.mark.parametrize("stage", [paper_stage(), GENERAL], ids=["paper", "general"])
 def test_mujoco_joints_agree_with_inverse_kinematics_over_a_motion(stage):
-    """Over a PD-driven move the MuJoCo carriage slides equal Stage.inverse(platform) ≤ 0.01 µm
-    (friction off: it is not kinematics, and MuJoCo's soft friction rows loosen the chain)."""
+    """Over a PD-driven move the MuJoCo carriage slides equal Stage.inverse(platform) ≤ 0.01 µm.
+
+    Friction is off: it is not kinematics, and MuJoCo's soft friction rows loosen the chain.
+    """
     sim = MujocoStage(stage, PlantParams(**NO_COULOMB))
     start = Pose2D(0.3e-3, -0.2e-3, 1e-3)
     sim.reset(start)
@@ -59,8 +61,10 @@ def test_mujoco_internal_mode_forcing_moves_nothing(stage):
 @pytest.mark.parametrize("powered", [(True,) * 4, (True, True, True, False)],
                          ids=["4-axis", "3-axis"])
 def test_one_controller_on_both_plants_reaches_the_same_pose(powered):
-    """The same joint PID drives StagePlant and MuJoCo to the same final pose (≤ 0.1 µm), and
-    their platform trajectories agree within 0.1 µm throughout the move."""
+    """The same joint PID drives StagePlant and MuJoCo to the same final pose (≤ 0.1 µm).
+
+    Their platform trajectories also agree within 0.1 µm throughout the move.
+    """
     stage = paper_stage()
     params = PlantParams(**NO_COULOMB, powered=powered)
     active = np.array(powered, dtype=float)
@@ -88,9 +92,11 @@ def test_mujoco_step_rejects_a_period_off_its_time_grid():
 @pytest.mark.parametrize("axis_pair, u, slides", [((0, 2), 7.25, True), ((1, 3), 7.25, True),
                                                   ((0, 2), 6.5, False)])
 def test_friction_breakaway_and_sliding_agree_with_mujoco(axis_pair, u, slides):
-    """Two carriages pushing the same way against 7 N friction each: above it both plants
-    slide the same way at the same speed (0.2 %); below it ours is exactly still and MuJoCo's
-    friction (noslip, stiff reference) creeps less than 1 nm."""
+    """Two carriages pushing the same way against 7 N friction each.
+
+    Above it both plants slide the same way at the same speed (0.2 %); below it ours is exactly
+    still and MuJoCo's friction (noslip, stiff reference) creeps less than 1 nm.
+    """
     params = PlantParams(friction_coulomb=7.0, friction_static=7.0, encoder_resolution=0.0)
     ours, theirs = StagePlant(paper_stage(), params), MujocoStage(paper_stage(), params)
     force = np.zeros(4)

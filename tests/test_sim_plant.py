@@ -92,8 +92,11 @@ def test_saturation_and_unpowered_axis():
 
 
 def test_backdriven_axis_follows_the_platform():
-    """An unpowered X carriage is dragged by its limb: over 20 ms its momentum change equals
-    the impulse of −(f_X + F_fric(ċ_X)) (Newton's law for the carriage)."""
+    """An unpowered X carriage is dragged by its limb.
+
+    Over 20 ms its momentum change equals the impulse of −(f_X + F_fric(ċ_X)) (Newton's law
+    for the carriage).
+    """
     params = PlantParams.three_axis()
     plant = StagePlant(params=params)
     u = np.array([0.0, 30.0, 0.0, 0.0])  # push V (+y): X = −Δy must follow negative
@@ -238,8 +241,10 @@ def test_backlash_lets_the_platform_travel_half_the_gap_before_the_limbs_bite():
 
 
 def test_settle_relaxes_a_preload_until_stiction_holds_it():
-    """Carriages squeezed along n relax under u = 0 until friction holds |nᵀf| ≤ 2 F_s
-    (possibly overshooting to the other sign: the limbs are lightly damped)."""
+    """Carriages squeezed along n relax under u = 0 until friction holds |nᵀf| ≤ 2 F_s.
+
+    They may overshoot to the other sign: the limbs are lightly damped.
+    """
     stage = paper_stage()
     params = PlantParams()
     plant = StagePlant(stage, params)

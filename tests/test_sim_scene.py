@@ -36,8 +36,10 @@ def test_truth_centres_match_hand_computed_mark_positions():
 
 
 def test_true_misalignment_agrees_with_the_rigid_fit_and_aligns_the_marks():
-    """true_misalignment equals misalignment(panel, mask, centre = platform) and, applied, it
-    puts every ring on its cross."""
+    """true_misalignment equals misalignment(panel, mask, centre = platform).
+
+    Applied, it puts every ring on its cross.
+    """
     scene = Scene(panel_offset=PANEL)
     pose = Pose2D(0.4e-3, -0.2e-3, 1.5e-3)
     corr = scene.true_misalignment(pose)
@@ -48,8 +50,10 @@ def test_true_misalignment_agrees_with_the_rigid_fit_and_aligns_the_marks():
 
 
 def test_image_darkness_centroid_matches_the_marks():
-    """Without noise, blur and illumination, the darkness centroid of a frame is the
-    area-weighted mean of the (separate) ring and cross centres."""
+    """Without noise, blur and illumination, the darkness centroid is the marks' mean centre.
+
+    The mean is area-weighted over the (separate) ring and cross centres of the frame.
+    """
     spec = MarkSpec.paper()
     scene = Scene(panel_offset=Pose2D(1.7e-3, 0.3e-3, 0.0), noise_sigma=0.0,
                   render_options={"blur_sigma": 0.0}, rng=0)
@@ -102,7 +106,7 @@ def test_camera_pitch_rescales_the_marks():
 
 
 def test_bad_scene_arguments_are_rejected():
-    """fps ≤ 0, a camera count that does not match the marks and a non-pose raise."""
+    """``fps`` ≤ 0, a camera count that does not match the marks and a non-pose raise."""
     with pytest.raises(ParameterError, match="fps"):
         Scene(fps=0.0)
     with pytest.raises(ParameterError, match="camera"):
@@ -115,8 +119,10 @@ def test_bad_scene_arguments_are_rejected():
 
 @pytest.mark.parametrize("pose", [Pose2D(), Pose2D(-0.5e-3, 0.3e-3, 1e-3)])
 def test_misalignment_measured_from_the_frames_matches_the_truth(pose):
-    """Detecting the marks in both frames and fitting the rigid correction about the platform
-    centre recovers true_misalignment to 0.3 µm and 5 µrad."""
+    """Detection and a rigid fit about the platform centre recover true_misalignment.
+
+    Marks detected in both frames give the correction to 0.3 µm and 5 µrad.
+    """
     from visalign_opt.vision import detect_marks
 
     scene = Scene(panel_offset=PANEL, rng=5)
@@ -133,8 +139,10 @@ def test_misalignment_measured_from_the_frames_matches_the_truth(pose):
 
 
 def test_illumination_jitter_changes_the_gradient_between_frames():
-    """With jitter the background brightness ratio across a frame differs frame to frame;
-    without it two frames of the same pose have the same noise-free illumination."""
+    """With jitter the background brightness ratio across a frame differs frame to frame.
+
+    Without it two frames of the same pose have the same noise-free illumination.
+    """
     opts = {"gradient": (0.2, 0.0), "blur_sigma": 0.0}
 
     def edge_ratio(scene: Scene) -> float:

@@ -76,8 +76,10 @@ def test_geometric_error_with_joint_pd_settles_at_series_stiffness_times_inconsi
 
 
 def test_geometric_error_with_integral_action_winds_up_to_the_force_limit():
-    """With joint integrators nᵀf follows k n_U δ (1 − e^{−t/τ}), τ = (k + kp)/ki, until
-    all four motors saturate at nᵀu = Σ|u_max|/2."""
+    """With joint integrators nᵀf follows k n_U δ (1 − e^{−t/τ}), τ = (k + kp)/ki.
+
+    It does so until all four motors saturate at nᵀu = Σ|u_max|/2.
+    """
     stage = paper_stage()
     params = PlantParams(**FRICTIONLESS, encoder_resolution=0.0)
     plant = StagePlant(stage, params, true_stage=stage.perturbed(axis_offsets=[OFFSET, 0, 0, 0]))
@@ -131,8 +133,10 @@ def stick_phases(stuck: np.ndarray) -> int:
 
 
 def test_slow_ramp_shows_stick_slip_with_stribeck_friction():
-    """A 100 µm/s ramp sticks and slips repeatedly when F_s > F_c (paper Fig. 15), with no creep
-    while stuck; with F_s = F_c the same ramp slides smoothly."""
+    """A 100 µm/s ramp sticks and slips repeatedly when F_s > F_c (paper Fig. 15).
+
+    There is no creep while stuck; with F_s = F_c the same ramp slides smoothly.
+    """
     stuck, pos, err = ramp(PlantParams(), 1e-4)
     assert stick_phases(stuck) >= 5
     assert np.ptp(err) > 2e-6  # saw-tooth tracking error of microns
@@ -145,8 +149,10 @@ def test_slow_ramp_shows_stick_slip_with_stribeck_friction():
 
 @pytest.mark.parametrize("x_target, hits", [(2.9e-3, False), (3.2e-3, True)])
 def test_hard_stop_is_hit_only_past_the_stroke(x_target, hits):
-    """A smooth move to x = 2.9 mm hits nothing; to 3.2 mm hits U and W (only), latched,
-    and the stop holds the carriage within the PD force / stop stiffness of the stroke."""
+    """A smooth move to x = 2.9 mm hits nothing; to 3.2 mm hits U and W (only), latched.
+
+    The stop holds the carriage within the PD force / stop stiffness of the stroke.
+    """
     stage = paper_stage()
     params = PlantParams()
     plant = StagePlant(stage, params)

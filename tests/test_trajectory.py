@@ -228,8 +228,11 @@ def test_min_jerk_respects_binding_limits():
 
 
 def test_infeasible_limits_raise():
-    """A fixed duration below the bound, friction above the force limit, or a goal beyond the
-    stroke raise TrajectoryInfeasible."""
+    """Infeasible requests raise TrajectoryInfeasible.
+
+    These are a fixed duration below the bound, friction above the force limit, or a goal
+    beyond the stroke.
+    """
     p0, p1 = DESIGN_MOVE
     short = 0.9 * kinematic_bound(STAGE, p0, p1, LIMITS)
     with pytest.raises(TrajectoryInfeasible) as info:

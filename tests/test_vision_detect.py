@@ -315,8 +315,10 @@ def test_fuzz_never_crashes_nor_returns_nan(method):
        dtype=st.sampled_from([np.uint8, np.uint16, np.float32]),
        h=st.integers(90, 520), w=st.integers(90, 700))
 def test_fuzz_hypothesis_random_scenes(seed, kind, dtype, h, w):
-    """Random scenes of any size and dtype: a known status, finite in-frame centres, or a
-    library error."""
+    """Random scenes of any size and dtype.
+
+    Each gives a known status, finite in-frame centres, or a library error.
+    """
     rng = np.random.default_rng(seed)
     if kind == "marks":
         img, _ = render_marks(SPEC, circle=(rng.uniform(-50, w + 50), rng.uniform(-50, h + 50)),

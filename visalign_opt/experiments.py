@@ -234,8 +234,10 @@ _WARMED_UP: set[Any] = set()
 
 
 def _warm_up_detector(scene: Any) -> None:
-    """Run the detector once per process and mark spec, so that compile time is not counted
-    as vision time."""
+    """Run the detector once per process and mark spec.
+
+    This way compile time is not counted as vision time.
+    """
     if scene.spec in _WARMED_UP:
         return
     from .vision import detect_marks, render_marks
@@ -307,8 +309,11 @@ def _p90_abs(values: list[Any]) -> float:
 
 
 def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per controller: success rate, tact-time percentiles of the successful runs, and the
-    90th percentile of |nᵀf| after the post-alignment hold (aligned runs only)."""
+    """Per-controller summary of Monte-Carlo rows.
+
+    Per controller: success rate, tact-time percentiles of the successful runs, and the 90th
+    percentile of |nᵀf| after the post-alignment hold (aligned runs only).
+    """
     out = []
     for name in CONTROLLERS:
         mine = [r for r in rows if r.get("controller") == name]

@@ -30,8 +30,10 @@ def _save(fig: plt.Figure, path: str | Path) -> Path:
 
 
 def plot_frames(result: AlignmentResult, path: str | Path) -> Path:
-    """The two camera frames of the first and last look, detections drawn (ring: circle + dot,
-    cross: its two bars at the detected angle)."""
+    """The two camera frames of the first and last look, detections drawn.
+
+    Ring: circle + dot; cross: its two bars at the detected angle.
+    """
     looks = [result.cycles[0], result.cycles[-1]] if len(result.cycles) > 1 else result.cycles
     looks = [c for c in looks if c.images]
     fig, axes = plt.subplots(max(len(looks), 1), 2, figsize=(10, 3.8 * max(len(looks), 1)),
@@ -78,8 +80,10 @@ def plot_misalignment(results: Mapping[str, AlignmentResult], path: str | Path) 
 
 
 def plot_joints(result: AlignmentResult, path: str | Path, *, title: str = "") -> Path:
-    """Joint references and encoder readings [µm] over time (paper Fig. 14), and the joint
-    tracking errors [µm] (paper Fig. 15)."""
+    """Joint references and encoder readings [µm] over time (paper Fig. 14).
+
+    Below them, the joint tracking errors [µm] (paper Fig. 15).
+    """
     tr = result.traces()
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     if tr is not None and tr.t.size:

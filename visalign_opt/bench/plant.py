@@ -1,5 +1,7 @@
-"""Plant benchmark: wall time per simulated second at a 1 ms control period, energy drift and
-sub-step refinement error of :class:`~visalign_opt.sim.StagePlant`.
+"""Plant benchmark of :class:`~visalign_opt.sim.StagePlant`.
+
+Wall time per simulated second at a 1 ms control period, energy drift and sub-step refinement
+error.
 
 Run ``python experiments/plant_benchmark.py`` or ``visalign bench plant [--json PATH]``.
 """

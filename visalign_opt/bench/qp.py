@@ -186,8 +186,11 @@ def backend_table(stage: Stage, params: PlantParams, problems: Sequence[Allocati
 
 
 def step_table(stage: Stage, params: PlantParams, fast: bool) -> list[dict[str, Any]]:
-    """Full controller step time in closed loop: the paper's quintic pre-sampled on the
-    control grid (the controller's own cost) and sampled live (plus the trajectory's cost)."""
+    """Full controller step time in closed loop.
+
+    The paper's quintic is pre-sampled on the control grid (the controller's own cost) and
+    sampled live (plus the trajectory's cost).
+    """
     t_end = 1.0 if fast else 3.0
     rows = []
     move = quintic_trajectory(stage, Pose2D(), TARGET, 0.6)

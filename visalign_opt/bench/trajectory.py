@@ -40,7 +40,7 @@ def _ruckig(q0: np.ndarray, q1: np.ndarray, limits: Any, sync: str) -> tuple[Any
 
 
 def _ruckig_closure(traj: Any, n: int = 401) -> float:
-    """max |U + W − V − X| along a ruckig trajectory [m]."""
+    """Largest |U + W − V − X| along a ruckig trajectory [m]."""
     worst = 0.0
     for t in np.linspace(0.0, traj.duration, n):
         q = traj.at_time(t)[0]

@@ -400,7 +400,7 @@ class Trajectory:
         return replace(self, dynamics=dynamics)
 
     def closure_drift(self, n_samples: int = 1001) -> float:
-        """max |U + W − V − X| over ``n_samples`` instants [m]."""
+        """Largest |U + W − V − X| over ``n_samples`` instants [m]."""
         q = self.sample_many(np.linspace(0.0, self.duration, n_samples)).q
         return float(np.max(np.abs(q[:, 0] + q[:, 2] - q[:, 1] - q[:, 3])))
 
@@ -475,7 +475,7 @@ def _force_capacity(stage: Stage, dyn: DynamicLimits, usable: np.ndarray, q0: np
 
 
 def _max_scale(a: np.ndarray, n: np.ndarray, usable: np.ndarray, powered: np.ndarray) -> float:
-    """max λ such that some σ gives |λ aᵢ + σ nᵢ| ≤ usableᵢ (= 0 where unpowered)."""
+    """Largest λ such that some σ gives |λ aᵢ + σ nᵢ| ≤ usableᵢ (= 0 where unpowered)."""
     if not powered.all():  # σ fixed by the unpowered row: λ a_k + σ n_k = 0
         (k,) = np.flatnonzero(~powered)
         eff = np.abs(a - n * a[k] / n[k])[powered]
@@ -757,7 +757,8 @@ class TrajectoryPlanner:
         """Plan the move p0 → p1 (rest to rest).
 
         Args:
-            p0, p1: start and goal poses.
+            p0: start pose (x, y [m], phi [rad]).
+            p1: goal pose (x, y [m], phi [rad]).
             duration: fixed duration for ``"min_jerk"`` [s] (default: the constructor's).
 
         Raises:

@@ -33,8 +33,10 @@ N_PARAMS = 14
 
 @njit(cache=True)
 def _limb_forces(x, v, geo, prm, f, jphi, cphi, sphi):
-    """Limb forces f (4,) [N] (compression > 0) and the Jacobian's phi column jphi (4,), given
-    cphi, sphi = cos, sin of x[2]."""
+    """Limb forces f (4,) [N] (compression > 0) and the Jacobian's phi column jphi (4,).
+
+    ``cphi``, ``sphi`` are cos, sin of x[2].
+    """
     k, d, half_b = prm[3], prm[4], prm[5]
     for i in range(4):
         ax, ay, alpha, beta = geo[i, 0], geo[i, 1], geo[i, 2], geo[i, 3]
@@ -66,8 +68,10 @@ def _stop_force(c, cd, prm):
 
 @njit(cache=True)
 def _friction_kick(vc, force, h, prm, fric, i):
-    """Velocity of carriage ``i`` after a kick of length h [s] under ``force`` [N] plus its
-    friction (row i of ``fric``)."""
+    """Velocity of carriage ``i`` after a kick of length h [s] under ``force`` [N].
+
+    The carriage's friction (row i of ``fric``) acts as well.
+    """
     m, v_s = prm[2], prm[11]
     f_c, f_s, sigma = fric[i, 0], fric[i, 1], fric[i, 2]
     z = m * vc + h * force  # momentum without friction [N s]
@@ -155,8 +159,11 @@ def internal_mode(jphi, geo):
 
 @njit(cache=True)
 def observe(x, v, geo, prm, resolution, out):
-    """Fill ``out`` (13,) with limb forces f (4) [N], nᵀf [N], encoder readings (4) [m] and
-    the end-stop flags (4) as 0/1, for the state (x, v)."""
+    """Fill ``out`` (13,) with the observation of the state (x, v).
+
+    In order: limb forces f (4) [N], nᵀf [N], encoder readings (4) [m] and the end-stop flags
+    (4) as 0/1.
+    """
     f = np.empty(4)
     jphi = np.empty(4)
     _limb_forces(x, v, geo, prm, f, jphi, math.cos(x[2]), math.sin(x[2]))
@@ -176,8 +183,10 @@ def observe(x, v, geo, prm, resolution, out):
 @njit(cache=True)
 def step(x, v, u_cmd, powered, wrench, n_sub, h, geo, prm, fric, resolution, stop_hit, u,
          out):
-    """One control period: saturate ``u_cmd`` into ``u`` (zero where ``powered`` is 0),
-    advance (x, v) by ``n_sub`` sub-steps of ``h`` [s] and fill ``out`` as :func:`observe`.
+    """One control period of the plant.
+
+    Saturate ``u_cmd`` into ``u`` (zero where ``powered`` is 0), advance (x, v) by ``n_sub``
+    sub-steps of ``h`` [s] and fill ``out`` as :func:`observe`.
 
     Returns False when the input or the resulting state is not finite (state then invalid).
     """

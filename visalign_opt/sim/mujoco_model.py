@@ -1,5 +1,7 @@
-"""An independent MuJoCo model of a 4PPR stage, for cross-checking the plant's kinematics,
-signs and controller logic (not its compliance: MuJoCo's limbs are soft constraints).
+"""An independent MuJoCo model of a 4PPR stage.
+
+It cross-checks the plant's kinematics, signs and controller logic (not its compliance:
+MuJoCo's limbs are soft constraints).
 
 Each limb is a carriage body on a slide joint along the active axis a_i, a slider body on a
 perpendicular slide, and a ``connect`` equality pinning the slider to the platform corner;

@@ -126,8 +126,11 @@ class Baseline:
 
     # ------------------------------------------------------------------------------------
     def _pc_points(self) -> None:
-        """Template point sets: pairs of points 3 px inside (dark) and outside (bright) the
-        marks' edges, so the correlation peak is a few pixels wide."""
+        """Template point sets.
+
+        Pairs of points 3 px inside (dark) and outside (bright) the marks' edges, so the
+        correlation peak is a few pixels wide.
+        """
         spec = self.spec
         th = np.linspace(0, 2 * math.pi, 24, endpoint=False)
         pts, val = [], []

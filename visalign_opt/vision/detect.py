@@ -293,8 +293,10 @@ class MarkDetector:
             angle, None
 
     def _on_label(self, sel: np.ndarray, center: np.ndarray, angle: float | None) -> float:
-        """Fraction of a dense set of points inside the mark (ring if angle is None) that
-        fall on the label."""
+        """Fraction of a dense set of points inside the mark that fall on the label.
+
+        The mark is the ring if ``angle`` is None, else the cross at that angle.
+        """
         spec = self.spec
         if angle is None:
             th = np.linspace(0, 2 * math.pi, 64, endpoint=False)

@@ -132,8 +132,11 @@ class TemplateSplitter:
 
     def split(self, labels: np.ndarray, index: int, bbox_small: tuple[int, int, int, int]
               ) -> tuple[np.ndarray, np.ndarray, float, float, float]:
-        """Ring centre, cross centre (full-resolution px), cross angle [rad] and the two
-        normalised template scores (1 = perfect match) for label ``index``."""
+        """Ring centre, cross centre, cross angle and template scores for label ``index``.
+
+        Centres are in full-resolution px, the angle in rad, and the two normalised template
+        scores are 1 for a perfect match.
+        """
         x0, y0, w, h = bbox_small
         pad = max(self.ring_half, self.cross_half) + 1
         H, W = labels.shape

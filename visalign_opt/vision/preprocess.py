@@ -46,8 +46,10 @@ def as_float_image(image: Any) -> np.ndarray:
 
 
 def downsample(img: np.ndarray, factor: int) -> np.ndarray:
-    """Area-average ``img`` by an integer ``factor`` (the trailing rows/cols that do not fill a
-    block are dropped)."""
+    """Area-average ``img`` by an integer ``factor``.
+
+    The trailing rows/cols that do not fill a block are dropped.
+    """
     if factor == 1:
         return img
     h, w = (img.shape[0] // factor) * factor, (img.shape[1] // factor) * factor
@@ -67,6 +69,8 @@ def iterative_threshold(values: np.ndarray, *, tol: float = 1e-3, max_iter: int 
     Args:
         values: the pixel values (any shape).
         tol: stop when T moves by less than ``tol`` times the value range.
+        max_iter: at most this many updates of T; the last T is returned if it has not
+            settled by then.
 
     Returns:
         The threshold; for a constant input, its value.
@@ -101,9 +105,11 @@ _K3 = np.ones((3, 3), np.uint8)
 
 
 def open_close(mask: np.ndarray, *, close: bool = True) -> np.ndarray:
-    """3x3 opening then (optionally) closing of a uint8 mask (removes speckle, fills
-    pinholes). On a downsampled mask the closing would bridge gaps of a few full-resolution
-    pixels between the marks, so the coarse sub-pixel flow opens only."""
+    """3x3 opening then (optionally) closing of a uint8 mask (removes speckle, fills pinholes).
+
+    On a downsampled mask the closing would bridge gaps of a few full-resolution pixels
+    between the marks, so the coarse sub-pixel flow opens only.
+    """
     out = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _K3)
     return cv2.morphologyEx(out, cv2.MORPH_CLOSE, _K3) if close else out
 

@@ -41,8 +41,11 @@ class RingFit:
 
 @dataclass
 class CrossFit:
-    """Refined cross: centre (x, y) [px], angle [rad], half width [px], residual RMS [px],
-    profiles used per bar, profiles tried, half length [px]."""
+    """Refined cross.
+
+    Centre (x, y) [px], angle [rad], half width [px], residual RMS [px], profiles used per
+    bar, profiles tried, half length [px].
+    """
 
     center: np.ndarray
     angle: float
@@ -173,8 +176,10 @@ def _lattice(img, x0, x1, y0, y1, step, zones, keep_out):
 
 
 class Illumination:
-    """Quadratic illumination model a + b·u + c·v + d·u² + e·uv + f·v² about a centre,
-    u, v = (x, y) offsets over ``scale``."""
+    """Quadratic illumination model a + b·u + c·v + d·u² + e·uv + f·v² about a centre.
+
+    u, v are the (x, y) offsets from the centre over ``scale``.
+    """
 
     def __init__(self, coef: np.ndarray, center: np.ndarray, scale: float) -> None:
         self.coef = np.ascontiguousarray(coef, dtype=np.float64)
@@ -188,8 +193,9 @@ class Illumination:
     @classmethod
     def fit(cls, img: np.ndarray, center: np.ndarray, half: float, exclude: np.ndarray,
             step: int = 4) -> Illumination | None:
-        """Fit to the lattice pixels of a square of half size ``half`` about ``center`` that
-        lie outside the ``exclude`` zones; one robust re-fit without outliers (dust).
+        """Fit to the lattice pixels of a square about ``center`` outside the ``exclude`` zones.
+
+        The square has half size ``half``; one robust re-fit without outliers (dust).
 
         Returns:
             The model, or None with fewer than 30 usable background points.
@@ -213,8 +219,11 @@ class Illumination:
         return cls(coef, center, scale)
 
     def level(self, img: np.ndarray, half: float, zones: np.ndarray) -> float:
-        """Median ratio image / illumination over the lattice points in ``zones[0]`` and
-        outside the other zones (the mark's relative level), NaN when there are none."""
+        """The mark's relative level: median ratio image / illumination.
+
+        Taken over the lattice points in ``zones[0]`` and outside the other zones; NaN when
+        there are none.
+        """
         h, w = img.shape
         c = self.center
         x0, x1 = max(int(c[0] - half), 0), min(int(c[0] + half) + 1, w)
@@ -259,8 +268,9 @@ class EdgeSampler:
 
     def edge_offsets(self, bx, by, dx, dy, s0, half: float, step: float, light: Illumination,
                      level: float, zones: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Edge offsets of profiles from base points (bx, by) along unit directions (dx, dy),
-        centred at distance s0, running from the mark to the background.
+        """Edge offsets of profiles from base points (bx, by) along unit directions (dx, dy).
+
+        The profiles are centred at distance s0 and run from the mark to the background.
 
         Returns:
             (δ_e, ok): δ_e = half - ∫ q dδ per profile, and which profiles are usable.
@@ -277,8 +287,10 @@ def _step(half: float, fine: float) -> float:
 
 def _robust_lstsq(A: np.ndarray, b: np.ndarray, *, floor: float = 0.15,
                   rounds: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """Least squares with rejection of residuals beyond max(4 sigma, floor) (sigma from the
-    median absolute residual); returns (solution, inlier mask)."""
+    """Least squares with rejection of residuals beyond max(4 sigma, floor).
+
+    Sigma comes from the median absolute residual; returns (solution, inlier mask).
+    """
     keep = np.ones(b.size, dtype=bool)
     sol = _solve(A, b)
     for _ in range(rounds):
@@ -309,8 +321,10 @@ class RingRefiner:
     def refine(self, sampler: EdgeSampler, center: np.ndarray, light: Illumination,
                level: float, halves: tuple[float, ...], zones: np.ndarray,
                r_out: float | None = None, r_in: float | None = None) -> RingFit | None:
-        """One pass per window half width in ``halves``, profiles touching ``zones``
-        dropped; None when too few profiles remain."""
+        """One pass per window half width in ``halves``, profiles touching ``zones`` dropped.
+
+        Returns None when too few profiles remain.
+        """
         c = np.asarray(center, dtype=float).copy()
         ro = self.spec.ring_outer_radius if r_out is None else r_out
         ri = self.spec.ring_inner_radius if r_in is None else r_in
