@@ -27,7 +27,7 @@ def as_array(
         finite: reject NaN and inf.
     """
     try:
-        arr = np.asarray(value, dtype=dtype)
+        arr: np.ndarray = np.asarray(value, dtype=dtype)
     except (TypeError, ValueError) as err:
         raise InputError(f"{name} must be numeric, got {type(value).__name__}", name=name) from err
     if arr.ndim != len(shape) or any(

@@ -6,6 +6,7 @@ Run ``python experiments/kinematics_benchmark.py`` or ``visalign bench kinematic
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -35,7 +36,7 @@ def run(fast: bool = False) -> dict:
         "forward, Gauss-Newton (general)": lambda: general.forward(q),
         "internal_mode": lambda: stage.internal_mode(pose),
     }
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name, fn in cases.items():
         reps = n_calls if "Gauss" not in name else n_calls // 10
         rows.append({"case": name, **summary_us(time_calls(fn, reps))})

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +23,8 @@ from .report import markdown_table, parse_args, write_json
 DEFAULT_JSON = "results/plant_benchmark.json"
 TARGET_WALL_PER_SIM_S = 0.1  # ≥ 10× faster than real time
 DT = 1e-3
-FRICTIONLESS = {"friction_coulomb": 0.0, "friction_static": 0.0, "friction_viscous": 0.0}
+FRICTIONLESS: dict[str, Any] = {"friction_coulomb": 0.0, "friction_static": 0.0,
+                                "friction_viscous": 0.0}
 
 
 def _command(k: int) -> np.ndarray:

@@ -24,7 +24,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -158,7 +158,8 @@ def record_problems(stage: Stage, params: PlantParams, fast: bool) -> list[Alloc
         ctrl = RedundantQPController(stage, params)
         plant = make_plant(stage, params)
         run_closed_loop(ctrl, plant, reference, t_end,
-                        on_step=lambda _k, c=ctrl: problems.append(c.allocator.last_problem()))
+                        on_step=cast("Callable[[int], None]", lambda _k, c=ctrl: problems.append(
+                            c.allocator.last_problem())))
     return problems
 
 
@@ -167,7 +168,7 @@ def backend_table(stage: Stage, params: PlantParams, problems: Sequence[Allocati
     """Solve the recorded sequence with each backend (persistent, warm-started in order)."""
     exact = RedundantAllocator(stage, params, backend="qpsolvers:quadprog")
     reference = [exact.solve_problem(p).u for p in problems]
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name in backends:
         alloc = RedundantAllocator(stage, params, backend=name)
         times, errors, found = np.empty(len(problems)), np.empty(len(problems)), 0

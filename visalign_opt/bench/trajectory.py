@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, cast
 
 import numpy as np
 
@@ -79,7 +79,8 @@ def kinematic_case(n_moves: int, n_cold: int, seed: int = 6) -> dict[str, Any]:
     for p0, p1 in moves:
         q0, q1 = stage.inverse(p0), stage.inverse(p1)
         otg, inp, rtraj = _ruckig(q0, q1, limits, "Phase")
-        t_ruckig = time_calls(lambda otg=otg, inp=inp, rtraj=rtraj: otg.calculate(inp, rtraj),
+        t_ruckig = time_calls(cast("Callable[[], Any]",
+                                   lambda otg=otg, inp=inp, rtraj=rtraj: otg.calculate(inp, rtraj)),
                               20, warmup=2)
         bound = rtraj.duration
         t0 = time.perf_counter()
@@ -150,6 +151,8 @@ def force_case(n_moves: int, seed: int = 7) -> dict[str, Any]:
              ("pure phi 1 deg", Pose2D(), Pose2D(0, 0, math.radians(1.0)))]
     named += [(f"random {i}", a, b)
               for i, (a, b) in enumerate(_moves(np.random.default_rng(seed), n_moves))]
+    rows: list[dict[str, Any]]
+    times: dict[int, list[float]]
     rows, times = [], {3: [], 4: []}
     for name, p0, p1 in named:
         row: dict[str, Any] = {"move": name}

@@ -808,6 +808,7 @@ class RedundantAllocator:
             internal, limited = _post_kernel(u, self._jac, self._n, self._wrench, self._G,
                                              self._bl, self._bu, residual, active)
         solve_time = time.perf_counter() - t0
+        assert u is not None  # a failed solve (u None, internal NaN) took the fallback above
         self.u_prev = u
         return AllocationResult(status == "optimal", u, residual, internal, active, solve_time,
                                 status, limited)

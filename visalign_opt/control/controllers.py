@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -170,6 +171,7 @@ class _JointPID(_Controller):
     def step(self, t: float, encoders: object) -> np.ndarray:
         """Motor forces [N], shape (4,), for the readings ``encoders`` [m] at time ``t`` [s]."""
         enc = self._check_encoders(encoders)
+        assert self.reference is not None  # _check_encoders raises before reset()
         ref = self.reference.sample(t - self._t0)
         self._qd += self._alpha * ((enc - self._prev) / self.dt - self._qd)
         self._prev = enc.copy()
@@ -355,7 +357,7 @@ class RedundantQPController(_Controller):
                  settle_max: float = 0.3, relief_ramp: float = 0.02, relief_time: float = 1.0,
                  relief_frequency: float = 4.0, relief_amplitude: float = 1.4,
                  relief_floor: float = 0.5,
-                 **allocator_options: object) -> None:
+                 **allocator_options: Any) -> None:
         super().__init__(stage, params, dt, bandwidth=bandwidth, velocity_cutoff=velocity_cutoff,
                          rest_window=rest_window, settle_max=settle_max)
         p = self.params
@@ -449,6 +451,7 @@ class RedundantQPController(_Controller):
     def step(self, t: float, encoders: object) -> np.ndarray:
         """Motor forces [N], shape (4,), for the readings ``encoders`` [m] at time ``t`` [s]."""
         enc = self._check_encoders(encoders)
+        assert self.reference is not None  # _check_encoders raises before reset()
         ref = self.reference.sample(t - self._t0)
         self._estimate(enc)
         rp, r = ref.pose, self._ref
@@ -490,6 +493,7 @@ class RedundantQPController(_Controller):
             return True
         if not self._at_rest:
             return False
+        assert self.reference is not None  # only called from step(), after the check
         ref = self.reference.sample(t - self._t0).pose
         h = self.params.h
         err = max(abs(ref.x - self._pose[0]), abs(ref.y - self._pose[1]),

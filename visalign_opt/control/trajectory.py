@@ -56,7 +56,7 @@ _QUINTIC_PEAKS = (15.0 / 8.0, 10.0 / math.sqrt(3.0), 60.0)
 
 
 # -- limits and dynamics ------------------------------------------------------------------------
-def _per_joint(value: object, name: str) -> np.ndarray:
+def _per_joint(value: Any, name: str) -> np.ndarray:
     arr = np.broadcast_to(np.asarray(value, dtype=float), (4,)) if np.ndim(value) == 0 else (
         as_array(value, name, (4,)))
     for v in arr:
@@ -688,6 +688,8 @@ class TrajectoryPlanner:
         add(jerk + kj * t3, 0, inf)
         # motor forces: u T² = A s'' + B (2 s'_ref s' − s'_ref²) + σ' n, |u T²| ≤ ū T²
         if dyn:
+            assert coeff_a is not None and coeff_b is not None  # set when dyn
+            assert s1_ref is not None and usable is not None
             nvec = self.stage.internal_mode(Pose2D())
             for i in range(4):
                 u = (coeff_a[:, i] * s2 + coeff_b[:, i] * (2 * s1_ref * s1 - s1_ref**2)
@@ -697,6 +699,8 @@ class TrajectoryPlanner:
         x = ca.vertcat(T, s, y1, y2, y3, sig)
         params = [Tk, kv, ka, kj]
         if dyn:
+            assert coeff_a is not None and coeff_b is not None  # set when dyn
+            assert s1_ref is not None and usable is not None
             params += [ca.vec(coeff_a), ca.vec(coeff_b), s1_ref, usable]
         p = ca.vertcat(*params)
         g = ca.vertcat(*rows)
@@ -743,6 +747,7 @@ class TrajectoryPlanner:
     def _force_excess(self, x: np.ndarray, dq: np.ndarray, z0: np.ndarray, dz: np.ndarray,
                       usable: np.ndarray) -> float:
         """Largest relative excess of the exact force rows at solution ``x`` over ū T²."""
+        assert self.dynamics is not None  # called only with force rows (usable set)
         h = self.h
         T, s, s1, s2, _, sig = self._unpack(x)
         z = z0 + np.outer(s, dz)
@@ -750,7 +755,7 @@ class TrajectoryPlanner:
         coeff_a, coeff_b = _force_coefficients(self.stage, self.dynamics, dq, pose, dz)
         u = coeff_a * s2[:, None] + coeff_b * (s1**2)[:, None] + np.outer(
             sig, self.stage.internal_mode(Pose2D()))
-        scale = self.dynamics.force_limit * T**2  # type: ignore[union-attr]
+        scale = self.dynamics.force_limit * T**2
         return float(np.max(np.abs(u) - usable * T**2) / scale)
 
     def plan(self, p0: Pose2D, p1: Pose2D, *, duration: float | None = None) -> Trajectory:
@@ -805,6 +810,7 @@ class TrajectoryPlanner:
                 z = z0 + np.outer(s_nodes, dz)
                 pose, _, _ = _pose_terms(z, z, z, h)
                 ca_, cb_ = _force_coefficients(self.stage, self.dynamics, dq, pose, dz)
+                assert usable is not None  # set above when dynamics is not None
                 pvals = [*pvals, *ca_.T.ravel(), *cb_.T.ravel(), *s1_nodes, *usable]
             args: dict[str, Any] = {"p": np.array(pvals, dtype=float), "lbx": lbx, "ubx": ubx,
                                     "lbg": self._lbg, "ubg": self._ubg}

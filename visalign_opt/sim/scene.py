@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -170,6 +170,7 @@ class Scene:
             t = getattr(source, "t", None)
         mask, panel = self.mask_marks(pose), self.panel_marks
         images, truths = [], []
+        assert self.cameras is not None  # a tuple after __post_init__
         for i, (cam, spec) in enumerate(zip(self.cameras, self._specs, strict=True)):
             ring_px, cross_px = cam.to_pixel(np.array([mask[i], panel[i]]))
             image, truth = render_marks(
@@ -190,11 +191,13 @@ class Scene:
 
     def _frame_options(self) -> dict[str, Any]:
         """Render options of one frame: the configured ones, gradient jittered if asked."""
+        assert self.render_options is not None  # a dict after __post_init__
         opts = dict(self.render_options)
         if self.illumination_jitter > 0:
             g0 = opts.get("gradient", 0.0)
             g = np.array([float(g0), 0.0] if np.ndim(g0) == 0 else g0, dtype=float)
-            g = g + self.illumination_jitter * self.rng.standard_normal(2)
+            rng = cast(np.random.Generator, self.rng)  # a Generator after __post_init__
+            g = g + self.illumination_jitter * rng.standard_normal(2)
             opts["gradient"] = (float(g[0]), float(g[1]))
         return opts
 

@@ -17,6 +17,7 @@ Templates are drawn by the renderer (blur 1 px, no noise) in the marks' polarity
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import cv2
 import numpy as np
@@ -200,7 +201,8 @@ class Baseline:
                 best = (float(s.flat[k]), xs.flat[k], ys.flat[k], a)
         _, cx, cy, a0 = best
         fy, fx = np.mgrid[-4:5, -4:5].astype(float)
-        top = (-np.inf, None, 0.0)
+        top: tuple[float, np.ndarray | None, float] = (-np.inf, None, 0.0)
+        fine: np.ndarray | None
         fine_angles = a0 + np.deg2rad(np.arange(-2.0, 2.01, 0.25))
         for a in fine_angles:
             pts = self.cross_pts @ _rot(a).T
@@ -208,7 +210,8 @@ class Baseline:
             if fine.max() > top[0]:
                 top = (float(fine.max()), fine, a)
         score, fine, a = top
-        x, y, _ = _peak(fine.astype(np.float32))
+        # None only if no angle scored above -inf (all-NaN scores)
+        x, y, _ = _peak(cast(np.ndarray, fine).astype(np.float32))
         return (cx - 4 + x, cy - 4 + y), float(a) % (0.5 * math.pi), score
 
     # ------------------------------------------------------------------------------------

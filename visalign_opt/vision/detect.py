@@ -34,7 +34,7 @@ import functools
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -338,7 +338,8 @@ class MarkDetector:
             cross_c, angle = (None, 0.0) if crs_b is None else self._cross_coarse(labels, crs_b)
         else:
             branch.append("split")
-            bb = tuple(int(round(v / f)) for v in merged.bbox)
+            bb = cast("tuple[int, int, int, int]",  # Blob.bbox has 4 entries
+                      tuple(int(round(v / f)) for v in merged.bbox))
             ring_c, cross_c, angle, s_ring, s_cross = self.splitter.split(
                 labels, merged.index, bb)
             if s_ring < 0.5 or s_cross < 0.3:

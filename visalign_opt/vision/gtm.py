@@ -73,6 +73,8 @@ def gtm_cross(mask: np.ndarray, spec: MarkSpec, candidates: np.ndarray, *,
     if angles_deg is None:
         angles_deg = np.arange(1, 91, dtype=float)
     arm = 0.5 * (spec.cross_length - spec.cross_width)
+    sel_c: list[np.ndarray]
+    sel_a: list[np.ndarray]
     best, sel_c, sel_a = -1, [], []
     for deg in angles_deg:
         a = math.radians(deg)

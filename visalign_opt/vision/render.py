@@ -16,7 +16,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import cv2
 import numba
@@ -279,7 +279,8 @@ def illumination(shape: tuple[int, int], gradient: float | tuple[float, float] =
     Returns:
         float32 array of shape ``shape``.
     """
-    g = (float(gradient), 0.0) if np.ndim(gradient) == 0 else as_array(gradient, "gradient", (2,))
+    g = ((float(cast(float, gradient)), 0.0) if np.ndim(gradient) == 0
+         else as_array(gradient, "gradient", (2,)))
     return _illumination(tuple(shape), float(g[0]), float(g[1]), float(vignetting))
 
 
