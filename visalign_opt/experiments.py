@@ -36,9 +36,11 @@ CONTROLLERS: dict[str, str] = {
 FINAL_HOLD = 1.2
 
 #: the QP controller's tuning in the look-and-move loop: a 60 Hz task bandwidth lands a
-#: 1 mm move within the tolerance in one move more often than not; a move that has not
-#: reached its settle tolerance 60 ms after the reference ends is measured as it is
-QP_LOOP_OPTIONS: dict[str, Any] = {"bandwidth": 60.0, "settle_max": 0.06}
+#: 1 mm move within the tolerance in one move more often than not; encoders still for 10 ms
+#: count as at rest, and a move that has not reached its settle tolerance 35 ms after the
+#: reference ends is measured as it is (chosen on 40 random worlds, checked on 60 others:
+#: tact median 0.24 s, 80 % of worlds ≤ 0.35 s, against 0.25 s and 65 % with 20 ms / 60 ms)
+QP_LOOP_OPTIONS: dict[str, Any] = {"bandwidth": 60.0, "settle_max": 0.035, "rest_window": 0.01}
 
 #: kinematic limits for our planned moves [m/s, m/s², m/s³]: the drives' real capability
 #: (≈ 14 m/s² in y with X passive, 28 m/s² with four axes; DESIGN §7) less a margin
