@@ -35,10 +35,12 @@ def main(argv=None) -> int:
     rows = run_sweep(sweep_task, items, keys, results_path=args.results, n_jobs=args.n_jobs,
                      backend=args.backend, progress=not args.no_progress)
     summary = summarise(rows)
-    print(markdown_table(summary, ["controller", "runs", "success_rate", "tact_p50_s",
+    print(markdown_table(summary, ["controller", "runs", "success_rate", "true_success_rate",
+                                   "tact_p50_s",
                                    "tact_p90_s", "tact_p99_s", "moves_mean",
                                    "hold_internal_abs_p90_N"],
-                         ["controller", "runs", "success", "tact p50 [s]", "tact p90 [s]",
+                         ["controller", "runs", "success", "true residual in tol",
+                          "tact p50 [s]", "tact p90 [s]",
                           "tact p99 [s]", "moves (mean)", "|nᵀf| after hold p90 [N]"]))
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
                            "results_file": args.results})

@@ -114,6 +114,16 @@ def test_default_qp_controller_with_relief_is_left_as_it_was():
 
 
 def test_tolerance_validation():
-    """Tolerances must be positive."""
+    """Tolerances must be positive and larger than the measurement uncertainty."""
     with pytest.raises(ValueError):
         Tolerance(xy=0.0)
+    with pytest.raises(ValueError):
+        Tolerance(xy=1e-6, uncertainty_xy=1e-6)
+
+
+def test_guard_band_accepts_only_inside_tolerance_less_uncertainty():
+    """With a 1.5 µrad uncertainty, 4 µrad measured is rejected; 3 µrad is accepted."""
+    tol = Tolerance(xy=1e-6, phi=5e-6, uncertainty_xy=0.2e-6, uncertainty_phi=1.5e-6)
+    assert not tol.met(Pose2D(0.0, 0.0, 4e-6)) and tol.contains(Pose2D(0.0, 0.0, 4e-6))
+    assert tol.met(Pose2D(0.7e-6, -0.7e-6, 3e-6))
+    assert not tol.met(Pose2D(0.9e-6, 0.0, 0.0))

@@ -31,6 +31,12 @@ CONTROLLERS: dict[str, str] = {
     "pid3": "ThreeAxisPID: the paper's recipe, X unpowered, quintic 0.6 s",
 }
 
+#: the loop's tolerance: 1 µm and 5 µrad on the measured misalignment. A guard band
+#: (``uncertainty_*``) of the vision's rotation noise (about 1.5 µrad for marks 120 mm apart)
+#: was tried on 203 worlds: it did not raise the share whose true residual is inside the
+#: tolerance (97 %), because corrections of one encoder count (1.3 µrad) then hunt in stiction
+LOOP_TOLERANCE = Tolerance(xy=1e-6, phi=5e-6)
+
 #: post-alignment hold [s]: every controller is held this long after alignment, so that
 #: internal forces are compared at the same moment (the QP controller runs its relief then)
 FINAL_HOLD = 1.2
@@ -258,7 +264,8 @@ def run_scenario(scenario: Scenario, controller: str, *, tolerance: Tolerance | 
     """Align one scenario with one controller; return the result and its metrics."""
     setup = build_setup(scenario, controller)
     result = align(setup.plant, setup.scene, setup.controller, setup.plan,
-                   estimator=setup.estimator, tolerance=tolerance,
+                   estimator=setup.estimator,
+                   tolerance=LOOP_TOLERANCE if tolerance is None else tolerance,
                    max_cycles=max_cycles, keep_images=keep_images, final_hold=final_hold)
     return result, metrics(result, setup)
 
@@ -269,6 +276,7 @@ def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
     final = result.final_true
     out: dict[str, Any] = {
         "success": bool(result.success), "reason": result.reason, "cycles": result.n_moves,
+        "true_within_tolerance": bool(result.success and result.tolerance.contains(final)),
         "tact_s": result.tact["total"], **{f"tact_{k}_s": v for k, v in result.tact.items()
                                            if k != "total"},
         "residual_x_um": final.x * 1e6, "residual_y_um": final.y * 1e6,
@@ -325,6 +333,8 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         tact = np.array([r["tact_s"] for r in ok]) if ok else np.array([np.nan])
         out.append({
             "controller": name, "runs": len(mine), "success_rate": len(ok) / len(mine),
+            "true_success_rate": sum(bool(r.get("true_within_tolerance")) for r in mine)
+            / len(mine),
             "tact_p50_s": float(np.percentile(tact, 50)),
             "tact_p90_s": float(np.percentile(tact, 90)),
             "tact_p99_s": float(np.percentile(tact, 99)),

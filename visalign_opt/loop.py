@@ -36,17 +36,34 @@ from .stage import Stage, misalignment
 
 @dataclass(frozen=True)
 class Tolerance:
-    """Alignment tolerance: |Δx|, |Δy| ≤ ``xy`` [m] and |Δφ| ≤ ``phi`` [rad]."""
+    """Alignment tolerance |Δx|, |Δy| ≤ ``xy`` [m] and |Δφ| ≤ ``phi`` [rad], guard-banded.
+
+    A measured misalignment is accepted only inside the tolerance less the measurement
+    uncertainty (``uncertainty_xy`` [m], ``uncertainty_phi`` [rad]), so that the true one is
+    inside the tolerance itself.
+    """
 
     xy: float = 1e-6
     phi: float = 5e-6
+    uncertainty_xy: float = 0.0
+    uncertainty_phi: float = 0.0
 
     def __post_init__(self) -> None:
         positive(self.xy, "tolerance.xy")
         positive(self.phi, "tolerance.phi")
+        if not (0 <= positive(self.uncertainty_xy, "uncertainty_xy", allow_zero=True) < self.xy
+                and 0 <= positive(self.uncertainty_phi, "uncertainty_phi", allow_zero=True)
+                < self.phi):
+            raise ParameterError("measurement uncertainties must be below the tolerances",
+                                 name="uncertainty")
 
     def met(self, d: Pose2D) -> bool:
-        """True when the misalignment ``d`` is inside the tolerance."""
+        """True when the measured misalignment ``d`` is inside the guard-banded tolerance."""
+        xy, phi = self.xy - self.uncertainty_xy, self.phi - self.uncertainty_phi
+        return abs(d.x) <= xy and abs(d.y) <= xy and abs(d.phi) <= phi
+
+    def contains(self, d: Pose2D) -> bool:
+        """True when a (true) misalignment ``d`` is inside the tolerance itself."""
         return abs(d.x) <= self.xy and abs(d.y) <= self.xy and abs(d.phi) <= self.phi
 
 

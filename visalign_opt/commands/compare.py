@@ -14,10 +14,10 @@ from pathlib import Path
 
 from ..bench.report import is_fast, markdown_table, write_json
 
-COLUMNS = ["scenario", "controller", "success", "cycles", "tact_s", "residual_xy_um",
-           "residual_phi_urad", "peak_internal_N", "rms_internal_N", "hold_final_internal_N",
-           "peak_motor_N", "stroke_margin_um", "qp_median_us"]
-HEADERS = ["scenario", "controller", "ok", "moves", "tact [s]", "resid xy [µm]",
+COLUMNS = ["scenario", "controller", "success", "true_within_tolerance", "cycles", "tact_s",
+           "residual_xy_um", "residual_phi_urad", "peak_internal_N", "rms_internal_N",
+           "hold_final_internal_N", "peak_motor_N", "stroke_margin_um", "qp_median_us"]
+HEADERS = ["scenario", "controller", "ok", "true in tol", "moves", "tact [s]", "resid xy [µm]",
            "resid φ [µrad]", "peak |nᵀf| [N]", "RMS nᵀf [N]", "nᵀf after hold [N]",
            "peak |u| [N]", "stroke margin [µm]", "QP median [µs]"]
 
