@@ -388,9 +388,11 @@ class RedundantQPController(_Controller):
                           for m in np.ones(3)])  # acceleration-level: M is applied separately
         self._gains = np.ascontiguousarray(gains.T)  # rows kp, kd, ki
         ki = self._gains[2]
-        # integral clamp: the integral term alone may ask for at most the force limit
-        umax = p.force_limit
-        limits = np.where(ki > 0, umax / (np.maximum(ki, 1e-300) * np.diag(task_mass)), 0.0)
+        # integral clamp: the integral term alone may ask for at most what the motors can give
+        # along each task axis, Σᵢ u_max |J_ik| (N for x and y, N·m for φ)
+        capacity = p.force_limit * np.sum(np.abs(jac0), axis=0)
+        limits = np.where(ki > 0, capacity / (np.maximum(ki, 1e-300) * np.diag(task_mass)),
+                          0.0)
         fc = p.friction_coulomb if friction_feedforward else 0.0
         fv = p.friction_viscous if friction_feedforward else 0.0
         self._cfg = np.array([self.dt, self._alpha, p.platform_mass, p.inertia, p.carriage_mass,
