@@ -48,6 +48,7 @@ from ..exceptions import AllocationInfeasible, InputError, ParameterError
 from ..pose import Pose2D
 from ..sim.params import PlantParams
 from ..stage import Stage
+from ..stage.kinematics import signed_minors
 
 _BIG = 1e20  # stands for an absent bound [N]; every backend accepts it as finite
 _ACTIVE_TOL = 1e-6  # a constraint within this of its bound [N] is reported active
@@ -631,7 +632,7 @@ class RedundantAllocator:
         # and the unnormalised null vector (signed 3x3 minors) is linear in column 3.
         jac0 = stage.jacobian(Pose2D())
         jac90 = stage.jacobian(Pose2D(0.0, 0.0, math.pi / 2))
-        null0, null90 = _minors(jac0), _minors(jac90)
+        null0, null90 = signed_minors(jac0), signed_minors(jac90)
         self._geo = np.array([jac0[:, 2], jac90[:, 2], null0, null90])
         self._w = np.zeros(3)  # W, per step: 1/‖J col‖² per wrench component
         self._mass_c = np.full(4, params.carriage_mass)
@@ -830,11 +831,6 @@ class RedundantAllocator:
                 return u, status
         # last resort, always defined: the previous command clipped to the bounds
         return np.clip(np.nan_to_num(self.u_prev), lb, ub), "bounds_only"
-
-
-def _minors(jac: np.ndarray) -> np.ndarray:
-    """Signed 3x3 minors of a (4, 3) matrix: an unnormalised null vector of its transpose."""
-    return np.array([(-1) ** i * np.linalg.det(np.delete(jac, i, axis=0)) for i in range(4)])
 
 
 def _failed_indices(failed: Iterable[int | str], names: tuple[str, ...]) -> tuple[int, ...]:

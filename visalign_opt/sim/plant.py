@@ -85,20 +85,6 @@ class PlantState:
         return self.carriage_velocity == 0.0
 
 
-def _geometry(stage: Stage) -> np.ndarray:
-    """Rows (a_x, a_y, alpha, beta, k) per limb, shape (4, 5).
-
-    The true joint coordinate of the attachment is g(p) = A t + cos φ α + sin φ β − k.
-    """
-    axes = np.array([limb.axis for limb in stage.limbs], dtype=float)
-    att = np.array([limb.attach for limb in stage.limbs], dtype=float)
-    base = np.array([limb.base for limb in stage.limbs], dtype=float)
-    alpha = np.einsum("ij,ij->i", axes, att)
-    beta = axes[:, 1] * att[:, 0] - axes[:, 0] * att[:, 1]
-    kq = np.einsum("ij,ij->i", axes, base) + stage.q0
-    return np.column_stack([axes, alpha, beta, kq])
-
-
 class StagePlant:
     """Physical 4PPR stage simulator.
 
@@ -137,7 +123,7 @@ class StagePlant:
                 f"stage (h {stage.paper_h}, stroke {stage.stroke}) and params (h {params.h}, "
                 f"stroke {params.stroke}) disagree: build both from the same values",
                 name="params")
-        self._geo = _geometry(true_stage)
+        self._geo = np.ascontiguousarray(true_stage.ik_coefficients)  # g(p), (4, 5)
         self._prm = self._param_vector(params)
         self._powered = np.array(params.powered, dtype=float)
         self._fric = np.outer(params.friction_scale, [params.friction_coulomb,

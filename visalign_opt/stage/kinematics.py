@@ -98,6 +98,11 @@ class Stage:
         return Stage(limbs, self.stroke, q0=self.q0)
 
     @property
+    def ik_coefficients(self) -> np.ndarray:
+        """Rows (a_x, a_y, α, β, k) per limb, shape (L, 5): q = A t + cos φ α + sin φ β − k."""
+        return np.column_stack((self._ik_matrix, self._k))
+
+    @property
     def n_limbs(self) -> int:
         """Number of actuated limbs L."""
         return len(self.limbs)
@@ -167,13 +172,10 @@ class Stage:
             return np.array([self._null4(j) for j in jac])
         return self._null4(jac)
 
-    _MINORS = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
-    _MINOR_SIGNS = np.array([1.0, -1.0, 1.0, -1.0])
-
-    @classmethod
-    def _null4(cls, jac: np.ndarray) -> np.ndarray:
-        """Null vector of a (4, 3) matrix's transpose via its signed 3x3 minors."""
-        n = cls._MINOR_SIGNS * np.linalg.det(jac[cls._MINORS])
+    @staticmethod
+    def _null4(jac: np.ndarray) -> np.ndarray:
+        """Unit null vector of a (4, 3) matrix's transpose, sign fixed (first non-zero > 0)."""
+        n = signed_minors(jac)
         norm = math.sqrt(float(n @ n))
         if norm < 1e-15:
             raise StageGeometryError("Jacobian is singular: internal mode is not unique")
@@ -279,6 +281,15 @@ class Stage:
                 return Pose2D(*p), it
         raise KinematicsError(f"forward kinematics did not converge in {max_iter} steps "
                               f"(last step {dp}); is the pose near a singularity?")
+
+
+_MINORS = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+_MINOR_SIGNS = np.array([1.0, -1.0, 1.0, -1.0])
+
+
+def signed_minors(jac: np.ndarray) -> np.ndarray:
+    """Signed 3x3 minors of a (4, 3) matrix: an unnormalised null vector of its transpose."""
+    return _MINOR_SIGNS * np.linalg.det(jac[_MINORS])
 
 
 def paper_stage(h: float = 0.15, stroke: float = 3e-3) -> Stage:
