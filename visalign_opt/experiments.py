@@ -105,19 +105,33 @@ STANDARD_SCENARIOS: tuple[Scenario, ...] = (
 )
 
 
-#: half field of view of the default cameras (640 × 480 px at 10 µm) [m]
-HALF_FOV = (3.2e-3, 2.4e-3)
+def _default_half_fov() -> tuple[float, float]:
+    """Half field of view (x, y) of the default camera [m] (640 × 480 px at 10 µm: 3.2, 2.4 mm)."""
+    from .vision.camera import Camera
+
+    cam = Camera()
+    return 0.5 * cam.shape[1] * cam.pixel_pitch, 0.5 * cam.shape[0] * cam.pixel_pitch
+
+
+#: half field of view of the default cameras [m]
+HALF_FOV = _default_half_fov()
 #: how far inside the field of view a whole mark must stay [m]: ring radius 1 mm + 0.2 mm
 FOV_MARGIN = 1.2e-3
 
 
-def marks_in_view(scenario: Scenario, marks: tuple = ((-0.06, 0.0), (0.06, 0.0))) -> bool:
+def marks_in_view(scenario: Scenario, marks: Any = None) -> bool:
     """Whether every mark stays whole in its camera's view at the start and when aligned.
 
     Pre-alignment puts the marks into the cameras' fields of view (the paper, §2.1); a world
     whose panel marks lie so far out that the ring, once aligned onto them, would be cut by
     the image border is not one the visual alignment is asked to solve.
+
+    Args:
+        scenario: the world.
+        marks: home positions of the mark pairs [m], shape (N, 2); default the scene's.
     """
+    if marks is None:
+        from .sim.scene import DEFAULT_MARKS as marks
     home = np.array(marks)
     panel = scenario.misalignment.apply(home)
     off = np.abs(panel - home)
