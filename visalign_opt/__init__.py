@@ -8,7 +8,18 @@ cheap and does not pull in OpenCV or CasADi.
 from __future__ import annotations
 
 import importlib
+import os
+from pathlib import Path
 from typing import Any
+
+# Compiled kernels are cached in the user's cache folder, not beside the installed sources:
+# files numba leaves inside site-packages survive `pip uninstall` and then shadow a later
+# (editable) install of the package. Set before numba is first imported; a value the user
+# set wins.
+os.environ.setdefault(
+    "NUMBA_CACHE_DIR",
+    str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "visalign_opt"
+        / "numba"))
 
 from ._lazy import lazy_getattr
 from ._version import __version__
