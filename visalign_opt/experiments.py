@@ -45,7 +45,11 @@ FINAL_HOLD = 1.2
 #: 1 mm move within the tolerance in one move more often than not; encoders still for 10 ms
 #: count as at rest, and a move that has not reached its settle tolerance 35 ms after the
 #: reference ends is measured as it is (chosen on 40 random worlds, checked on 60 others:
-#: tact median 0.24 s, 80 % of worlds ≤ 0.35 s, against 0.25 s and 65 % with 20 ms / 60 ms)
+#: tact median 0.24 s, 80 % of worlds ≤ 0.35 s, against 0.25 s and 65 % with 20 ms / 60 ms).
+#: Margin: at 1 ms sampling 60 Hz is at the task loop's linear stability limit (≈ 60.4 Hz on
+#: the frictionless plant, error ×0.9975 per ms; 70 Hz diverges), and part of its one-move
+#: landings come from that barely damped oscillation working against stiction (55 Hz: more
+#: damping, fewer one-move landings); see ``experiments/loop_margin_benchmark.py``.
 QP_LOOP_OPTIONS: dict[str, Any] = {"bandwidth": 60.0, "settle_max": 0.035, "rest_window": 0.01}
 
 #: kinematic limits for our planned moves [m/s, m/s², m/s³]: the drives' real capability

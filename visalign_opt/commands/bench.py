@@ -6,7 +6,7 @@ import argparse
 import importlib
 import sys
 
-BENCHMARKS = ("kinematics", "vision", "plant", "qp", "trajectory")
+BENCHMARKS = ("kinematics", "vision", "plant", "qp", "trajectory", "loop_margin")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -327,7 +327,10 @@ class RedundantQPController(_Controller):
         failed: failed actuators (indices or names): the same QP drives the stage on three.
         preload: internal-force setpoint f_pre [N] (0: minimise; > 0 removes backlash).
         relief: run the friction-aware relief at rest after each move (4 actuators only).
-        bandwidth: task-space closed-loop bandwidth [Hz].
+        bandwidth: task-space closed-loop bandwidth [Hz] of the continuous-time design; the
+            1 ms sampling and the velocity filter lower the real damping, and with the
+            default plant the PID loop stops being stable a little above 60 Hz
+            (``experiments/loop_margin_benchmark.py``).
         integral: PID (True) or PD (False) in task space.
         friction_feedforward: add the nominal kinetic + viscous friction of the reference's
             joint velocities to the wrench and the internal-force target.
