@@ -4,7 +4,8 @@ Start: IK (U, V, W) = (132.4, −592.6, −1367.6) µm (Δx 750 µm, Δy 25 µm,
 The paper's recipe: three axes (X not active), joint PIDs, quintic references with rise time
 0.6 s, look-and-move until aligned; it reported (U, V, W) = (−73.4, −3.5, 66.5) µm after the
 first cycle and two cycles in all. Ours: the 4-axis QP controller with minimum-time moves.
-Prints a table, writes JSON and Fig. 14/15-style figures.
+Prints a table, the fastest tact any one-move alignment of this world could have (and so the
+largest possible speed-up over the paper's recipe), writes JSON and Fig. 14/15-style figures.
 """
 
 import argparse
@@ -13,11 +14,22 @@ from pathlib import Path
 
 from visalign_opt import paper_stage
 from visalign_opt.bench.report import markdown_table, write_json
-from visalign_opt.experiments import CONTROLLERS, Scenario, run_scenario
+from visalign_opt.experiments import CONTROLLERS, QP_LOOP_OPTIONS, Scenario, run_scenario
 from visalign_opt.plots import plot_joints, plot_misalignment
 
 PAPER_IK_START_UM = (132.4, -592.6, -1367.6)
 PAPER_IK_AFTER_1_UM = (-73.4, -3.5, 66.5)
+
+
+def one_move_floor(result) -> float:
+    """Shortest tact any one-move alignment of this world could have [s].
+
+    Two frames, the first look's vision and planning, the planned (minimum-time) move, one rest
+    window to see the stage still, and the last look's vision; no settling at all.
+    """
+    first, last = result.cycles[0], result.cycles[-1]
+    return (2 * first.timing["capture"] + first.timing["vision"] + first.timing["planning"]
+            + first.timing["motion"] + QP_LOOP_OPTIONS["rest_window"] + last.timing["vision"])
 
 
 def main(argv=None) -> int:
@@ -46,6 +58,11 @@ def main(argv=None) -> int:
                           "true dx [µm]", "true dy [µm]", "true dφ [µrad]", "tact [s]"]))
     print(f"\npaper: IK at start {PAPER_IK_START_UM} µm, after cycle 1 {PAPER_IK_AFTER_1_UM} µm,"
           " two cycles; its stage and friction are not ours, so after-cycle values differ.")
+    floor = one_move_floor(runs["qp4"])
+    paper_tact = runs["pid3"].tact["total"]
+    print(f"fastest conceivable one-move alignment of this world: {floor:.3f} s, so the paper's "
+          f"recipe ({paper_tact:.3f} s, {runs['pid3'].n_moves} move(s)) can be at most "
+          f"{paper_tact / floor:.2f}x slower than one move with these cameras and motion limits")
     out = Path(args.plots)
     for name, res in runs.items():
         plot_joints(res, out / f"fig14_{name}_joints.png", title=f"{name}: {CONTROLLERS[name]}")
@@ -55,6 +72,8 @@ def main(argv=None) -> int:
                            "paper_ik_start_um": PAPER_IK_START_UM,
                            "paper_ik_after_cycle1_um": PAPER_IK_AFTER_1_UM,
                            "aligned": {k: r.success for k, r in runs.items()},
+                           "one_move_floor_s": floor,
+                           "largest_possible_speedup": paper_tact / floor,
                            "speedup_qp4_vs_paper": (tact["pid3"]["total"] / tact["qp4"]["total"]
                                                     if all(r.success for r in runs.values())
                                                     else None)})
