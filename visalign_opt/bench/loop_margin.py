@@ -132,7 +132,8 @@ def run(fast: bool = False, *, n_worlds: int = 40, n_jobs: int = -1) -> dict[str
         rows.append({
             "bandwidth_hz": bw, "growth_per_ms": growth_per_step(bw, duration=duration),
             "default_moves": int(moves[0]), "default_tact_s": float(tact[0]),
-            "true_in_tolerance_rate": float(ok.mean()), "one_move_rate": float(np.mean(moves == 1)),
+            "true_in_tolerance_rate": float(ok.mean()),
+            "one_move_rate": float(np.mean(moves == 1)),
             "tact_p50_s": float(np.median(tact)), "worlds": len(worlds),
         })
     stable = [r["bandwidth_hz"] for r in rows if r["growth_per_ms"] < 1.0]
@@ -146,8 +147,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     results = run(args.fast)
     print(markdown_table(
         results["rows"],
-        ["bandwidth_hz", "growth_per_ms", "default_moves", "default_tact_s", "true_in_tolerance_rate",
-         "one_move_rate", "tact_p50_s"],
+        ["bandwidth_hz", "growth_per_ms", "default_moves", "default_tact_s",
+         "true_in_tolerance_rate", "one_move_rate", "tact_p50_s"],
         ["bandwidth [Hz]", "error growth per ms (frictionless)", "default world: moves",
          "default world: tact [s]", "true residual in tolerance", "one move",
          "tact p50 [s]"]))
