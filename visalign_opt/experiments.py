@@ -206,15 +206,19 @@ def _planner() -> Any:
 
 
 def make_controller(name: str, stage: Stage, params: PlantParams, dt: float, *,
-                    preload: float = 0.0) -> Any:
-    """The controller called ``name`` (see :data:`CONTROLLERS`) for the nominal model."""
+                    preload: float = 0.0, **qp_options: Any) -> Any:
+    """The controller called ``name`` (see :data:`CONTROLLERS`) for the nominal model.
+
+    ``qp_options`` override :data:`QP_LOOP_OPTIONS` for the QP controllers.
+    """
     from .control import controllers as c
 
+    options = {**QP_LOOP_OPTIONS, **qp_options}
     if name == "qp4":  # the relief runs once, in the hold after alignment (see align)
         return c.RedundantQPController(stage, params, dt, relief=False, preload=preload,
-                                       **QP_LOOP_OPTIONS)
+                                       **options)
     if name == "qp3":
-        return c.RedundantQPController(stage, params, dt, failed=("X",), **QP_LOOP_OPTIONS)
+        return c.RedundantQPController(stage, params, dt, failed=("X",), **options)
     if name == "pid4":
         return c.FourAxisPID(stage, params, dt)
     if name == "pid3":

@@ -100,13 +100,11 @@ def envelope_growth(err: np.ndarray, *, window: int = 5, floor: float = 1e-12,
 def _align_row(scenario: Any, bandwidth: float) -> tuple[bool, int, float]:
     """(aligned with the true residual in tolerance, moves, tact [s]) at ``bandwidth``."""
     from .. import experiments as ex
-    from ..control.controllers import RedundantQPController
     from ..loop import align
 
     setup = ex.build_setup(scenario, "qp4")
-    options = {**ex.QP_LOOP_OPTIONS, "bandwidth": bandwidth}
-    controller = RedundantQPController(setup.stage, setup.params, 1e-3, relief=False,
-                                       **options)
+    controller = ex.make_controller("qp4", setup.stage, setup.params, 1e-3,
+                                    preload=scenario.qp_preload, bandwidth=bandwidth)
     result = align(setup.plant, setup.scene, controller, setup.plan,
                    tolerance=ex.LOOP_TOLERANCE, max_cycles=5, keep_images=False)
     ok = bool(result.success and ex.LOOP_TOLERANCE.contains(result.final_true))
