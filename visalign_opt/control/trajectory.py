@@ -42,6 +42,7 @@ import numpy as np
 from .._validate import as_array, positive
 from ..exceptions import ParameterError, StrokeError, TrajectoryInfeasible
 from ..pose import Pose2D
+from ..sim.params import PlantParams
 from ..stage import Stage
 from .reference import TrajectorySample
 
@@ -87,6 +88,9 @@ class KinematicLimits:
         return np.vstack([self.velocity, self.acceleration, self.jerk])
 
 
+_DEFAULT_PLANT = PlantParams()
+
+
 @dataclass(frozen=True)
 class DynamicLimits:
     """The rigid nominal model used for motor-force limits and the feed-forward ``u_ff``.
@@ -108,15 +112,16 @@ class DynamicLimits:
         powered: which of (U, V, W, X) have a powered motor.
     """
 
-    platform_mass: float = 8.0
-    platform_inertia: float = 8.0 * 0.15**2 / 6.0
-    carriage_mass: float = 3.0
-    force_limit: float = 200.0
-    friction_coulomb: float = 5.0
-    friction_static: float = 7.0
-    friction_viscous: float = 50.0
-    stribeck_velocity: float = 1e-4
-    powered: tuple[bool, bool, bool, bool] = (True, True, True, True)
+    # defaults: the default plant's (one source for the nominal model's numbers)
+    platform_mass: float = _DEFAULT_PLANT.platform_mass
+    platform_inertia: float = _DEFAULT_PLANT.inertia
+    carriage_mass: float = _DEFAULT_PLANT.carriage_mass
+    force_limit: float = _DEFAULT_PLANT.force_limit
+    friction_coulomb: float = _DEFAULT_PLANT.friction_coulomb
+    friction_static: float = _DEFAULT_PLANT.friction_static
+    friction_viscous: float = _DEFAULT_PLANT.friction_viscous
+    stribeck_velocity: float = _DEFAULT_PLANT.stribeck_velocity
+    powered: tuple[bool, bool, bool, bool] = _DEFAULT_PLANT.powered
 
     def __post_init__(self) -> None:
         for name in ("platform_mass", "platform_inertia", "carriage_mass", "force_limit",
