@@ -5,13 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from visalign_opt.bench.loop_margin import envelope_growth, growth_per_step
-from visalign_opt.control.controllers import RedundantQPController
-from visalign_opt.control.reference import HoldReference
-from visalign_opt.pose import Pose2D
-from visalign_opt.sim.params import PlantParams
-from visalign_opt.sim.plant import StagePlant
-from visalign_opt.stage import paper_stage
+from visalign_opt.bench.loop_margin import envelope_growth, growth_per_step, hold_step_error
 
 
 @pytest.mark.parametrize("factor", [0.9, 0.97, 1.0, 1.03])
@@ -20,23 +14,6 @@ def test_envelope_growth_recovers_a_known_factor(factor):
     k = np.arange(300)
     err = 1e-9 * factor**k * np.cos(0.9 * k + 0.3)
     assert math.isclose(envelope_growth(err), factor, rel_tol=0, abs_tol=2e-3)
-
-
-def _hold_error(bandwidth: float, n: int) -> np.ndarray:
-    """|x − r| [m] of the frictionless plant holding a 1 nm reference step in x."""
-    stage = paper_stage()
-    plant = StagePlant(stage, PlantParams(friction_coulomb=0.0, friction_static=0.0,
-                                          friction_viscous=0.0, encoder_resolution=1e-12))
-    model = PlantParams(friction_coulomb=0.0, friction_static=1e-9, friction_viscous=0.0)
-    controller = RedundantQPController(stage, model, 1e-3, relief=False, bandwidth=bandwidth,
-                                       settle_max=10.0)
-    controller.reset(HoldReference(stage, Pose2D(1e-9, 0.0, 0.0)), plant.state.encoders)
-    err = np.empty(n)
-    for i in range(n):
-        state = plant.state
-        state = plant.step(controller.step(state.t, state.encoders), 1e-3)
-        err[i] = state.pose.x - 1e-9
-    return err
 
 
 def test_slow_loop_follows_the_continuous_triple_pole():
@@ -48,12 +25,12 @@ def test_slow_loop_follows_the_continuous_triple_pole():
     w = 2 * math.pi * 10.0
     t = np.arange(1, 301) * 1e-3
     design = -(1 + w * t - (w * t) ** 2) * np.exp(-w * t) * 1e-9
-    err = _hold_error(10.0, t.size)
+    err = hold_step_error(10.0, duration=t.size * 1e-3)
     assert np.max(np.abs(err - design)) < 0.075e-9  # 0.065 nm measured; sampling, limbs
 
 
 def test_loop_past_the_margin_grows_on_the_plant():
     """At 70 Hz the raw error grows tenfold and the measured factor exceeds 1."""
-    err = np.abs(_hold_error(70.0, 150))
+    err = np.abs(hold_step_error(70.0, duration=0.15))
     assert np.max(err[100:]) > 10 * np.max(err[:10])
     assert growth_per_step(70.0, duration=0.1) > 1.0

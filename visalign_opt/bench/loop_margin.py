@@ -43,6 +43,16 @@ def growth_per_step(bandwidth: float, *, duration: float = 0.2, step: float = 1e
     Returns:
         exp(slope of log|error envelope| per period): < 1 decays, > 1 grows.
     """
+    err = hold_step_error(bandwidth, duration=duration, step=step, dt=dt)
+    return envelope_growth(err, window=max(1, int(round(0.005 / dt))))
+
+
+def hold_step_error(bandwidth: float, *, duration: float = 0.2, step: float = 1e-9,
+                    dt: float = 1e-3) -> np.ndarray:
+    """The frictionless plant's error x − r [m] after each period, shape (duration / dt,).
+
+    The reference is held ``step`` [m] off home in x; arguments as :func:`growth_per_step`.
+    """
     from ..control.controllers import RedundantQPController
     from ..control.reference import HoldReference
     from ..pose import Pose2D
@@ -64,8 +74,8 @@ def growth_per_step(bandwidth: float, *, duration: float = 0.2, step: float = 1e
     for k in range(n):
         state = plant.state
         state = plant.step(controller.step(state.t, state.encoders), dt)
-        err[k] = abs(state.pose.x - step)
-    return envelope_growth(err, window=max(1, int(round(0.005 / dt))))
+        err[k] = state.pose.x - step
+    return err
 
 
 def envelope_growth(err: np.ndarray, *, window: int = 5, floor: float = 1e-12,
