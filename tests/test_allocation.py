@@ -9,7 +9,7 @@ from problems import STROKE, objective_value, random_instances, solve_reference
 from visalign_opt.control.allocation import RedundantAllocator
 from visalign_opt.exceptions import AllocationInfeasible, InputError, ParameterError
 from visalign_opt.pose import Pose2D
-from visalign_opt.sim.params import PlantParams
+from visalign_opt.params import PlantParams
 from visalign_opt.stage import paper_stage
 
 STAGE = paper_stage()

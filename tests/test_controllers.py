@@ -17,7 +17,7 @@ from visalign_opt.control.controllers import (
 from visalign_opt.control.reference import HoldReference
 from visalign_opt.exceptions import InputError, ParameterError
 from visalign_opt.pose import Pose2D
-from visalign_opt.sim.params import PlantParams
+from visalign_opt.params import PlantParams
 from visalign_opt.sim.plant import StagePlant
 from visalign_opt.stage import Stage, paper_stage
 from visalign_opt.stage.geometry import paper_limbs

@@ -155,11 +155,11 @@ def test_energy_is_conserved_without_friction_and_damping():
 
 @pytest.mark.parametrize("field, value", [
     ("platform_mass", -1.0), ("carriage_mass", 0.0), ("limb_stiffness", -5.0),
-    ("stroke", 0.0), ("force_limit", 0.0), ("friction_coulomb", -1.0),
+    ("platform_inertia", 0.0), ("force_limit", 0.0), ("friction_coulomb", -1.0),
     ("encoder_resolution", float("nan")), ("hard_stop_stiffness", 0.0),
 ])
 def test_bad_parameters_are_rejected(field, value):
-    """Negative masses, stiffnesses, a zero stroke and non-finite values raise ParameterError."""
+    """Negative masses, stiffnesses, a zero inertia and non-finite values raise ParameterError."""
     with pytest.raises(ParameterError, match=field):
         dataclasses.replace(PlantParams(), **{field: value})
 
@@ -279,11 +279,9 @@ def test_reset_beyond_the_end_stops_is_refused():
     assert plant.state.pose == Pose2D()
 
 
-def test_plant_rejects_params_that_disagree_with_the_stage():
-    """A stage of one size with parameters of another is a ParameterError, not a silent mix."""
-    from visalign_opt import ParameterError
-
-    with pytest.raises(ParameterError, match="disagree"):
-        StagePlant(paper_stage(stroke=2e-3), PlantParams())
-    with pytest.raises(ParameterError, match="disagree"):
-        StagePlant(paper_stage(h=0.2), PlantParams())
+def test_end_stops_follow_the_true_stage_stroke():
+    """The end stops come from the stage's stroke (one source), not from the parameters."""
+    plant = StagePlant(paper_stage(stroke=2e-3))
+    with pytest.raises(StrokeError, match="2 mm"):
+        plant.reset(Pose2D(2.1e-3, 0.0, 0.0))
+    plant.reset(Pose2D(1.9e-3, 0.0, 0.0))

@@ -40,6 +40,7 @@ from .exceptions import (
     VisalignError,
     VisionError,
 )
+from .params import PlantParams
 from .pose import Pose2D
 from .stage import Limb, Stage, misalignment, misalignment_paper, paper_stage
 
@@ -68,6 +69,7 @@ __all__ = [
     "MarkNotFound",
     "MisalignmentError",
     "ParameterError",
+    "PlantParams",
     "Pose2D",
     "SimulationError",
     "Stage",

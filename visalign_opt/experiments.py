@@ -18,7 +18,7 @@ import numpy as np
 from .exceptions import ParameterError
 from .loop import AlignmentResult, Tolerance, align
 from .pose import Pose2D
-from .sim.params import PlantParams
+from .params import PlantParams
 from .stage import Stage, paper_stage
 
 #: the paper's Fig. 14 rotation: h(cos φ + sin φ − 1)/2 = −617.6 µm at h = 0.15 m

@@ -56,7 +56,7 @@ def hold_step_error(bandwidth: float, *, duration: float = 0.2, step: float = 1e
     from ..control.controllers import RedundantQPController
     from ..control.reference import HoldReference
     from ..pose import Pose2D
-    from ..sim.params import PlantParams
+    from ..params import PlantParams
     from ..sim.plant import StagePlant
     from ..stage import paper_stage
 

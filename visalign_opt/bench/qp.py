@@ -33,7 +33,7 @@ from ..control.controllers import FourAxisPID, RedundantQPController, ThreeAxisP
 from ..control.reference import TrajectorySample
 from ..control.trajectory import quintic_trajectory
 from ..pose import Pose2D
-from ..sim.params import PlantParams
+from ..params import PlantParams
 from ..sim.plant import StagePlant
 from ..stage import Stage, paper_stage
 from .report import markdown_table, parse_args, summary_us, write_json

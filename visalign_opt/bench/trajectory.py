@@ -17,7 +17,7 @@ from typing import Any, cast
 import numpy as np
 
 from ..pose import Pose2D
-from ..sim.params import PlantParams
+from ..params import PlantParams
 from ..stage import paper_stage
 from .report import markdown_table, parse_args, summary_us, time_calls, write_json
 

@@ -46,7 +46,7 @@ from numba import njit
 from .._validate import as_array, finite, positive
 from ..exceptions import AllocationInfeasible, InputError, ParameterError
 from ..pose import Pose2D
-from ..sim.params import PlantParams
+from ..params import PlantParams
 from ..stage import Stage
 from ..stage.kinematics import signed_minors
 

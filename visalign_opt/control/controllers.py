@@ -34,7 +34,7 @@ from numba import njit
 from .._validate import as_array, finite, positive
 from ..exceptions import InputError, ParameterError
 from ..pose import Pose2D
-from ..sim.params import PlantParams
+from ..params import PlantParams
 from ..stage import Stage
 from .allocation import AllocationResult, RedundantAllocator
 from .reference import Reference
@@ -403,6 +403,8 @@ class RedundantQPController(_Controller):
         geo = self.allocator._geo  # col0, col90, null0, null90 of the nominal Jacobian
         self._geo = np.vstack([geo, jac0[:, 0], jac0[:, 1], n0])
         self._paper_h = stage.paper_h
+        # length that turns a rotation error into a corner displacement: h for the paper stage
+        self._phi_arm = 2.0 * float(np.max(np.abs(jac0[:, 2])))
         self._state = np.zeros((6, 4))
         self._rest_tol = 1.5 * max(p.encoder_resolution, 1e-12)
         self._rest_window = positive(rest_window, "rest_window")
@@ -500,9 +502,8 @@ class RedundantQPController(_Controller):
             return False
         assert self.reference is not None  # only called from step(), after the check
         ref = self.reference.sample(t - self._t0).pose
-        h = self.params.h
         err = max(abs(ref.x - self._pose[0]), abs(ref.y - self._pose[1]),
-                  abs(ref.phi - self._pose[2]) * h)
+                  abs(ref.phi - self._pose[2]) * self._phi_arm)
         return err <= self.settle_tolerance
 
     def _start_relief(self, t: float) -> None:

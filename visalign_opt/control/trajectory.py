@@ -42,7 +42,7 @@ import numpy as np
 from .._validate import as_array, positive
 from ..exceptions import ParameterError, StrokeError, TrajectoryInfeasible
 from ..pose import Pose2D
-from ..sim.params import PlantParams
+from ..params import PlantParams
 from ..stage import Stage
 from .reference import TrajectorySample
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from .._lazy import lazy_getattr
-from .params import PlantParams as PlantParams
+from ..params import PlantParams as PlantParams
 
 _LAZY = {
     "StagePlant": "plant",

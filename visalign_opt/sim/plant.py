@@ -23,8 +23,8 @@ Sign conventions:
 * the internal force is nᵀf with n the unit null vector of the **true** Jᵀ, n[0] > 0
   (n = (1, −1, 1, −1)/2 for the paper's stage).
 
-The end stops sit at ±``params.stroke`` on the carriage coordinates (the stage's own
-``stroke`` is the controller's planning limit; keep the two equal unless testing a mismatch).
+The end stops sit at ±``true_stage.stroke`` on the carriage coordinates (the nominal stage's
+``stroke`` is the controller's planning limit; ``Stage.perturbed`` keeps it).
 Encoders read the carriage positions rounded to the nearest multiple of ``encoder_resolution``.
 Unpowered axes (``params.powered``) ignore their command but keep their inertia and friction
 (the paper's 3-axis stage is X unpowered). The integrator (see :mod:`._dynamics`) takes
@@ -43,7 +43,7 @@ from ..exceptions import InputError, ParameterError, SimulationError, StrokeErro
 from ..pose import Pose2D
 from ..stage import Stage, paper_stage
 from . import _dynamics
-from .params import PlantParams
+from ..params import PlantParams
 
 #: default ω_max · h of the sub-steps (position Verlet is stable below 2)
 DEFAULT_COURANT = 0.01
@@ -117,14 +117,8 @@ class StagePlant:
         self.true_stage = true_stage
         self.params = params
         self.rng = rng
-        if stage.stroke != params.stroke or (stage.paper_h is not None
-                                             and abs(stage.paper_h - params.h) > 1e-12):
-            raise ParameterError(
-                f"stage (h {stage.paper_h}, stroke {stage.stroke}) and params (h {params.h}, "
-                f"stroke {params.stroke}) disagree: build both from the same values",
-                name="params")
         self._geo = np.ascontiguousarray(true_stage.ik_coefficients)  # g(p), (4, 5)
-        self._prm = self._param_vector(params)
+        self._prm = self._param_vector(params, true_stage.stroke)
         self._powered = np.array(params.powered, dtype=float)
         self._fric = np.outer(params.friction_scale, [params.friction_coulomb,
                                                       params.friction_static,
@@ -145,12 +139,12 @@ class StagePlant:
 
     # -- set-up -----------------------------------------------------------------------
     @staticmethod
-    def _param_vector(p: PlantParams) -> np.ndarray:
+    def _param_vector(p: PlantParams, stroke: float) -> np.ndarray:
         d_limb = 2.0 * p.limb_damping_ratio * math.sqrt(p.limb_stiffness * p.carriage_mass)
         d_stop = 2.0 * p.hard_stop_damping_ratio * math.sqrt(p.hard_stop_stiffness
                                                              * p.carriage_mass)
         prm = np.array([p.platform_mass, p.inertia, p.carriage_mass, p.limb_stiffness, d_limb,
-                        0.5 * p.backlash, p.stroke, p.hard_stop_stiffness, d_stop,
+                        0.5 * p.backlash, stroke, p.hard_stop_stiffness, d_stop,
                         p.friction_coulomb, p.friction_static, p.stribeck_velocity,
                         p.friction_viscous, p.force_limit], dtype=float)
         assert prm.size == _dynamics.N_PARAMS
@@ -206,14 +200,15 @@ class StagePlant:
         v = np.zeros(3) if velocity is None else as_array(velocity, "velocity", (3,))
         cv = (np.zeros(4) if carriage_velocity is None
               else as_array(carriage_velocity, "carriage_velocity", (4,)))
-        over = np.abs(c) > self.params.stroke
+        stroke = self.true_stage.stroke
+        over = np.abs(c) > stroke
         if over.any():
             names = tuple(self.true_stage.names[i] for i in np.flatnonzero(over))
             raise StrokeError(
                 f"reset puts carriages {', '.join(names)} beyond the ±"
-                f"{self.params.stroke * 1e3:g} mm end stops", joints=names, q=c,
-                excess=tuple(float(e) for e in np.abs(c[over]) - self.params.stroke),
-                limit=self.params.stroke)
+                f"{stroke * 1e3:g} mm end stops", joints=names, q=c,
+                excess=tuple(float(e) for e in np.abs(c[over]) - stroke),
+                limit=stroke)
         self._x[:3], self._x[3:] = pose.as_array(), c
         self._v[:3], self._v[3:] = v, cv
         self._stop_hit[:] = False
@@ -285,7 +280,7 @@ class StagePlant:
                      + p.carriage_mass * float(v[3:] @ v[3:]))
         gap = x[3:] - self.true_stage.inverse(x[:3], check=False)
         e = np.sign(gap) * np.maximum(np.abs(gap) - 0.5 * p.backlash, 0.0)
-        pen = np.maximum(np.abs(x[3:]) - p.stroke, 0.0)
+        pen = np.maximum(np.abs(x[3:]) - self.true_stage.stroke, 0.0)
         return float(kin + 0.5 * p.limb_stiffness * e @ e
                      + 0.5 * p.hard_stop_stiffness * pen @ pen)
 

@@ -1,4 +1,8 @@
-"""Default physical parameters of the simulated 4PPR ballscrew stage (DESIGN §5).
+"""The nominal physical model of the 4PPR ballscrew stage (DESIGN §5): masses, limbs, friction.
+
+One neutral home for the numbers that both the simulator (``sim/``) and the controllers and
+planner (``control/``) use, so that neither imports the other. The geometry — side ``h`` and
+stroke — lives only on :class:`~visalign_opt.stage.Stage`.
 
 The paper gives none; these are documented assumptions for a 150 mm stage, all overridable:
 ``PlantParams(friction_coulomb=10.0)`` or ``dataclasses.replace(params, ...)``.
@@ -10,8 +14,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .._validate import positive
-from ..exceptions import ParameterError
+from ._validate import positive
+from .exceptions import ParameterError
 
 
 @dataclass(frozen=True)
@@ -19,10 +23,8 @@ class PlantParams:
     """Physical parameters of the stage plant. SI units throughout.
 
     Attributes:
-        h: base and platform side [m].
-        stroke: active-joint stroke |q| ≤ stroke before the hard stop [m].
         platform_mass: platform + mask [kg].
-        platform_inertia: I_z [kg·m²]; None means m h² / 6.
+        platform_inertia: I_z [kg·m²] (8 kg · (0.15 m)² / 6 for the default stage).
         carriage_mass: per-axis moving mass incl. reflected rotor inertia [kg].
         force_limit: motor force saturation per axis [N].
         limb_stiffness: limb axial stiffness [N/m] (20 N/µm).
@@ -40,10 +42,8 @@ class PlantParams:
             friction, for axes that differ from the nominal values (> 0 each).
     """
 
-    h: float = 0.15
-    stroke: float = 3e-3
     platform_mass: float = 8.0
-    platform_inertia: float | None = None
+    platform_inertia: float = 0.03
     carriage_mass: float = 3.0
     force_limit: float = 200.0
     limb_stiffness: float = 20e6
@@ -64,7 +64,7 @@ class PlantParams:
                    "limb_damping_ratio", "encoder_resolution", "hard_stop_damping_ratio"}
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("powered", "friction_scale") or value is None:
+            if f.name in ("powered", "friction_scale"):
                 continue
             positive(value, f.name, allow_zero=f.name in zero_ok)
         if self.friction_static < self.friction_coulomb:
@@ -89,10 +89,8 @@ class PlantParams:
 
     @property
     def inertia(self) -> float:
-        """Platform rotational inertia I_z [kg·m²]."""
-        if self.platform_inertia is not None:
-            return self.platform_inertia
-        return self.platform_mass * self.h**2 / 6.0
+        """Platform rotational inertia I_z [kg·m²] (the same as ``platform_inertia``)."""
+        return self.platform_inertia
 
     @classmethod
     def three_axis(cls, **overrides: object) -> PlantParams:
