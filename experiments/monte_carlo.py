@@ -9,8 +9,9 @@ command after an interruption resumes without redoing finished runs.
 import argparse
 import sys
 
-from visalign_opt.bench.report import is_fast, markdown_table, write_json
-from visalign_opt.experiments import CONTROLLERS, random_scenarios, summarise, sweep_task
+from visalign_opt.metrics import summarise, sweep_task
+from visalign_opt.reporting import is_fast, markdown_table, write_json
+from visalign_opt.scenarios import CONTROLLERS, random_scenarios
 from visalign_opt.sweep import run_sweep
 
 

@@ -13,9 +13,8 @@ import sys
 from pathlib import Path
 
 from visalign_opt import paper_stage
-from visalign_opt.bench.report import markdown_table, write_json
-from visalign_opt.experiments import CONTROLLERS, QP_LOOP_OPTIONS, Scenario, run_scenario
-from visalign_opt.plots import plot_joints, plot_misalignment
+from visalign_opt.reporting import markdown_table, plot_joints, plot_misalignment, write_json
+from visalign_opt.scenarios import CONTROLLERS, TUNING, Scenario, run_scenario
 
 PAPER_IK_START_UM = (132.4, -592.6, -1367.6)
 PAPER_IK_AFTER_1_UM = (-73.4, -3.5, 66.5)
@@ -29,7 +28,7 @@ def one_move_floor(result) -> float:
     """
     first, last = result.cycles[0], result.cycles[-1]
     return (2 * first.timing["capture"] + first.timing["vision"] + first.timing["planning"]
-            + first.timing["motion"] + QP_LOOP_OPTIONS["rest_window"] + last.timing["vision"])
+            + first.timing["motion"] + TUNING.qp_rest_window + last.timing["vision"])
 
 
 def main(argv=None) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,6 +11,7 @@ import quadprog
 from visalign_opt.pose import Pose2D
 
 STROKE = 3e-3  # the paper stage's default stroke [m]
+TARGET = Pose2D(0.75e-3, 0.025e-3, math.radians(-0.5))  # DESIGN §7's example move
 
 
 @dataclass(frozen=True)
@@ -52,7 +54,7 @@ def random_instances(rng: np.random.Generator, count: int) -> list[Instance]:
 
 def solve_reference(problem) -> np.ndarray:
     """Solve an AllocationProblem with quadprog directly (Goldfarb–Idnani, dense)."""
-    P, q = problem.objective.P, problem.objective.q
+    H, c = problem.objective
     lb, ub = problem.lb, problem.ub
     G, lo, hi = problem.rows
     eq = lb == ub
@@ -65,10 +67,10 @@ def solve_reference(problem) -> np.ndarray:
     rhs += [lo[keep_lo], -hi[keep_hi]]
     C = np.hstack(cols)
     b = np.concatenate(rhs)
-    return quadprog.solve_qp(P, -q, C, b, int(eq.sum()))[0]
+    return quadprog.solve_qp(H, -c, C, b, int(eq.sum()))[0]
 
 
 def objective_value(problem, u: np.ndarray) -> float:
-    """½ uᵀ P u + qᵀ u of a problem."""
-    P, q = problem.objective.P, problem.objective.q
-    return float(0.5 * u @ P @ u + q @ u)
+    """½ uᵀ H u + cᵀ u of a problem."""
+    H, c = problem.objective
+    return float(0.5 * u @ H @ u + c @ u)

@@ -66,3 +66,35 @@ def test_align_command_beyond_stroke_fails_cleanly(capsys):
     """A correction beyond the stroke exits non-zero with the reason, no traceback."""
     assert main(["align", "--dx-um", "2500", "--dy-um", "0", "--dphi-urad", "7000"]) == 1
     assert "stroke" in capsys.readouterr().out
+
+
+def test_bench_names_are_the_benchmark_scripts():
+    """`visalign bench` offers exactly the scripts in the checkout's benchmarks/ folder."""
+    from pathlib import Path
+
+    from visalign_opt.commands.bench import BENCHMARKS, benchmarks_dir
+
+    folder = benchmarks_dir()
+    assert folder == Path(__file__).resolve().parents[1] / "benchmarks"
+    scripts = {p.stem for p in folder.glob("*.py") if not p.name.startswith("_")}
+    assert set(BENCHMARKS) == scripts
+
+
+def test_bench_runs_a_benchmark_script_of_the_checkout(tmp_path, capsys):
+    """`visalign bench kinematics --fast --json PATH` runs benchmarks/kinematics.py's main."""
+    import json
+
+    out = tmp_path / "k.json"
+    assert main(["bench", "kinematics", "--fast", "--json", str(out)]) == 0
+    assert "inverse + jacobian" in capsys.readouterr().out
+    assert json.loads(out.read_text())["fast"] is True
+
+
+def test_bench_outside_a_checkout_says_where_the_benchmarks_are(monkeypatch, capsys):
+    """Without benchmarks/ (an installed wheel) the command prints one line and exits 2."""
+    import visalign_opt.commands.bench as bench
+
+    monkeypatch.setattr(bench, "benchmarks_dir", lambda: None)
+    assert main(["bench", "qp"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "source repository" in err

@@ -6,18 +6,20 @@ import math
 
 import numpy as np
 import pytest
+from conftest import make_plant
+from problems import TARGET
 
-from visalign_opt.bench.qp import TARGET, QuinticMove, make_plant, run_closed_loop
 from visalign_opt.control.controllers import (
     FourAxisPID,
     RedundantQPController,
     ThreeAxisPID,
     pid_gains,
 )
-from visalign_opt.control.reference import HoldReference
+from visalign_opt.control.reference import HoldReference, PoseQuintic
 from visalign_opt.exceptions import InputError, ParameterError
-from visalign_opt.pose import Pose2D
+from visalign_opt.loop import run_from_rest
 from visalign_opt.params import PlantParams
+from visalign_opt.pose import Pose2D
 from visalign_opt.sim.plant import StagePlant
 from visalign_opt.stage import Stage, paper_stage
 from visalign_opt.stage.geometry import paper_limbs
@@ -28,7 +30,7 @@ T_END = 3.2  # 0.6 s move + hold; the relief ends near 1.9 s
 
 
 def _move(goal=TARGET, rise=0.6):
-    return QuinticMove(STAGE, Pose2D(), goal, rise)
+    return PoseQuintic(STAGE, Pose2D(), goal, rise)
 
 
 @pytest.mark.parametrize("integral", [True, False])
@@ -44,29 +46,29 @@ def test_gains_place_the_closed_loop_poles_at_the_bandwidth(integral):
 
 def test_qp_relief_leaves_below_1n_and_100x_below_four_axis_pid():
     """50 µm U base error: the QP ends within 1 N, 4-axis PID ≥ 100× more at the same time."""
-    qp = run_closed_loop(RedundantQPController(STAGE, PARAMS), make_plant(STAGE, PARAMS),
+    qp = run_from_rest(make_plant(STAGE, PARAMS), RedundantQPController(STAGE, PARAMS),
                          _move(), T_END)
-    pid = run_closed_loop(FourAxisPID(STAGE, PARAMS, integral=True), make_plant(STAGE, PARAMS),
+    pid = run_from_rest(make_plant(STAGE, PARAMS), FourAxisPID(STAGE, PARAMS, integral=True),
                           _move(), T_END)
-    assert abs(qp["final_internal_N"]) <= 1.0
-    assert qp["finished_s"] is not None and qp["finished_s"] < T_END
-    assert abs(pid["final_internal_N"]) >= 100 * max(abs(qp["final_internal_N"]), 0.01)
-    assert not qp["stop_hit"]
+    assert abs(qp.final_internal) <= 1.0
+    assert qp.finished_at is not None and qp.finished_at < T_END
+    assert abs(pid.final_internal) >= 100 * max(abs(qp.final_internal), 0.01)
+    assert not qp.stop_hit
 
 
 @pytest.mark.parametrize("friction", [0.8, 1.2])
 def test_qp_relief_within_3n_when_friction_is_20_percent_off(friction):
     """With the plant's friction ±20 % off the nominal, the final internal force is ≤ 3 N."""
     plant = make_plant(STAGE, PARAMS, friction=friction)
-    out = run_closed_loop(RedundantQPController(STAGE, PARAMS), plant, _move(), T_END)
-    assert abs(out["final_internal_N"]) <= 3.0
+    out = run_from_rest(plant, RedundantQPController(STAGE, PARAMS), _move(), T_END)
+    assert abs(out.final_internal) <= 3.0
 
 
 def test_preload_setpoint_is_held_within_half_a_newton():
     """With preload 5 N the true internal force settles within ±0.5 N of 5 N."""
-    out = run_closed_loop(RedundantQPController(STAGE, PARAMS, preload=5.0),
-                          make_plant(STAGE, PARAMS), _move(), T_END)
-    assert abs(out["final_internal_N"] - 5.0) <= 0.5
+    out = run_from_rest(make_plant(STAGE, PARAMS),
+                          RedundantQPController(STAGE, PARAMS, preload=5.0), _move(), T_END)
+    assert abs(out.final_internal - 5.0) <= 0.5
 
 
 def test_target_beyond_the_stroke_stops_inside_without_touching_the_stop():
@@ -74,10 +76,10 @@ def test_target_beyond_the_stroke_stops_inside_without_touching_the_stop():
     goal = Pose2D(3.5e-3, 0.0, 0.0)
     plant = make_plant(STAGE, PARAMS, base_error=False)
     ctrl = RedundantQPController(STAGE, PARAMS)
-    out = run_closed_loop(ctrl, plant, _move(goal, 0.3), 1.0)
-    assert not out["stop_hit"]
-    assert out["max_carriage_m"] < STAGE.stroke
-    assert out["max_carriage_m"] > STAGE.stroke - 100e-6  # it went as far as allowed
+    out = run_from_rest(plant, ctrl, _move(goal, 0.3), 1.0)
+    assert not out.stop_hit
+    assert out.max_encoder < STAGE.stroke
+    assert out.max_encoder > STAGE.stroke - 100e-6  # it went as far as allowed
     assert plant.state.carriage[0] > STAGE.stroke - 100e-6
 
 
@@ -87,10 +89,10 @@ def test_failed_actuator_still_reaches_the_target(three_axis_plant):
     plant = make_plant(STAGE, PARAMS, three_axis=three_axis_plant, base_error=False)
     ctrl = RedundantQPController(STAGE, PARAMS, failed=("X",))
     commands = []
-    out = run_closed_loop(ctrl, plant, _move(), 1.5,
+    out = run_from_rest(plant, ctrl, _move(), 1.5,
                           on_step=lambda _k: commands.append(ctrl.last_allocation.u[3]))
     assert np.all(np.array(commands) == 0.0)
-    err = out["error_um"]
+    err = out.error * 1e6  # [µm, µm, µrad]
     assert abs(err[0]) < 3.0 and abs(err[1]) < 3.0 and abs(err[2]) < 40.0  # µm, µrad
 
 
@@ -99,17 +101,17 @@ def test_three_axis_pid_reaches_the_target_with_x_unpowered():
     plant = make_plant(STAGE, PARAMS, three_axis=True, base_error=False)
     ctrl = ThreeAxisPID(STAGE, PARAMS)
     commands = []
-    out = run_closed_loop(ctrl, plant, _move(), 1.5,
+    out = run_from_rest(plant, ctrl, _move(), 1.5,
                           on_step=lambda _k: commands.append(ctrl._u[3]))
     assert np.all(np.array(commands) == 0.0)
-    err = out["error_um"]
+    err = out.error * 1e6  # [µm, µm, µrad]
     assert abs(err[0]) < 3.0 and abs(err[1]) < 3.0 and abs(err[2]) < 40.0  # µm, µrad
 
 
 def test_four_axis_pid_integrators_fight_a_geometric_error():
     """With a base error, 4-axis PID with integral drives the internal force past 100 N."""
-    out = run_closed_loop(FourAxisPID(STAGE, PARAMS), make_plant(STAGE, PARAMS), _move(), 2.0)
-    assert abs(out["final_internal_N"]) > 100.0
+    out = run_from_rest(make_plant(STAGE, PARAMS), FourAxisPID(STAGE, PARAMS), _move(), 2.0)
+    assert abs(out.final_internal) > 100.0
 
 
 def test_finished_only_after_the_move_and_at_rest():
@@ -117,7 +119,7 @@ def test_finished_only_after_the_move_and_at_rest():
     plant = make_plant(STAGE, PARAMS)
     ctrl = RedundantQPController(STAGE, PARAMS)
     flags = []
-    run_closed_loop(ctrl, plant, _move(), T_END,
+    run_from_rest(plant, ctrl, _move(), T_END,
                     on_step=lambda k: flags.append((k * 1e-3, ctrl.finished(k * 1e-3))))
     assert not any(f for t, f in flags if t < 0.6)
     assert flags[-1][1]
@@ -150,7 +152,7 @@ def test_general_geometry_uses_least_squares_fk_and_reaches_the_target():
     """A stage without the paper's closed form (Gauss–Newton FK) still reaches the target."""
     general = Stage(paper_limbs(0.15), 3e-3)
     plant = StagePlant(general, PARAMS)
-    out = run_closed_loop(RedundantQPController(general, PARAMS), plant, QuinticMove(
+    out = run_from_rest(plant, RedundantQPController(general, PARAMS), PoseQuintic(
         general, Pose2D(), TARGET, 0.6), 1.5)
-    err = out["error_um"]
+    err = out.error * 1e6  # [µm, µm, µrad]
     assert abs(err[0]) < 3.0 and abs(err[1]) < 3.0 and abs(err[2]) < 40.0  # µm, µrad

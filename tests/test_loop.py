@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from visalign_opt import AlignmentFailed, Pose2D, TrajectoryInfeasible
-from visalign_opt.experiments import Scenario, build_setup, run_scenario
 from visalign_opt.loop import Tolerance, align
+from visalign_opt.scenarios import Scenario, build_setup, run_scenario
 
 
 def true_residual(setup) -> Pose2D:
@@ -48,7 +48,7 @@ def test_every_control_step_is_traced():
 
 def test_paper_recipe_aligns_but_slower():
     """On the same worlds the paper's 3-axis recipe (quintic 0.6 s) aligns too, but slower."""
-    from visalign_opt.experiments import random_scenarios
+    from visalign_opt.scenarios import random_scenarios
 
     fast, slow = [], []
     for scenario in [Scenario(), *random_scenarios(3, seed=5)]:
@@ -102,7 +102,7 @@ def test_plan_failure_is_reported():
 
 
 def test_default_qp_controller_with_relief_is_left_as_it_was():
-    """A QP controller with its per-move relief still aligns; align() restores its settings."""
+    """A QP controller with its per-move relief still aligns; align() leaves its settings alone."""
     from visalign_opt.control import RedundantQPController
 
     setup = build_setup(Scenario(), "qp4")
@@ -127,3 +127,25 @@ def test_guard_band_accepts_only_inside_tolerance_less_uncertainty():
     assert not tol.met(Pose2D(0.0, 0.0, 4e-6)) and tol.contains(Pose2D(0.0, 0.0, 4e-6))
     assert tol.met(Pose2D(0.7e-6, -0.7e-6, 3e-6))
     assert not tol.met(Pose2D(0.9e-6, 0.0, 0.0))
+
+
+def test_cameras_with_another_pixel_pitch_are_detected_with_their_own_spec():
+    """Two 8 µm/px cameras: the default detector uses each camera's spec, so every look is ok."""
+    from visalign_opt.loop import default_detectors, measure_misalignment
+    from visalign_opt.sim import Scene
+    from visalign_opt.vision import Camera
+
+    setup = build_setup(Scenario(), "qp4")
+    cams = tuple(Camera(position=(x, 0.0), pixel_pitch=8e-6) for x in (-60e-3, 60e-3))
+    scene = Scene(setup.stage, cameras=cams, panel_offset=Pose2D(40e-6, -25e-6, 1e-4),
+                  noise_sigma=2.0, rng=3)
+    assert [s.pixel_pitch for s in scene.specs] == [8e-6, 8e-6]
+    capture = scene.capture(Pose2D())
+    measured, detections = measure_misalignment(scene, capture.images,
+                                                default_detectors(scene), Pose2D())
+    assert all(d.status == "ok" for d in detections)
+    truth = scene.true_misalignment(Pose2D())
+    assert abs(measured.x - truth.x) < 0.3e-6 and abs(measured.y - truth.y) < 0.3e-6
+    assert abs(measured.phi - truth.phi) < 10e-6
+    result = align(setup.plant, scene, setup.controller, setup.plan, keep_images=False)
+    assert result.success and all(d.status == "ok" for c in result.cycles for d in c.detections)

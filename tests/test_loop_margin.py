@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from visalign_opt.bench.loop_margin import envelope_growth, growth_per_step, hold_step_error
+from visalign_opt.control.analysis import envelope_growth, growth_per_step, hold_step_error
 
 
 @pytest.mark.parametrize("factor", [0.9, 0.97, 1.0, 1.03])

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from visalign_opt import InputError, MisalignmentError, Pose2D, misalignment, misalignment_paper
+from visalign_opt.stage import misalignment_fit
 
 
 def move_about(points: np.ndarray, pose: Pose2D, center: np.ndarray) -> np.ndarray:
@@ -23,7 +24,7 @@ def test_exact_fit_lands_mask_on_panel_off_centre(rng):
     mask = np.array([[-0.06, 0.020], [0.06, 0.020]])  # midpoint 20 mm off the centre
     true = Pose2D(750e-6, 25e-6, -8.2e-3)
     panel = move_about(mask, true, center)
-    pose, resid = misalignment(panel, mask, center=center, return_residual=True)
+    pose, resid = misalignment_fit(panel, mask, center=center)
     assert np.max(np.abs(move_about(mask, pose, center) - panel)) <= 1e-12
     assert resid <= 1e-12
     # The paper's eqs. 3-5 assume rotation about the marks' midpoint: here they leave the
@@ -58,7 +59,7 @@ def test_least_squares_residual_with_noise(rng):
     """With noisy marks the RMS residual is reported and equals the explicit RMS."""
     mask = rng.uniform(-0.07, 0.07, (6, 2))
     panel = move_about(mask, Pose2D(1e-4, 0, 2e-3), np.zeros(2)) + rng.normal(0, 1e-6, (6, 2))
-    pose, resid = misalignment(panel, mask, return_residual=True)
+    pose, resid = misalignment_fit(panel, mask)
     moved = move_about(mask, pose, np.zeros(2))
     assert math.isclose(resid, math.sqrt(np.mean(np.sum((moved - panel) ** 2, axis=1))))
     assert 0 < resid < 3e-6

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from visalign_opt import paper_stage
-from visalign_opt.experiments import Scenario, marks_in_view, random_scenarios
+from visalign_opt.scenarios import Scenario, marks_in_view, random_scenarios
 
 
 def test_default_scenario_is_paper_fig14_start():

@@ -166,12 +166,12 @@ def test_hard_stop_is_hit_only_past_the_stroke(x_target, hits):
     np.testing.assert_array_equal(last.stop_hit, expect)
     np.testing.assert_array_equal(last.at_stop, expect)
     if hits:
-        pen = np.abs(last.carriage[[0, 2]]) - params.stroke
-        push = KP * (x_target - params.stroke)  # PD force at the stop [N]
+        pen = np.abs(last.carriage[[0, 2]]) - stage.stroke
+        push = KP * (x_target - stage.stroke)  # PD force at the stop [N]
         assert np.all(pen > 0)
         assert np.all(pen < 1.2 * push / params.hard_stop_stiffness + params.friction_static
                       / params.hard_stop_stiffness)
         plant.reset()
         assert not plant.state.stop_hit.any()
     else:
-        assert np.all(np.abs(last.carriage) < params.stroke)
+        assert np.all(np.abs(last.carriage) < stage.stroke)

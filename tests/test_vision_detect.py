@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -12,12 +13,15 @@ from hypothesis import strategies as st
 from visalign_opt.exceptions import InputError, MarkNotFound, ParameterError, VisalignError
 from visalign_opt.vision import (
     HARSH,
+    METHODS,
     NOMINAL,
+    STATUSES,
     MarkSpec,
+    Status,
     detect_marks,
-    detect_marks_strict,
     render_marks,
 )
+from visalign_opt.vision.methods import REGISTRY
 
 SPEC = MarkSpec.paper()
 LAYOUTS = {
@@ -205,7 +209,7 @@ def test_constant_image_no_marks(dtype):
     for method in ("subpixel", "paper", "ncc", "hough"):
         assert detect_marks(img, SPEC, method=method).status == "no_marks"
     with pytest.raises(MarkNotFound):
-        detect_marks_strict(img, SPEC)
+        detect_marks(img, SPEC, strict=True)
 
 
 @pytest.mark.parametrize("bad", [
@@ -243,6 +247,23 @@ def test_timings_and_dict():
     assert det.timings["total"] >= det.timings["refine"] > 0
     d = det.to_dict()
     assert d["status"] == "ok" and isinstance(d["branch"], list)
+
+
+def test_status_is_a_string_enum():
+    """Statuses are str-valued enum members: equal to, printed and serialised as the string."""
+    det = detect_marks(np.full((480, 640), 100, np.uint8), SPEC)
+    assert det.status is Status.NO_MARKS and det.status == "no_marks"
+    assert f"{det.status}" == str(det.status) == "no_marks"
+    d = det.to_dict()
+    assert type(d["status"]) is str and json.loads(json.dumps(d))["status"] == "no_marks"
+    assert STATUSES == tuple(s.value for s in Status) and STATUSES[0] == "ok"
+
+
+def test_method_registry_matches_methods():
+    """Every method name has exactly one registered class, named after it, in METHODS order."""
+    assert tuple(REGISTRY) == METHODS
+    assert all(cls.name == name for name, cls in REGISTRY.items())
+    assert len(set(REGISTRY.values())) == len(METHODS)
 
 
 # --- baselines ----------------------------------------------------------------------------

@@ -9,7 +9,7 @@ from pathlib import Path
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Register the align arguments (misalignment in µm and µrad)."""
-    from ..experiments import CONTROLLERS, Scenario
+    from ..scenarios import CONTROLLERS, Scenario
 
     d = Scenario()
     parser.add_argument("--dx-um", type=float, default=d.dx * 1e6, help="initial Δx [µm]")
@@ -32,7 +32,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Align and print the per-cycle report; exit 0 only when aligned."""
-    from ..experiments import Scenario, run_scenario
+    from ..scenarios import Scenario, run_scenario
 
     scenario = Scenario("cli", dx=args.dx_um * 1e-6, dy=args.dy_um * 1e-6,
                         dphi=args.dphi_urad * 1e-6, base_offset_u=args.base_offset_um * 1e-6,

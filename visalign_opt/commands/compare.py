@@ -1,6 +1,6 @@
 """``visalign compare``: 3-axis vs 4-axis control on the same simulated scenarios.
 
-Runs every controller of :data:`~visalign_opt.experiments.CONTROLLERS` on the standard
+Runs every controller of :data:`~visalign_opt.scenarios.CONTROLLERS` on the standard
 scenarios (nominal; geometry error; friction ×2; backlash 2 µm; camera noise ×2), prints a
 table, writes JSON and figures (joint references and errors per cycle, as the paper's
 Figs. 14-15, and internal-force traces). Also ``experiments/compare_axes.py``.
@@ -12,7 +12,7 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..bench.report import is_fast, markdown_table, write_json
+from ..reporting.tables import is_fast, markdown_table, write_json
 
 COLUMNS = ["scenario", "controller", "success", "true_within_tolerance", "cycles", "tact_s",
            "residual_xy_um", "residual_phi_urad", "peak_internal_N", "rms_internal_N",
@@ -33,7 +33,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def compare(fast: bool = False, plots: str | Path | None = None) -> dict:
     """Run the comparison; return rows and per-scenario results."""
-    from ..experiments import CONTROLLERS, STANDARD_SCENARIOS, run_scenario
+    from ..scenarios import CONTROLLERS, STANDARD_SCENARIOS, run_scenario
 
     scenarios = STANDARD_SCENARIOS[:2] if fast else STANDARD_SCENARIOS
     rows: list[dict] = []
@@ -45,7 +45,7 @@ def compare(fast: bool = False, plots: str | Path | None = None) -> dict:
             rows.append({"scenario": scenario.name, "controller": name, **m})
             runs[scenario.name][name] = result
     if plots:
-        from ..plots import plot_internal_force, plot_joints, plot_misalignment
+        from ..reporting.figures import plot_internal_force, plot_joints, plot_misalignment
 
         out = Path(plots)
         for sname, by_ctrl in runs.items():
@@ -54,7 +54,8 @@ def compare(fast: bool = False, plots: str | Path | None = None) -> dict:
             plot_internal_force(by_ctrl, out / f"{slug}_internal_force.png")
             for cname, res in by_ctrl.items():
                 plot_joints(res, out / f"{slug}_{cname}_joints.png", title=f"{sname}: {cname}")
-    return {"rows": rows, "controllers": CONTROLLERS,
+    # the one-line description of each controller (str of a recipe)
+    return {"rows": rows, "controllers": {k: str(c) for k, c in CONTROLLERS.items()},
             "scenarios": [s.to_dict() for s in scenarios], "fast": fast}
 
 

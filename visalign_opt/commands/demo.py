@@ -22,7 +22,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Align, print the per-cycle report, write the HTML report."""
-    from ..experiments import CONTROLLERS, FINAL_HOLD, Scenario, run_scenario
+    from ..scenarios import CONTROLLERS, TUNING, Scenario, run_scenario
 
     scenario = Scenario()
     names = ["qp4", "pid3"] if args.compare else ["qp4"]
@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"during the moves: peak internal force {m['peak_internal_N']:.1f} N, "
                   f"peak motor force {m['peak_motor_N']:.1f} N")
         if "hold_final_internal_N" in m:
-            print(f"after a {FINAL_HOLD:g} s hold{' with relief' if name == 'qp4' else ''}: "
+            print(f"after a {TUNING.final_hold:g} s hold{' with relief' if name == 'qp4' else ''}: "
                   f"internal force {m['hold_final_internal_N']:.2f} N (true plant value), "
                   f"platform drift {m['hold_drift_um'] * 1e3:.0f} nm")
     if len(names) > 1:
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             print("\nno tact-time ratio: not every run aligned")
     if not args.no_report:
-        from ..report_html import write_report
+        from ..reporting.html import write_report
 
         index = write_report(results, args.out)
         print(f"\nreport: {index}")

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 
-METHODS = ("subpixel", "paper", "ncc", "ncc_rot", "pc", "hough")
+from ..vision.result import METHODS
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -58,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"  {name} centre  x = {p[0]:9.3f} px  y = {p[1]:9.3f} px   "
                       f"({um[0]:9.2f}, {um[1]:9.2f}) µm")
         if det.cross_angle is not None:
-            print(f"  cross angle  {det.cross_angle * 180 / 3.141592653589793:.4f} deg")
+            print(f"  cross angle  {math.degrees(det.cross_angle):.4f} deg")
         if "offset_um" in result:
             dx, dy = result["offset_um"]
             print(f"  cross - ring   ({dx:.2f}, {dy:.2f}) µm")

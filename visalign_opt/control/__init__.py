@@ -11,6 +11,7 @@ _LAZY = {
     "Reference": "reference",
     "TrajectorySample": "reference",
     "HoldReference": "reference",
+    "PoseQuintic": "reference",
     "RedundantAllocator": "allocation",
     "AllocationResult": "allocation",
     "AllocationProblem": "allocation",
@@ -24,6 +25,11 @@ _LAZY = {
     "ThreeAxisPID": "controllers",
     "FourAxisPID": "controllers",
     "RedundantQPController": "controllers",
+    "ReliefOptions": "controllers",
+    "InternalForceRelief": "controllers",
+    "Phase": "controllers",
+    "pid_gains": "controllers",
+    "nominal_joint_mass": "controllers",
 }
 
 __getattr__ = lazy_getattr(__name__, _LAZY)

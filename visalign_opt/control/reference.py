@@ -1,7 +1,8 @@
 """What a controller follows: a time-parametrised reference with joint and task quantities.
 
 :class:`~visalign_opt.control.trajectory.Trajectory` implements :class:`Reference`;
-:class:`HoldReference` is the constant reference used for holds and tests.
+:class:`HoldReference` is the constant reference used for holds and tests;
+:class:`PoseQuintic` is the paper's rest-to-rest quintic in pose space.
 """
 
 from __future__ import annotations
@@ -71,3 +72,43 @@ class HoldReference:
     def sample(self, t: float) -> TrajectorySample:
         """The held pose; ``t`` is ignored."""
         return self._sample
+
+
+class PoseQuintic:
+    """Rest-to-rest quintic in pose space (the paper's reference shape), a :class:`Reference`.
+
+    The pose follows p(t) = p0 + (p1 − p0)·s(t/T) with s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, so velocity
+    and acceleration are zero at both ends. Joint quantities come from the nominal IK without
+    the stroke check, so a goal beyond the stroke is allowed (to exercise the stroke limits);
+    the feed-forward forces are zero.
+
+    Args:
+        stage: nominal stage for the IK and the Jacobian.
+        start: start pose.
+        goal: goal pose.
+        duration: rise time T [s].
+    """
+
+    def __init__(self, stage: Stage, start: Pose2D, goal: Pose2D, duration: float) -> None:
+        self.stage = stage
+        self._p0 = start.as_array()
+        self._dp = goal.as_array() - self._p0
+        self._duration = float(duration)
+
+    @property
+    def duration(self) -> float:
+        """Rise time [s]."""
+        return self._duration
+
+    def sample(self, t: float) -> TrajectorySample:
+        """The reference at ``t`` [s], held after the end."""
+        T = self._duration
+        tau = min(max(t / T, 0.0), 1.0)
+        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        sd = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
+        sdd = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau**2) / T**2
+        pose = Pose2D(*(self._p0 + self._dp * s))
+        jac = self.stage.jacobian(pose)  # (4, 3)
+        v, a = self._dp * sd, self._dp * sdd
+        return TrajectorySample(t, pose, v, a, self.stage.inverse(pose, check=False), jac @ v,
+                                jac @ a, np.zeros(self.stage.n_limbs))

@@ -27,9 +27,9 @@ import numpy as np
 
 from .._validate import as_array, positive
 from ..exceptions import ParameterError
+from ..params import PlantParams
 from ..pose import Pose2D
 from ..stage import Stage, paper_stage
-from ..params import PlantParams
 
 #: connect constraints: time constant [s] and damping ratio, impedance (dmin dmax width)
 SOLREF = "0.0005 1"

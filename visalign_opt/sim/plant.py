@@ -40,10 +40,10 @@ import numpy as np
 
 from .._validate import as_array, positive
 from ..exceptions import InputError, ParameterError, SimulationError, StrokeError
+from ..params import PlantParams
 from ..pose import Pose2D
 from ..stage import Stage, paper_stage
 from . import _dynamics
-from ..params import PlantParams
 
 #: default ω_max · h of the sub-steps (position Verlet is stable below 2)
 DEFAULT_COURANT = 0.01

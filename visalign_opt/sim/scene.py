@@ -117,6 +117,11 @@ class Scene:
         self._specs = tuple(self.spec.scaled(self.spec.pixel_pitch / cam.pixel_pitch)
                             for cam in self.cameras)
 
+    @property
+    def specs(self) -> tuple[MarkSpec, ...]:
+        """The mark geometry in each camera's pixels (``spec`` rescaled to its pixel pitch)."""
+        return self._specs
+
     # -- geometry ---------------------------------------------------------------------
     def mask_marks(self, pose: Pose2D) -> np.ndarray:
         """Stage-frame ring centres [m] at the true platform ``pose``, shape (N, 2)."""
@@ -171,7 +176,7 @@ class Scene:
         mask, panel = self.mask_marks(pose), self.panel_marks
         images, truths = [], []
         assert self.cameras is not None  # a tuple after __post_init__
-        for i, (cam, spec) in enumerate(zip(self.cameras, self._specs, strict=True)):
+        for i, (cam, spec) in enumerate(zip(self.cameras, self.specs, strict=True)):
             ring_px, cross_px = cam.to_pixel(np.array([mask[i], panel[i]]))
             image, truth = render_marks(
                 spec, circle=(float(ring_px[0]), float(ring_px[1])),

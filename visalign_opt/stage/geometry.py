@@ -20,6 +20,7 @@ import numpy as np
 
 from .._validate import as_array
 from ..exceptions import InputError, StageGeometryError
+from ..pose import rotation
 
 JOINT_NAMES: tuple[str, ...] = ("U", "V", "W", "X")
 
@@ -102,8 +103,7 @@ def perturb_limbs(
         raise StageGeometryError(f"h_scale must be finite and > 0, got {h_scale!r}")
     out = []
     for i, limb in enumerate(limbs):
-        c, s = math.cos(tilt[i]), math.sin(tilt[i])
-        axis = np.array([c * limb.axis[0] - s * limb.axis[1], s * limb.axis[0] + c * limb.axis[1]])
+        axis = rotation(float(tilt[i])) @ limb.axis
         base = h_scale * limb.base + base_off[i] + along[i] * limb.axis
         attach = h_scale * limb.attach + att_off[i]
         out.append(Limb(base, axis, attach, limb.name))

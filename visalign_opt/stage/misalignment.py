@@ -7,12 +7,13 @@ C_i) pairs with row i of ``mask_marks`` (rings, L_i).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from .._validate import as_array
 from ..exceptions import MisalignmentError
-from ..pose import Pose2D, wrap_angle
+from ..pose import Pose2D, rotation, wrap_angle
 
 #: marks closer together than this [m] cannot define a rotation
 MIN_MARK_SPREAD = 1e-6
@@ -48,8 +49,34 @@ def misalignment_paper(panel_marks: object, mask_marks: object) -> Pose2D:
     return Pose2D(float(d[0]), float(d[1]), wrap_angle(dphi))
 
 
-def misalignment(panel_marks: object, mask_marks: object, *, center: object = (0.0, 0.0),
-                 return_residual: bool = False) -> Pose2D | tuple[Pose2D, float]:
+class MisalignmentFit(NamedTuple):
+    """A rigid correction with its fit quality.
+
+    Attributes:
+        pose: the correction (Δx, Δy, Δφ) about the rotation centre.
+        rms: RMS distance between the moved mask marks and the panel marks [m] (0 for a
+            rigid pair; more means the marks are not rigidly related: scale, detection error).
+    """
+
+    pose: Pose2D
+    rms: float
+
+
+def _fit(panel_marks: object, mask_marks: object, center: object
+         ) -> tuple[Pose2D, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    panel, mask = _mark_pairs(panel_marks, mask_marks)
+    c = as_array(center, "center", (2,))
+    lc, cc = mask - mask.mean(axis=0), panel - panel.mean(axis=0)
+    phi = math.atan2(float(np.sum(lc[:, 0] * cc[:, 1] - lc[:, 1] * cc[:, 0])),
+                     float(np.sum(lc[:, 0] * cc[:, 0] + lc[:, 1] * cc[:, 1])))
+    rot = rotation(phi)
+    t = panel.mean(axis=0) - c - rot @ (mask.mean(axis=0) - c)
+    moved = (mask - c) @ rot.T + c + t
+    return Pose2D(float(t[0]), float(t[1]), phi), moved, panel, mask, c
+
+
+def misalignment(panel_marks: object, mask_marks: object, *,
+                 center: object = (0.0, 0.0)) -> Pose2D:
     """Exact rigid correction that brings the mask marks onto the panel marks.
 
     Finds (x, y, φ) minimising Σ |R(φ)(Lᵢ − c) + c + (x, y) − Cᵢ|² (2-D Procrustes), i.e. the
@@ -59,20 +86,19 @@ def misalignment(panel_marks: object, mask_marks: object, *, center: object = (0
         panel_marks: panel (cross) mark centres Cᵢ [m], shape (N, 2), N ≥ 2.
         mask_marks: mask (ring) mark centres Lᵢ [m], shape (N, 2).
         center: the platform's rotation centre c in the stage frame [m], shape (2,).
-        return_residual: also return the RMS fit residual [m] (0 for a rigid pair).
 
     Raises:
         MisalignmentError: fewer than two pairs, mismatched shapes, coincident marks.
     """
-    panel, mask = _mark_pairs(panel_marks, mask_marks)
-    c = as_array(center, "center", (2,))
-    lc, cc = mask - mask.mean(axis=0), panel - panel.mean(axis=0)
-    phi = math.atan2(float(np.sum(lc[:, 0] * cc[:, 1] - lc[:, 1] * cc[:, 0])),
-                     float(np.sum(lc[:, 0] * cc[:, 0] + lc[:, 1] * cc[:, 1])))
-    rot = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]])
-    t = panel.mean(axis=0) - c - rot @ (mask.mean(axis=0) - c)
-    pose = Pose2D(float(t[0]), float(t[1]), phi)
-    if not return_residual:
-        return pose
-    moved = (mask - c) @ rot.T + c + t
-    return pose, float(np.sqrt(np.mean(np.sum((moved - panel) ** 2, axis=1))))
+    return _fit(panel_marks, mask_marks, center)[0]
+
+
+def misalignment_fit(panel_marks: object, mask_marks: object, *,
+                     center: object = (0.0, 0.0)) -> MisalignmentFit:
+    """:func:`misalignment` with its RMS fit residual [m] (arguments and errors the same)."""
+    pose, moved, panel, _, _ = _fit(panel_marks, mask_marks, center)
+    return MisalignmentFit(pose, float(np.sqrt(np.mean(np.sum((moved - panel) ** 2, axis=1)))))
+
+
+__all__ = ["MIN_MARK_SPREAD", "MisalignmentFit", "misalignment", "misalignment_fit",
+           "misalignment_paper"]

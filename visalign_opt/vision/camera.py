@@ -21,11 +21,7 @@ import numpy as np
 
 from .._validate import as_array, positive
 from ..exceptions import CalibrationError, InputError
-
-
-def _rot(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s], [s, c]])
+from ..pose import rotation
 
 
 @dataclass(frozen=True)
@@ -69,7 +65,7 @@ class Camera:
     def matrix(self) -> np.ndarray:
         """The 2x2 map from pixel offsets to stage metres, R(rotation) · F · pixel_pitch."""
         flip = np.diag([1.0, -1.0 if self.flip_y else 1.0])
-        return _rot(self.rotation) @ flip * self.pixel_pitch
+        return rotation(self.rotation) @ flip * self.pixel_pitch
 
     def to_stage(self, px: Any) -> np.ndarray:
         """Pixel coordinates (x, y), shape (2,) or (N, 2), to stage-frame points [m], same shape."""

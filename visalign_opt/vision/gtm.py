@@ -96,7 +96,7 @@ def gtm_cross(mask: np.ndarray, spec: MarkSpec, candidates: np.ndarray, *,
     return pts.mean(axis=0), angle, best
 
 
-def _peak(score: np.ndarray) -> tuple[float, float, float]:
+def peak(score: np.ndarray) -> tuple[float, float, float]:
     """Location (x, y) of the maximum with a parabolic sub-pixel step, and the maximum."""
     _, mx, _, (j, i) = cv2.minMaxLoc(score)
     dx = dy = 0.0
@@ -152,7 +152,7 @@ class TemplateSplitter:
                                (0, max(self.ring_t.shape[1] - roi.shape[1], 0))),
                          constant_values=-1.0)
         sc = cv2.matchTemplate(roi, self.ring_t, cv2.TM_CCORR)
-        rx, ry, rs = _peak(sc)
+        rx, ry, rs = peak(sc)
         ring_c = np.array([rx + self.ring_half, ry + self.ring_half])  # in ROI coords
         yy, xx = np.mgrid[0:roi.shape[0], 0:roi.shape[1]]
         d = np.hypot(xx - ring_c[0], yy - ring_c[1])
@@ -164,7 +164,7 @@ class TemplateSplitter:
             if blank.shape[0] < t.shape[0] or blank.shape[1] < t.shape[1]:
                 break
             s = cv2.matchTemplate(blank, t, cv2.TM_CCORR)
-            cx, cy, v = _peak(s)
+            cx, cy, v = peak(s)
             scores.append(v)
             if v > best[0]:
                 best = (v, cx, cy, k)

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..exceptions import InputError, VisionError
 from .marks import MarkSpec
+from .result import MarkDetection
 
 SUFFIXES = (".png", ".tif", ".tiff", ".bmp")
 
@@ -41,7 +42,7 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
     return img
 
 
-def overlay(image: np.ndarray, detection, spec: MarkSpec) -> np.ndarray:
+def overlay(image: np.ndarray, detection: MarkDetection, spec: MarkSpec) -> np.ndarray:
     """A colour (BGR uint8) picture of ``image`` with the detected ring, cross and angle drawn.
 
     The ring is drawn in green (its fitted or nominal radii), the cross in magenta along its

@@ -16,7 +16,9 @@ import numpy as np
 
 from ..exceptions import InputError
 
+#: the image dtypes accepted by the detectors and produced by the renderer
 ACCEPTED_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
+ACCEPTED_DTYPE_NAMES = "uint8, uint16, float32 or float64"  # for error messages
 
 
 def as_float_image(image: Any) -> np.ndarray:
@@ -29,8 +31,8 @@ def as_float_image(image: Any) -> np.ndarray:
         raise InputError(f"image must be a numpy array, got {type(image).__name__}",
                          name="image")
     if image.dtype.type not in ACCEPTED_DTYPES:
-        raise InputError(f"image dtype must be uint8, uint16, float32 or float64, got "
-                         f"{image.dtype}", name="image")
+        raise InputError(f"image dtype must be {ACCEPTED_DTYPE_NAMES}, got {image.dtype}",
+                         name="image")
     if image.ndim != 2:
         raise InputError(f"image must be 2-D (H, W) grey levels, got shape {image.shape}; "
                          "convert colour images to grey first", name="image")
@@ -143,3 +145,17 @@ def noise_level(img: np.ndarray) -> float:
     step = max(1, d.size // 4000)
     sample = d.ravel()[::step]
     return float(1.4826 * np.median(np.abs(sample - np.median(sample))) / np.sqrt(6.0))
+
+
+def min_contrast(img: np.ndarray) -> float:
+    """Floor of the segmentation threshold, so a frame of pure noise segments into nothing.
+
+    Args:
+        img: the (float) image that is segmented.
+
+    Returns:
+        max(6 σ, 4 % of the median |grey level|, 1e-12), σ from :func:`noise_level`.
+    """
+    sigma = noise_level(img)
+    sample = np.abs(img.ravel()[:: max(1, img.size // 4000)])
+    return max(6.0 * sigma, 0.04 * float(np.median(sample)), 1e-12)

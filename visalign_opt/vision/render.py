@@ -25,14 +25,13 @@ import numpy as np
 from .._validate import as_array, positive
 from ..exceptions import InputError, ParameterError
 from .marks import MarkSpec
+from .preprocess import ACCEPTED_DTYPE_NAMES, ACCEPTED_DTYPES
 
 HALF_DIAG = 0.7072  # half a pixel diagonal [px], slightly rounded up
 
 #: keyword presets for :func:`render_marks` (the benchmark's nominal and harsh conditions)
 NOMINAL = {"gradient": (0.25, 0.10), "vignetting": 0.10, "blur_sigma": 1.0, "noise_sigma": 6.0}
 HARSH = {"gradient": (0.60, 0.25), "vignetting": 0.25, "blur_sigma": 1.3, "noise_sigma": 10.0}
-
-_DTYPES = (np.uint8, np.uint16, np.float32, np.float64)
 
 
 @dataclass(frozen=True)
@@ -339,9 +338,8 @@ def render_marks(
     """
     shape = _shape(shape)
     dt = np.dtype(dtype)
-    if dt.type not in _DTYPES:
-        raise InputError(f"dtype must be uint8, uint16, float32 or float64, got {dt}",
-                         name="dtype")
+    if dt.type not in ACCEPTED_DTYPES:
+        raise InputError(f"dtype must be {ACCEPTED_DTYPE_NAMES}, got {dt}", name="dtype")
     blur_sigma = positive(blur_sigma, "blur_sigma", allow_zero=True)
     noise_sigma = positive(noise_sigma, "noise_sigma", allow_zero=True)
     vignetting = float(vignetting)

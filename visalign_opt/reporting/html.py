@@ -5,8 +5,12 @@ from __future__ import annotations
 import html
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from .loop import AlignmentResult
+from .figures import plot_frames, plot_internal_force, plot_joints, plot_misalignment
+
+if TYPE_CHECKING:
+    from ..loop import AlignmentResult
 
 
 def write_report(results: Mapping[str, AlignmentResult], out_dir: str | Path, *,
@@ -16,8 +20,6 @@ def write_report(results: Mapping[str, AlignmentResult], out_dir: str | Path, *,
     The first entry is the main run: its camera frames and joint traces are drawn.
     Returns the path of ``index.html``.
     """
-    from .plots import plot_frames, plot_internal_force, plot_joints, plot_misalignment
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figures: list[tuple[str, Path]] = []
@@ -59,3 +61,6 @@ img{{max-width:100%}}figure{{margin:1.5em 0}}pre{{background:#f6f6f6;padding:8px
     index = out / "index.html"
     index.write_text(page)
     return index
+
+
+__all__ = ["write_report"]

@@ -1,4 +1,4 @@
-"""``visalign bench qp``: allocation-QP backends, controller step time, closed-loop internal force.
+"""Allocation-QP backends, controller step time and closed-loop internal force.
 
 Four tables:
 
@@ -16,68 +16,39 @@ Four tables:
    nominal and 20 % off the controller's value.
 4. **Relief statistics**: |final internal force| of the QP controller over 15 seeded random
    moves, with and without the relief, friction nominal and ±20 %.
+
+Needs ``quadprog`` (the exact reference) and ``proxsuite`` (the ``qpsolvers:proxqp`` backend)
+from the test extra; without them it says so and exits 2.
+
+Run ``python benchmarks/qp.py [--json PATH] [--fast]`` or, from a source checkout,
+``visalign bench qp``; writes ``results/qp_benchmark.json`` by default.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import time
+import sys
 from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 import numpy as np
+from _common import missing_extra, parse_args
 
-from ..control.allocation import BACKENDS, AllocationProblem, RedundantAllocator
-from ..control.controllers import FourAxisPID, RedundantQPController, ThreeAxisPID
-from ..control.reference import TrajectorySample
-from ..control.trajectory import quintic_trajectory
-from ..pose import Pose2D
-from ..params import PlantParams
-from ..sim.plant import StagePlant
-from ..stage import Stage, paper_stage
-from .report import markdown_table, parse_args, summary_us, write_json
+from visalign_opt.control.allocation import BACKENDS, AllocationProblem, RedundantAllocator
+from visalign_opt.control.controllers import FourAxisPID, RedundantQPController, ThreeAxisPID
+from visalign_opt.control.reference import PoseQuintic, TrajectorySample
+from visalign_opt.control.trajectory import quintic_trajectory
+from visalign_opt.loop import run_from_rest
+from visalign_opt.params import PlantParams
+from visalign_opt.pose import Pose2D
+from visalign_opt.reporting import markdown_table, summary_us, write_json
+from visalign_opt.sim.plant import StagePlant
+from visalign_opt.stage import Stage, paper_stage
 
 TARGET = Pose2D(0.75e-3, 0.025e-3, math.radians(-0.5))  # DESIGN §7's example move
 BASE_ERROR = [[50e-6, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]  # 50 µm on U's base point
-
-
-class QuinticMove:
-    """Rest-to-rest quintic in pose space (the paper's reference shape), a ``Reference``.
-
-    Joint quantities come from the nominal IK without the stroke check, so a target beyond
-    the stroke is allowed (to exercise the stroke limits).
-
-    Args:
-        stage: nominal stage for the IK.
-        start: start pose.
-        goal: goal pose.
-        duration: rise time [s].
-    """
-
-    def __init__(self, stage: Stage, start: Pose2D, goal: Pose2D, duration: float) -> None:
-        self.stage = stage
-        self._p0 = start.as_array()
-        self._dp = goal.as_array() - self._p0
-        self._duration = float(duration)
-
-    @property
-    def duration(self) -> float:
-        """Rise time [s]."""
-        return self._duration
-
-    def sample(self, t: float) -> TrajectorySample:
-        """The reference at ``t`` [s], held after the end."""
-        T = self._duration
-        tau = min(max(t / T, 0.0), 1.0)
-        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
-        sd = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
-        sdd = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau**2) / T**2
-        pose = Pose2D(*(self._p0 + self._dp * s))
-        jac = self.stage.jacobian(pose)
-        v, a = self._dp * sd, self._dp * sdd
-        return TrajectorySample(t, pose, v, a, self.stage.inverse(pose, check=False), jac @ v,
-                                jac @ a, np.zeros(4))
+DEFAULT_JSON = "results/qp_benchmark.json"
 
 
 class Presampled:
@@ -110,54 +81,15 @@ def make_plant(stage: Stage, params: PlantParams, *, friction: float = 1.0,
     return StagePlant(stage, plant_params, true_stage=true_stage)
 
 
-def run_closed_loop(ctrl: Any, plant: StagePlant, reference: Any, t_end: float, *,
-                    dt: float = 1e-3, hold_from: float | None = None,
-                    on_step: Callable[[int], None] | None = None) -> dict[str, Any]:
-    """Run ``ctrl`` on ``plant`` from rest until ``t_end`` [s] and summarise.
-
-    Returns:
-        final and peak (after ``hold_from``) true internal force [N], the time the controller
-        first reported finished [s], the true end pose error [µm, µrad], whether any hard stop
-        was touched, the largest |carriage| [m], the per-step controller times [s].
-    """
-    state = plant.reset()
-    ctrl.reset(reference, state.encoders, 0.0)
-    hold_from = reference.duration if hold_from is None else hold_from
-    steps = int(round(t_end / dt))
-    times = np.empty(steps)
-    peak, finished_at, max_carriage = 0.0, None, 0.0
-    clock = time.perf_counter
-    for k in range(steps):
-        t = k * dt
-        t0 = clock()
-        u = ctrl.step(t, state.encoders)
-        times[k] = clock() - t0
-        if on_step is not None:
-            on_step(k)
-        state = plant.step(u, dt)
-        max_carriage = max(max_carriage, float(np.max(np.abs(state.carriage))))
-        if t >= hold_from:
-            peak = max(peak, abs(state.internal_force))
-        if finished_at is None and ctrl.finished(t):
-            finished_at = t
-    goal = reference.sample(t_end).pose
-    return {"final_internal_N": state.internal_force, "peak_hold_N": peak,
-            "finished_s": finished_at,
-            "error_um": [(state.pose.x - goal.x) * 1e6, (state.pose.y - goal.y) * 1e6,
-                         (state.pose.phi - goal.phi) * 1e6],
-            "stop_hit": bool(state.stop_hit.any()), "max_carriage_m": max_carriage,
-            "step_times_s": times}
-
-
 def record_problems(stage: Stage, params: PlantParams, fast: bool) -> list[AllocationProblem]:
     """Allocation QPs met in closed loop: a normal move + relief, and a beyond-stroke push."""
     problems: list[AllocationProblem] = []
     moves = [(quintic_trajectory(stage, Pose2D(), TARGET, 0.6), 1.0 if fast else 2.6),
-             (QuinticMove(stage, Pose2D(), Pose2D(3.5e-3, 0.0, 0.0), 0.3), 0.6 if fast else 1.0)]
+             (PoseQuintic(stage, Pose2D(), Pose2D(3.5e-3, 0.0, 0.0), 0.3), 0.6 if fast else 1.0)]
     for reference, t_end in moves:
         ctrl = RedundantQPController(stage, params)
         plant = make_plant(stage, params)
-        run_closed_loop(ctrl, plant, reference, t_end,
+        run_from_rest(plant, ctrl, reference, t_end,
                         on_step=cast("Callable[[int], None]", lambda _k, c=ctrl: problems.append(
                             c.allocator.last_problem())))
     return problems
@@ -199,8 +131,8 @@ def step_table(stage: Stage, params: PlantParams, fast: bool) -> list[dict[str, 
                              ("live Trajectory.sample", move)):
         for backend in ("daqp", "active-set", "osqp", "qpsolvers:osqp"):
             ctrl = RedundantQPController(stage, params, backend=backend)
-            out = run_closed_loop(ctrl, make_plant(stage, params), reference, t_end)
-            s = summary_us(out["step_times_s"])
+            out = run_from_rest(make_plant(stage, params), ctrl, reference, t_end)
+            s = summary_us(out.run.traces.step_time)
             rows.append({"case": label, "backend": backend, "median_us": s["median_us"],
                          "p99_us": s["p99_us"]})
     return rows
@@ -226,13 +158,13 @@ def internal_force_table(stage: Stage, params: PlantParams, fast: bool) -> list[
     for friction in frictions:
         for name, three_axis, make in controllers:
             plant = make_plant(stage, params, friction=friction, three_axis=three_axis)
-            out = run_closed_loop(make(), plant, quintic_trajectory(stage, Pose2D(), TARGET),
+            out = run_from_rest(plant, make(), quintic_trajectory(stage, Pose2D(), TARGET),
                                   t_end)
             rows.append({"controller": name, "plant_friction": friction,
-                         "final_internal_N": out["final_internal_N"],
-                         "peak_hold_N": out["peak_hold_N"], "finished_s": out["finished_s"],
-                         "err_x_um": out["error_um"][0], "err_y_um": out["error_um"][1],
-                         "err_phi_urad": out["error_um"][2], "stop_hit": out["stop_hit"]})
+                         "final_internal_N": out.final_internal,
+                         "peak_hold_N": out.peak_hold_internal, "finished_s": out.finished_at,
+                         "err_x_um": out.error[0] * 1e6, "err_y_um": out.error[1] * 1e6,
+                         "err_phi_urad": out.error[2] * 1e6, "stop_hit": out.stop_hit})
     return rows
 
 
@@ -249,8 +181,8 @@ def relief_statistics(stage: Stage, params: PlantParams, fast: bool) -> list[dic
             for goal in goals:
                 ctrl = RedundantQPController(stage, params, relief=relief)
                 plant = make_plant(stage, params, friction=friction)
-                out = run_closed_loop(ctrl, plant, QuinticMove(stage, Pose2D(), goal, 0.6), 2.4)
-                finals.append(abs(out["final_internal_N"]))
+                out = run_from_rest(plant, ctrl, PoseQuintic(stage, Pose2D(), goal, 0.6), 2.4)
+                finals.append(abs(out.final_internal))
             rows.append({"relief": relief, "plant_friction": friction, "moves": count,
                          "median_abs_N": float(np.median(finals)),
                          "max_abs_N": float(np.max(finals))})
@@ -258,8 +190,10 @@ def relief_statistics(stage: Stage, params: PlantParams, fast: bool) -> list[dic
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark; print Markdown tables; write JSON with ``--json PATH``."""
+    """Print the Markdown tables and write JSON (default ``results/qp_benchmark.json``)."""
     args = parse_args("Allocation-QP backends, controller step time and internal force.", argv)
+    if missing_extra("qp", "quadprog", "proxsuite"):
+        return 2
     stage, params = paper_stage(), PlantParams()
     problems = record_problems(stage, params, args.fast)
     backends = backend_table(stage, params, problems, BACKENDS)
@@ -285,7 +219,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  "max_abs_N"],
                          ["relief", "plant friction ×", "moves", "median |nᵀf| N",
                           "max |nᵀf| N"]))
-    write_json(args.json, {"benchmark": "qp", "fast": args.fast,
+    write_json(args.json or DEFAULT_JSON, {"benchmark": "qp", "fast": args.fast,
                            "scenario": {"target": TARGET.as_array(), "base_error_m": BASE_ERROR,
                                         "rise_time_s": 0.6, "hold_end_s": 3.2},
                            "backends": backends, "controller_step": steps,
@@ -293,5 +227,5 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+if __name__ == "__main__":
+    sys.exit(main())

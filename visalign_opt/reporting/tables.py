@@ -1,8 +1,7 @@
-"""Helpers shared by the benchmarks: timing, Markdown tables, JSON output, fast mode."""
+"""Timing, Markdown tables, JSON output and fast mode, shared by the commands and scripts."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -19,18 +18,17 @@ def is_fast(argv_fast: bool = False) -> bool:
     return argv_fast or os.environ.get("VISALIGN_FAST", "") not in ("", "0")
 
 
-def parse_args(description: str, argv: Sequence[str] | None) -> argparse.Namespace:
-    """The common benchmark arguments: ``--json PATH`` and ``--fast``."""
-    parser = argparse.ArgumentParser(description=description)
-    parser.add_argument("--json", metavar="PATH", help="write results as JSON to PATH")
-    parser.add_argument("--fast", action="store_true", help="few repetitions (smoke run)")
-    args = parser.parse_args(argv)
-    args.fast = is_fast(args.fast)
-    return args
-
-
 def time_calls(fn: Callable[[], Any], repeats: int, *, warmup: int = 3) -> np.ndarray:
-    """Wall time of each of ``repeats`` calls of ``fn`` [s], after ``warmup`` calls."""
+    """Wall time of each of ``repeats`` calls of ``fn`` [s], after ``warmup`` calls.
+
+    Args:
+        fn: the call to time (no arguments).
+        repeats: number of timed calls.
+        warmup: untimed calls first (caches, compiled kernels).
+
+    Returns:
+        The wall time of each timed call [s], shape (repeats,).
+    """
     for _ in range(warmup):
         fn()
     out = np.empty(repeats)
@@ -43,7 +41,7 @@ def time_calls(fn: Callable[[], Any], repeats: int, *, warmup: int = 3) -> np.nd
 
 
 def summary_us(samples_s: np.ndarray) -> dict[str, float]:
-    """Median, p99 and mean of a timing sample, in microseconds."""
+    """Median, p99 and mean [µs] and the count of a timing sample given in seconds."""
     us = np.asarray(samples_s) * 1e6
     return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
             "mean_us": float(np.mean(us)), "n": int(us.size)}
@@ -51,7 +49,13 @@ def summary_us(samples_s: np.ndarray) -> dict[str, float]:
 
 def markdown_table(rows: Sequence[dict[str, Any]], columns: Sequence[str],
                    headers: Sequence[str] | None = None) -> str:
-    """Render ``rows`` (dicts) as a Markdown table of ``columns``; floats to 4 digits."""
+    """Render ``rows`` (dicts) as a Markdown table of ``columns``; floats to 4 digits.
+
+    Args:
+        rows: one dict per table row; a missing key gives an empty cell.
+        columns: the keys to show, in order.
+        headers: column titles (default: the keys).
+    """
     heads = list(headers or columns)
 
     def fmt(v: Any) -> str:
@@ -65,14 +69,17 @@ def markdown_table(rows: Sequence[dict[str, Any]], columns: Sequence[str],
 
 
 def machine_info() -> dict[str, Any]:
-    """Where the numbers were measured."""
+    """Where the numbers were measured: Python, CPU and numpy versions."""
     return {"python": platform.python_version(), "machine": platform.machine(),
             "processor": platform.processor(), "cpus": os.cpu_count(),
             "numpy": np.__version__}
 
 
 def write_json(path: str | os.PathLike[str] | None, results: dict[str, Any]) -> None:
-    """Write ``results`` (plus machine info) as indented JSON to ``path`` if given."""
+    """Write ``results`` (plus :func:`machine_info`) as indented JSON to ``path`` if given.
+
+    Parent folders are created; numpy arrays and scalars are converted to lists and numbers.
+    """
     if not path:
         return
     out = Path(path)
@@ -87,3 +94,6 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, np.generic):
         return obj.item()
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+__all__ = ["is_fast", "machine_info", "markdown_table", "summary_us", "time_calls", "write_json"]

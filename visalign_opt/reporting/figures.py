@@ -1,31 +1,40 @@
 """Figures of alignment runs (matplotlib, headless): frames, misalignment, joints, internal force.
 
-Each function takes results and a path, writes one PNG and returns the path. The ``Agg``
-backend is selected here, so nothing needs a display.
+Each function takes results and a path, writes one PNG and returns the path. The figures are
+:class:`matplotlib.figure.Figure` objects drawn on their own Agg canvas, never registered with
+``pyplot``: nothing needs a display, and the backend of a notebook or script that imports this
+module is left as it was.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from ..stage.geometry import JOINT_NAMES
 
-from .loop import AlignmentResult  # noqa: E402
-
-JOINTS = ("U", "V", "W", "X")
+if TYPE_CHECKING:
+    from ..loop import AlignmentResult
 
 
-def _save(fig: plt.Figure, path: str | Path) -> Path:
+def _figure(figsize: tuple[float, float]) -> Figure:
+    """A new figure of ``figsize`` (width, height) [inch] on its own Agg canvas."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
-    plt.close(fig)
     return out
 
 
@@ -36,8 +45,8 @@ def plot_frames(result: AlignmentResult, path: str | Path) -> Path:
     """
     looks = [result.cycles[0], result.cycles[-1]] if len(result.cycles) > 1 else result.cycles
     looks = [c for c in looks if c.images]
-    fig, axes = plt.subplots(max(len(looks), 1), 2, figsize=(10, 3.8 * max(len(looks), 1)),
-                             squeeze=False)
+    fig = _figure(figsize=(10, 3.8 * max(len(looks), 1)))
+    axes = fig.subplots(max(len(looks), 1), 2, squeeze=False)
     for row, cycle in enumerate(looks):
         for cam, image in enumerate(cycle.images):
             ax = axes[row, cam]
@@ -48,7 +57,7 @@ def plot_frames(result: AlignmentResult, path: str | Path) -> Path:
                 ax.plot(cx, cy, "c+", ms=10)
                 radii = getattr(det, "circle_radii", None)
                 radius = radii[0] if radii else 100.0
-                ax.add_patch(plt.Circle((cx, cy), radius, fill=False, color="c", lw=0.8))
+                ax.add_patch(Circle((cx, cy), radius, fill=False, color="c", lw=0.8))
             if det is not None and det.cross is not None:
                 x, y = det.cross
                 ang = float(getattr(det, "cross_angle", 0.0) or 0.0)
@@ -62,7 +71,8 @@ def plot_frames(result: AlignmentResult, path: str | Path) -> Path:
 
 def plot_misalignment(results: Mapping[str, AlignmentResult], path: str | Path) -> Path:
     """True |Δx|, |Δy| [µm] and |Δφ| [µrad] at each look, one line per controller (log scale)."""
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    fig = _figure(figsize=(12, 3.6))
+    axes = fig.subplots(1, 3)
     for name, res in results.items():
         looks = [c.index for c in res.cycles]
         for ax, attr, scale in zip(axes, ("x", "y", "phi"), (1e6, 1e6, 1e6), strict=True):
@@ -85,9 +95,10 @@ def plot_joints(result: AlignmentResult, path: str | Path, *, title: str = "") -
     Below them, the joint tracking errors [µm] (paper Fig. 15).
     """
     tr = result.traces()
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig = _figure(figsize=(9, 6))
+    axes = fig.subplots(2, 1, sharex=True)
     if tr is not None and tr.t.size:
-        for i, name in enumerate(JOINTS):
+        for i, name in enumerate(JOINT_NAMES):
             line, = axes[0].plot(tr.t, tr.q_ref[:, i] * 1e6, "--", lw=0.9)
             axes[0].plot(tr.t, tr.encoders[:, i] * 1e6, color=line.get_color(), lw=1.2,
                          label=name)
@@ -104,7 +115,8 @@ def plot_joints(result: AlignmentResult, path: str | Path, *, title: str = "") -
 
 def plot_internal_force(results: Mapping[str, AlignmentResult], path: str | Path) -> Path:
     """Internal force nᵀf [N] over time, one line per controller."""
-    fig, ax = plt.subplots(figsize=(9, 3.6))
+    fig = _figure(figsize=(9, 3.6))
+    ax = fig.subplots()
     for name, res in results.items():
         tr = res.traces()
         if tr is not None and tr.t.size:
@@ -114,3 +126,6 @@ def plot_internal_force(results: Mapping[str, AlignmentResult], path: str | Path
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+__all__ = ["plot_frames", "plot_internal_force", "plot_joints", "plot_misalignment"]

@@ -10,23 +10,27 @@ Cases (each with its own random frames, 640x480, the paper's marks):
 
 For each method and case: how many frames gave each mark, the median time per frame
 (single thread, ``cv2.setNumThreads(1)``) and the RMS and largest error against the
-renderer's ground truth. Run: ``python experiments/vision_benchmark.py`` or
-``visalign bench vision --json PATH``; ``--fast`` (or VISALIGN_FAST=1) for a smoke run.
+renderer's ground truth.
+
+Run ``python benchmarks/vision.py [--json PATH] [--fast]`` or, from a source checkout,
+``visalign bench vision``; writes ``results/vision_benchmark.json`` by default, and a smoke run
+(``--fast`` or VISALIGN_FAST=1) ``results/vision_benchmark_fast.json``.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+from _common import parse_args
 
-from ..vision import MarkSpec, detect_marks, overlap_case, render_marks
-from .report import markdown_table, parse_args, write_json
+from visalign_opt.reporting import markdown_table, write_json
+from visalign_opt.vision import METHODS, MarkSpec, detect_marks, overlap_case, render_marks
 
-METHODS = ("subpixel", "paper", "ncc", "ncc_rot", "pc", "hough")
 CASES = ("separate", "in_hole", "touching", "harsh", "rotated")
 SHAPE = (480, 640)
 DEFAULT_JSON = "results/vision_benchmark.json"
@@ -199,3 +203,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                "slow_method_frames": slow_n, "results": results, "targets": checks}
     write_json(args.json or (FAST_JSON if args.fast else DEFAULT_JSON), payload)
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -3,7 +3,11 @@
 On random rest-to-rest moves (±1 mm, ±1°): duration against the phase-synchronised ruckig
 bound, cold and warm compute time of each method side by side, closure drift and limit
 utilisation on 10× grid sampling; then 3-axis against 4-axis minimum times under motor-force
-limits. ``ruckig`` is a peer for this benchmark only.
+limits. ``ruckig`` is a peer for this benchmark only: it needs ``ruckig`` from the test extra
+and, without it, says so and exits 2.
+
+Run ``python benchmarks/trajectory.py [--json PATH] [--fast]`` or, from a source checkout,
+``visalign bench trajectory``; writes ``results/trajectory_benchmark.json`` by default.
 """
 
 from __future__ import annotations
@@ -15,11 +19,12 @@ from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 import numpy as np
+from _common import missing_extra, parse_args
 
-from ..pose import Pose2D
-from ..params import PlantParams
-from ..stage import paper_stage
-from .report import markdown_table, parse_args, summary_us, time_calls, write_json
+from visalign_opt.params import PlantParams
+from visalign_opt.pose import Pose2D
+from visalign_opt.reporting import markdown_table, summary_us, time_calls, write_json
+from visalign_opt.stage import paper_stage
 
 DEFAULT_JSON = "results/trajectory_benchmark.json"
 #: kinematic limits near the drives' capability, so that force limits bind (DESIGN §7)
@@ -64,7 +69,7 @@ def _moves(rng: np.random.Generator, count: int) -> list[tuple[Pose2D, Pose2D]]:
 
 def kinematic_case(n_moves: int, n_cold: int, seed: int = 6) -> dict[str, Any]:
     """Durations, compute times, closure and utilisation with the DESIGN §5 limits."""
-    from ..control.trajectory import (
+    from visalign_opt.control.trajectory import (
         KinematicLimits,
         TrajectoryPlanner,
         fastest_quintic,
@@ -141,10 +146,10 @@ def kinematic_case(n_moves: int, n_cold: int, seed: int = 6) -> dict[str, Any]:
 
 def force_case(n_moves: int, seed: int = 7) -> dict[str, Any]:
     """3-axis (X passive) against 4-axis minimum times under motor-force limits."""
-    from ..control.trajectory import DynamicLimits, KinematicLimits, TrajectoryPlanner
+    from visalign_opt.control.trajectory import KinematicLimits, TrajectoryPlanner
 
     stage, limits = paper_stage(), KinematicLimits(**FORCE_CASE)
-    planners = {axes: TrajectoryPlanner(stage, limits, dynamics=DynamicLimits.from_params(p))
+    planners = {axes: TrajectoryPlanner(stage, limits, dynamics=p)
                 for axes, p in ((4, PlantParams()), (3, PlantParams.three_axis()))}
     named = [("pure x 1 mm", Pose2D(), Pose2D(1e-3, 0, 0)),
              ("pure y 1 mm", Pose2D(), Pose2D(0, 1e-3, 0)),
@@ -178,7 +183,7 @@ def force_case(n_moves: int, seed: int = 7) -> dict[str, Any]:
 
 def min_jerk_case(n_moves: int, seed: int = 8) -> dict[str, Any]:
     """Fixed-duration minimum-jerk plans at 1.2× the bound: compute time and utilisation."""
-    from ..control.trajectory import KinematicLimits, TrajectoryPlanner, kinematic_bound
+    from visalign_opt.control.trajectory import KinematicLimits, TrajectoryPlanner, kinematic_bound
 
     stage, limits = paper_stage(), KinematicLimits()
     planner = TrajectoryPlanner(stage, limits, objective="min_jerk")
@@ -203,11 +208,7 @@ def run(fast: bool) -> dict[str, Any]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the tables and write JSON (default ``results/trajectory_benchmark.json``)."""
     args = parse_args(__doc__.splitlines()[0], argv)
-    try:
-        import ruckig  # noqa: F401  (the peer; in the test extra)
-    except ImportError:
-        print("the trajectory benchmark needs ruckig: pip install 'visalign_opt[test]'",
-              file=sys.stderr)
+    if missing_extra("trajectory", "ruckig"):
         return 2
     res = run(args.fast)
     kin, force, mj = res["kinematic"], res["force"], res["min_jerk"]
@@ -254,3 +255,7 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{mj['utilisation_max']:.4f}")
     write_json(args.json or DEFAULT_JSON, res)
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,4 +1,4 @@
-"""Sub-pixel refinement of the ring and cross from their edges.
+"""Edge fits: sub-pixel refinement of the ring and cross from their edges.
 
 Each edge position comes from the integral of an illumination-normalised profile across the
 edge: with the profile q(δ) running from the mark (q = 0) to the background (q = 1) over
@@ -13,7 +13,8 @@ from frame to frame), so gradients and vignetting do not shift the edges.
   and across the four end caps; one linearised rigid fit of the outline (centre shift,
   rotation, half width, half length), iterated with narrowing windows.
 
-Where the marks touch, profiles that sample the other mark are dropped.
+Where the marks touch, profiles that sample the other mark are dropped. The ``subpixel``
+detection method (:mod:`visalign_opt.vision.methods.subpixel`) drives these refiners.
 """
 
 from __future__ import annotations

@@ -1,24 +1,28 @@
 """Plant benchmark of :class:`~visalign_opt.sim.StagePlant`.
 
 Wall time per simulated second at a 1 ms control period, energy drift and sub-step refinement
-error.
+error. The MuJoCo peer row needs ``mujoco`` (test extra); without it the row says
+"not installed" and the rest runs.
 
-Run ``python experiments/plant_benchmark.py`` or ``visalign bench plant [--json PATH]``.
+Run ``python benchmarks/plant.py [--json PATH] [--fast]`` or, from a source checkout,
+``visalign bench plant``; writes ``results/plant_benchmark.json`` by default.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from _common import parse_args
 
-from ..pose import Pose2D
-from ..sim import PlantParams, StagePlant
-from ..stage import paper_stage
-from .report import markdown_table, parse_args, write_json
+from visalign_opt.pose import Pose2D
+from visalign_opt.reporting import markdown_table, write_json
+from visalign_opt.sim import PlantParams, StagePlant
+from visalign_opt.stage import paper_stage
 
 DEFAULT_JSON = "results/plant_benchmark.json"
 TARGET_WALL_PER_SIM_S = 0.1  # ≥ 10× faster than real time
@@ -84,7 +88,7 @@ def speed_rows(fast: bool) -> list[dict]:
 def _mujoco_row(seconds: float, repeats: int) -> dict:
     """The independent MuJoCo model (rigid limbs, 0.25 ms steps) under the same forces."""
     try:
-        from ..sim.mujoco_model import MujocoStage
+        from visalign_opt.sim.mujoco_model import MujocoStage
     except ImportError:  # optional dependency
         return {"case": "MuJoCo (not installed)", "loop": "open"}
     sim = MujocoStage()
@@ -192,3 +196,7 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"({verdict} the ≤ {TARGET_WALL_PER_SIM_S * 1e3:.0f} ms target)")
     write_json(args.json or DEFAULT_JSON, res)
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,18 +1,21 @@
 """Kinematics benchmark: per-call cost of inverse + jacobian, FK, and the vectorised forms.
 
-Run ``python experiments/kinematics_benchmark.py`` or ``visalign bench kinematics``.
+Run ``python benchmarks/kinematics.py [--json PATH] [--fast]`` or, from a source checkout,
+``visalign bench kinematics``; writes ``results/kinematics_benchmark.json`` by default.
 """
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from _common import parse_args
 
-from ..pose import Pose2D
-from ..stage import paper_stage
-from .report import markdown_table, parse_args, summary_us, time_calls, write_json
+from visalign_opt.pose import Pose2D
+from visalign_opt.reporting import markdown_table, summary_us, time_calls, write_json
+from visalign_opt.stage import paper_stage
 
 DEFAULT_JSON = "results/kinematics_benchmark.json"
 
@@ -62,3 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"(target ≤ {results['target_us']:.0f} µs)")
     write_json(args.json or DEFAULT_JSON, results)
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

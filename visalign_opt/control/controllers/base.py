@@ -1,0 +1,137 @@
+"""What every stage controller shares: gains from a bandwidth, the nominal model, move bookkeeping.
+
+Controllers see only what a real controller sees: encoder readings, their own commands, the
+nominal stage model and the nominal plant parameters (masses, friction). Each follows the
+:class:`~visalign_opt.loop.protocols.Controller` protocol::
+
+    ctrl.reset(reference, encoders, t=0.0)   # start a move from the current readings
+    u = ctrl.step(t, encoders)               # motor forces (U, V, W, X) [N], shape (4,)
+    ctrl.finished(t)                          # move (and relief) done, at rest by measurement
+
+Gains come from a stated closed-loop bandwidth: a PID places a triple pole at
+ω = 2π·bandwidth on the nominal mass (Kp = 3mω², Kd = 3mω, Ki = mω³), a PD a double pole
+(Kp = mω², Kd = 2mω).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..._validate import as_array, positive
+from ...exceptions import InputError, ParameterError
+from ...params import PlantParams
+from ...pose import Pose2D
+from ...stage import Stage
+from ..allocation import AllocationResult
+from ..reference import Reference
+
+
+def pid_gains(mass: float, bandwidth_hz: float, *, integral: bool = True
+              ) -> tuple[float, float, float]:
+    """Gains that place the closed-loop poles of ``mass``·ẍ = F at −ω (ω = 2π·bandwidth).
+
+    Args:
+        mass: the plant mass (or inertia) the loop drives [kg] or [kg·m²].
+        bandwidth_hz: the closed-loop bandwidth [Hz].
+        integral: PID with a triple pole (True) or PD with a double pole (False).
+
+    Returns:
+        (Kp [N/m], Kd [N·s/m], Ki [N/(m·s)]); Ki = 0 for the PD.
+    """
+    w = 2.0 * math.pi * positive(bandwidth_hz, "bandwidth_hz")
+    m = positive(mass, "mass")
+    if integral:
+        return 3.0 * m * w * w, 3.0 * m * w, m * w**3
+    return m * w * w, 2.0 * m * w, 0.0
+
+
+def nominal_joint_mass(stage: Stage, params: PlantParams) -> np.ndarray:
+    """Mass each joint's motor sees in the rigid nominal model: 1/(J M⁻¹ Jᵀ)ᵢᵢ [kg], (4,)."""
+    jac = stage.jacobian(Pose2D())
+    mass = (np.diag([params.platform_mass, params.platform_mass, params.inertia])
+            + params.carriage_mass * jac.T @ jac)
+    return 1.0 / np.diag(jac @ np.linalg.solve(mass, jac.T))
+
+
+class RestDetector:
+    """At rest when no encoder moved more than one count over a time window."""
+
+    def __init__(self, resolution: float, window: float) -> None:
+        self._tol = 1.5 * max(resolution, 1e-12)
+        self.window = window
+        self._anchor = np.zeros(4)
+        self._since = 0.0
+
+    def reset(self, encoders: np.ndarray, t: float) -> None:
+        """Anchor at ``encoders`` [m], shape (4,), at time ``t`` [s]."""
+        self._anchor = encoders.copy()
+        self._since = t
+
+    def update(self, encoders: np.ndarray, t: float) -> bool:
+        """Feed a reading; return True when at rest for the whole window."""
+        if np.max(np.abs(encoders - self._anchor)) > self._tol:
+            self._anchor = encoders.copy()
+            self._since = t
+        return t - self._since >= self.window
+
+
+class ControllerBase:
+    """Shared set-up: nominal model, period and reference bookkeeping.
+
+    Subclasses set ``settle_tolerance`` [m] (their own finest settle tolerance) and
+    implement ``reset``, ``step``, ``finished`` and ``settle_budget``.
+    """
+
+    settle_tolerance: float
+
+    def __init__(self, stage: Stage, params: PlantParams | None, dt: float, *,
+                 bandwidth: float, velocity_cutoff: float, settle_max: float) -> None:
+        if not isinstance(stage, Stage) or stage.n_limbs != 4:
+            raise ParameterError("controllers need a 4-limb Stage", name="stage")
+        self.stage = stage
+        self.params = PlantParams() if params is None else params
+        self.dt = positive(dt, "dt")
+        self.bandwidth = positive(bandwidth, "bandwidth")
+        cutoff = positive(velocity_cutoff, "velocity_cutoff")
+        self._alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff * self.dt)  # low-pass factor
+        self.settle_max = positive(settle_max, "settle_max", allow_zero=True)
+        self.reference: Reference | None = None
+        self.last_allocation: AllocationResult | None = None
+        self._t0 = 0.0
+        self._at_rest = False
+        self._u = np.zeros(4)
+
+    def _begin(self, reference: Reference, encoders: object, t: float) -> np.ndarray:
+        if not isinstance(reference, Reference):
+            raise InputError("reference must implement the Reference protocol (duration, "
+                             "sample(t))", name="reference")
+        enc = as_array(encoders, "encoders", (4,))
+        self.reference = reference
+        self._t0 = float(t)
+        self._duration = float(reference.duration)
+        self._at_rest = False
+        self._u = np.zeros(4)
+        return enc
+
+    def _check_encoders(self, encoders: object) -> np.ndarray:
+        if self.reference is None:
+            raise InputError("call reset(reference, encoders) before step()", name="reference")
+        if (isinstance(encoders, np.ndarray) and encoders.shape == (4,)
+                and encoders.dtype == np.float64 and math.isfinite(encoders.sum())):
+            return encoders
+        return as_array(encoders, "encoders", (4,))
+
+    def _move_tolerance(self, settle_tolerance: float | None) -> float:
+        """The settle tolerance of one move [m]: never tighter than the controller's own."""
+        if settle_tolerance is None:
+            return self.settle_tolerance
+        return max(self.settle_tolerance, positive(settle_tolerance, "settle_tolerance",
+                                                   allow_zero=True))
+
+    def _move_over(self, t: float) -> bool:
+        return t - self._t0 >= self._duration
+
+
+__all__ = ["ControllerBase", "RestDetector", "nominal_joint_mass", "pid_gains"]

@@ -1,0 +1,321 @@
+"""Look-and-move visual alignment: capture, detect, misalignment, IK, plan, track, settle, repeat.
+
+:func:`align` runs cycles on a :class:`~visalign_opt.loop.protocols.Plant` (the simulator, or a
+real stage) and a :class:`~visalign_opt.loop.protocols.CameraRig` (anything that captures one
+frame per camera for a platform pose) until the measured misalignment is within tolerance.
+:func:`track` is the one simulation loop: it runs a controller through one reference and
+records the traces; benchmarks, experiments and tests use it too.
+
+Tact time is simulated stage time plus measured compute time: capture (frame wait and
+read-out, from the scene's frame timing), vision compute (wall time of the detector on this
+machine), planning (wall time of the planner), motion (the trajectory's duration) and settling
+(from the end of the trajectory until the controller reports it is finished).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from .._validate import positive
+from ..control.reference import HoldReference, Reference
+from ..exceptions import (
+    AlignmentFailed,
+    MarkNotFound,
+    MisalignmentError,
+    ParameterError,
+    StrokeError,
+    TrajectoryInfeasible,
+)
+from ..pose import Pose2D
+from ..stage import Stage, misalignment
+from .protocols import CameraRig, Controller, Plant
+from .results import AlignmentResult, Cycle, Reason, RunSummary, Tolerance, Traces, TrackResult
+
+#: builds the reference for one move: (stage, p0, p1) -> Reference
+PlanFn = Callable[[Stage, Pose2D, Pose2D], Reference]
+#: a mark detector: image (H, W) -> MarkDetection
+Detector = Callable[[np.ndarray], Any]
+
+
+def default_detectors(rig: CameraRig) -> tuple[Detector, ...]:
+    """The sub-pixel detector per camera, each for the mark spec in that camera's pixels."""
+    from ..vision import detect_marks
+
+    def make(spec: Any) -> Detector:
+        return lambda image: detect_marks(image, spec)
+
+    return tuple(make(spec) for spec in rig.specs)
+
+
+def measure_misalignment(rig: CameraRig, images: Sequence[np.ndarray],
+                         detectors: Sequence[Detector], pose_estimate: Pose2D
+                         ) -> tuple[Pose2D, tuple[Any, ...]]:
+    """Detect the marks in each camera's frame and fit the correction about the platform centre.
+
+    Args:
+        rig: the cameras (their calibration turns pixels into stage coordinates).
+        images: one frame per camera.
+        detectors: one detector per camera (:func:`default_detectors`).
+        pose_estimate: the platform pose from the encoders when the frames were taken.
+
+    Returns:
+        (correction, detections): the rigid move of the mask marks onto the panel marks
+        (about the platform's current centre, ``pose_estimate``'s translation).
+
+    Raises:
+        MarkNotFound: a camera's frame does not give both marks.
+        MisalignmentError: the marks cannot define a correction.
+    """
+    detections, mask, panel = [], [], []
+    for camera, image, detector in zip(rig.cameras, images, detectors, strict=True):
+        det = detector(image)
+        detections.append(det)
+        if not det.ok or det.circle is None or det.cross is None:
+            raise MarkNotFound(f"camera at {camera.position}: marks not found ({det.status})",
+                               status=det.status, detection=det)
+        mask.append(camera.to_stage(det.circle))
+        panel.append(camera.to_stage(det.cross))
+    correction = misalignment(np.array(panel), np.array(mask),
+                              center=(pose_estimate.x, pose_estimate.y))
+    return correction, tuple(detections)
+
+
+def align(
+    plant: Plant,
+    scene: CameraRig,
+    controller: Controller,
+    plan: PlanFn,
+    *,
+    detector: Detector | Sequence[Detector] | None = None,
+    estimator: Callable[[np.ndarray], Pose2D] | None = None,
+    tolerance: Tolerance | None = None,
+    max_cycles: int = 4,
+    dt: float = 1e-3,
+    settle_timeout: float = 0.5,
+    coarse_fraction: float = 0.01,
+    final_hold: float = 0.0,
+    free_running: bool = False,
+    strict: bool = False,
+    keep_images: bool = True,
+) -> AlignmentResult:
+    """Align the mask to the panel by look-and-move cycles.
+
+    Args:
+        plant: the stage (:class:`~visalign_opt.loop.protocols.Plant`).
+        scene: the cameras (:class:`~visalign_opt.loop.protocols.CameraRig`).
+        controller: the servo (:class:`~visalign_opt.loop.protocols.Controller`).
+        plan: ``plan(stage, p0, p1) -> Reference`` for each move (the planner or a quintic).
+        detector: ``detector(image) -> MarkDetection`` for every camera, or one per camera;
+            default the sub-pixel detector for each camera's mark spec (``scene.specs``).
+        estimator: encoders (4,) [m] → platform pose, the estimate each correction is added
+            to; default the least-squares FK of all four encoders. It must be the estimate
+            the controller positions by (``forward_3axis`` of U, V, W for a 3-axis joint
+            controller), or geometry errors make the corrections drift.
+        tolerance: alignment tolerance (default 1 µm, 5 µrad).
+        max_cycles: maximum number of moves.
+        dt: control period [s].
+        settle_timeout: time allowed after a trajectory's end to settle [s] (at least the
+            controller's ``settle_budget``); the next look is taken then even if the
+            controller has not reported the move finished.
+        coarse_fraction: a move counts as settled once the controller is at rest within this
+            fraction of the move's length (never tighter than the controller's own settle
+            tolerance): a coarse first move need not settle to the final tolerance, the next
+            look corrects what is left.
+        final_hold: after alignment, hold the pose this long [s] (the same for every
+            controller, so internal forces are compared at the same moment); the controller
+            runs its internal-force relief then, if it has one. The hold is not part of the
+            tact time; its traces are in ``AlignmentResult.hold``.
+        free_running: cameras run free at the scene's frame rate (a capture waits for the next
+            frame start); default triggered cameras (exposure starts on request).
+        strict: raise :class:`AlignmentFailed` (with the result) instead of returning a failure.
+        keep_images: keep the camera frames in the result.
+
+    Returns:
+        The :class:`AlignmentResult`; ``success`` tells whether the tolerance was met.
+    """
+    tolerance = Tolerance() if tolerance is None else tolerance
+    if not isinstance(max_cycles, int | np.integer) or isinstance(max_cycles, bool) \
+            or max_cycles < 1:
+        raise ParameterError(f"max_cycles must be an integer >= 1, got {max_cycles!r}",
+                             name="max_cycles", value=max_cycles)
+    settle_timeout = max(positive(settle_timeout, "settle_timeout"),
+                         float(controller.settle_budget))
+    dt = positive(dt, "dt")
+    if detector is None:
+        detectors = default_detectors(scene)
+    elif callable(detector):
+        detectors = tuple(detector for _ in scene.cameras)
+    else:
+        detectors = tuple(detector)
+    stage = controller.stage
+    estimate = stage.forward if estimator is None else estimator
+    cycles: list[Cycle] = []
+    reason, message = Reason.MAX_CYCLES, ""
+    clock = 0.0  # tact clock [s]: the frame timing depends on when a capture is asked for
+    for index in range(int(max_cycles) + 1):
+        if cycles:
+            clock += sum(cycles[-1].timing.values())
+        state = plant.state
+        pose_est = estimate(state.encoders)
+        capture = scene.capture(state.pose, t=clock if free_running else None)
+        images = tuple(capture.images)
+        timing = {"capture": float(capture.t_frame)}
+        t0 = time.perf_counter()
+        try:
+            measured, detections = measure_misalignment(scene, images, detectors, pose_est)
+        except (MarkNotFound, MisalignmentError) as err:
+            timing["vision"] = time.perf_counter() - t0
+            cycles.append(Cycle(index, images if keep_images else (), (), None,
+                                scene.true_misalignment(state.pose), pose_est, timing=timing))
+            reason, message = Reason.LOST_MARKS, str(err)
+            break
+        timing["vision"] = time.perf_counter() - t0
+        cycle = Cycle(index, images if keep_images else (), detections, measured,
+                      scene.true_misalignment(state.pose), pose_est, timing=timing)
+        cycles.append(cycle)
+        if tolerance.met(measured):
+            reason = Reason.ALIGNED
+            break
+        if index == max_cycles:
+            break
+        target = Pose2D(pose_est.x + measured.x, pose_est.y + measured.y,
+                        pose_est.phi + measured.phi)
+        try:
+            cycle.q_target = stage.inverse(target)
+        except StrokeError as err:
+            reason, message = Reason.STROKE, str(err)
+            break
+        cycle.target = target
+        t0 = time.perf_counter()
+        try:
+            reference = plan(stage, pose_est, target)
+        except TrajectoryInfeasible as err:
+            reason, message = Reason.PLAN_INFEASIBLE, str(err)
+            break
+        cycle.timing["planning"] = time.perf_counter() - t0
+        cycle.trajectory = reference
+        q_start = stage.inverse(pose_est, check=False)
+        move_length = float(np.max(np.abs(cycle.q_target - q_start)))  # largest stroke [m]
+        run = track(plant, controller, reference, dt=dt, timeout=settle_timeout,
+                    settle_tolerance=coarse_fraction * move_length)
+        cycle.traces = run.traces
+        cycle.timing["motion"] = run.motion
+        cycle.timing["settling"] = run.settling
+        cycle.settled = run.settled  # if not, the next look measures where the stage is anyway
+    hold = None
+    if reason == Reason.ALIGNED and final_hold > 0 and cycles[-1].pose_estimate is not None:
+        hold = hold_pose(plant, controller, cycles[-1].pose_estimate, dt=dt,
+                         duration=final_hold)
+    result = AlignmentResult(reason == Reason.ALIGNED, reason, message, cycles, tolerance,
+                             type(controller).__name__, hold)
+    if strict and not result.success:
+        raise AlignmentFailed(f"alignment failed: {reason}. {message}".strip(), result=result,
+                              reason=str(reason))
+    return result
+
+
+def track(plant: Plant, controller: Controller, reference: Reference, *, dt: float,
+          timeout: float, stop_when_done: bool = True, settle_tolerance: float | None = None,
+          relief: bool | None = None, on_step: Callable[[int], None] | None = None
+          ) -> TrackResult:
+    """Run ``controller`` on ``plant`` through one ``reference`` and record every period.
+
+    Args:
+        plant: the stage.
+        controller: the servo; it is reset to ``reference`` at the plant's current time.
+        reference: what to follow.
+        dt: control period [s].
+        timeout: time allowed after the reference's end [s]; the run stops then.
+        stop_when_done: stop as soon as the reference is over and the controller reports
+            ``finished``; False runs the whole ``duration + timeout``.
+        settle_tolerance: passed to ``controller.reset`` (coarse settling of a long move) [m].
+        relief: passed to ``controller.reset`` (internal-force relief at the move's end).
+        on_step: called with the period's index after each controller step (for probes).
+
+    Returns:
+        :class:`TrackResult`: settled, the traces (with the wall time of every controller
+        step), motion and settling time [s], and when the controller first reported finished.
+    """
+    state = plant.state
+    t_start = state.t
+    controller.reset(reference, state.encoders, t=t_start, settle_tolerance=settle_tolerance,
+                     relief=relief)
+    n_max = int(np.ceil((reference.duration + timeout) / dt)) + 1
+    rec: dict[str, list] = {k: [] for k in Traces.__dataclass_fields__}
+    settled, finished_at = False, None
+    clock = time.perf_counter
+    for k in range(n_max):
+        t = state.t
+        if t - t_start >= reference.duration and controller.finished(t):
+            settled = True
+            if finished_at is None:
+                finished_at = t - t_start
+            if stop_when_done:
+                break
+        t0 = clock()
+        u = controller.step(t, state.encoders)
+        rec["step_time"].append(clock() - t0)
+        if on_step is not None:
+            on_step(k)
+        state = plant.step(u, dt)
+        rec["t"].append(state.t)
+        rec["q_ref"].append(reference.sample(state.t - t_start).q)
+        rec["pose"].append((state.pose.x, state.pose.y, state.pose.phi))
+        rec["encoders"].append(state.encoders)
+        rec["u"].append(state.u_applied)
+        rec["limb_forces"].append(state.limb_forces)
+        rec["internal_force"].append(state.internal_force)
+        allocation = controller.last_allocation
+        rec["qp_time"].append(np.nan if allocation is None else allocation.solve_time)
+    traces = Traces(**{k: np.asarray(v, dtype=float) for k, v in rec.items()})
+    elapsed = plant.state.t - t_start
+    motion = min(reference.duration, elapsed)
+    return TrackResult(settled, traces, motion, elapsed - motion, finished_at)
+
+
+def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_end: float, *,
+                  dt: float = 1e-3, hold_from: float | None = None,
+                  on_step: Callable[[int], None] | None = None) -> RunSummary:
+    """Reset the simulated ``plant``, run ``controller`` on ``reference`` until ``t_end`` [s].
+
+    Args:
+        plant: a simulated stage with ``reset()`` (its true carriages and stop flags are read).
+        controller: the servo under test.
+        reference: what it follows, from t = 0.
+        t_end: simulated time [s].
+        dt: control period [s].
+        hold_from: start of the hold for the peak internal force [s] (default: the reference's
+            end).
+        on_step: see :func:`track`.
+
+    Returns:
+        :class:`RunSummary` of the run, with the full :class:`TrackResult`.
+    """
+    plant.reset()
+    run = track(plant, controller, reference, dt=dt,
+                timeout=max(t_end - reference.duration, 0.0), stop_when_done=False,
+                on_step=on_step)
+    tr, state = run.traces, plant.state
+    hold_from = reference.duration if hold_from is None else hold_from
+    held = np.abs(tr.internal_force[tr.t - dt >= hold_from - 1e-12])
+    goal = reference.sample(t_end).pose
+    error = np.array([state.pose.x - goal.x, state.pose.y - goal.y, state.pose.phi - goal.phi])
+    return RunSummary(float(state.internal_force), float(held.max()) if held.size else 0.0,
+                      run.finished_at, error, bool(np.any(state.stop_hit)),
+                      float(np.max(np.abs(tr.encoders))) if tr.t.size else 0.0, run)
+
+
+def hold_pose(plant: Plant, controller: Controller, pose: Pose2D, *, dt: float,
+              duration: float) -> Traces:
+    """Hold ``pose`` for ``duration`` [s], with the controller's internal-force relief."""
+    reference = HoldReference(controller.stage, pose)
+    return track(plant, controller, reference, dt=dt, timeout=duration, stop_when_done=False,
+                 relief=True).traces
+
+
+__all__ = ["Detector", "PlanFn", "align", "default_detectors", "hold_pose",
+           "measure_misalignment", "run_from_rest", "track"]

@@ -1,0 +1,395 @@
+"""Simulated worlds and the controller recipes that run on them.
+
+A :class:`Scenario` says what the world is like (misalignment, geometry and friction errors,
+backlash, camera noise); a :class:`ControllerRecipe` (one of :data:`CONTROLLERS`) says which
+axes are powered, which controller runs them, how moves are planned and how the pose is
+estimated; :func:`build_setup` turns the two into a plant, a scene, a controller and a
+planner; :func:`run_scenario` aligns and returns the metrics (:mod:`visalign_opt.metrics`).
+The same scenario with a different recipe runs on identical simulated hardware. The loop's
+tuned constants are one documented object, :data:`TUNING`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from .exceptions import ParameterError
+from .loop import AlignmentResult, Tolerance, align
+from .params import PlantParams
+from .pose import Pose2D
+from .stage import Stage, paper_stage
+
+#: the paper's Fig. 14 rotation: h(cos φ + sin φ − 1)/2 = −617.6 µm at h = 0.15 m
+FIG14_PHI = math.asin((1.0 - 2.0 * 617.6e-6 / 0.15) / math.sqrt(2.0)) - math.pi / 4.0
+
+@dataclass(frozen=True)
+class LoopTuning:
+    """The look-and-move loop's tuned constants, in one place.
+
+    Attributes:
+        tolerance: the loop's tolerance, 1 µm and 5 µrad on the measured misalignment. A
+            guard band (``uncertainty_*``) of the vision's rotation noise (about 1.5 µrad for
+            marks 120 mm apart) was tried on 203 worlds: it did not raise the share whose true
+            residual is inside the tolerance (97 %), because corrections of one encoder count
+            (1.3 µrad) then hunt in stiction.
+        final_hold: post-alignment hold [s]: every controller is held this long after
+            alignment, so that internal forces are compared at the same moment (the QP
+            controller runs its relief then).
+        qp_bandwidth: the QP controller's task bandwidth in the loop [Hz]: 60 Hz lands a
+            1 mm move within the tolerance in one move more often than not. Margin: at 1 ms
+            sampling 60 Hz is at the task loop's linear stability limit (≈ 60.4 Hz on the
+            frictionless plant, error ×0.9975 per ms; 70 Hz diverges), and part of its
+            one-move landings come from that barely damped oscillation working against
+            stiction (55 Hz: more damping, fewer one-move landings); see
+            ``benchmarks/loop_margin.py``.
+        qp_settle_max: a move that has not reached its settle tolerance this long after the
+            reference ends is measured as it is [s].
+        qp_rest_window: encoders still for this long count as at rest [s]. The two were
+            chosen on 40 random worlds, checked on 60 others: tact median 0.24 s, 80 % of
+            worlds ≤ 0.35 s, against 0.25 s and 65 % with 20 ms / 60 ms.
+        fast_limits: kinematic limits of our planned moves (velocity [m/s], acceleration
+            [m/s²], jerk [m/s³]): the drives' real capability (≈ 14 m/s² in y with X passive,
+            28 m/s² with four axes; DESIGN §7) less a margin.
+        backlash_preload: internal-force preload the QP controllers hold on a stage known to
+            have backlash [N] (it takes up the play).
+        paper_quintic: rise time of the paper's quintic references [s].
+    """
+
+    tolerance: Tolerance = Tolerance(xy=1e-6, phi=5e-6)
+    final_hold: float = 1.2
+    qp_bandwidth: float = 60.0
+    qp_settle_max: float = 0.035
+    qp_rest_window: float = 0.01
+    fast_limits: tuple[float, float, float] = (0.05, 8.0, 2000.0)
+    backlash_preload: float = 30.0
+    paper_quintic: float = 0.6
+
+    @property
+    def qp_options(self) -> dict[str, Any]:
+        """The QP controller's loop keywords (bandwidth, settle_max, rest_window)."""
+        return {"bandwidth": self.qp_bandwidth, "settle_max": self.qp_settle_max,
+                "rest_window": self.qp_rest_window}
+
+
+#: the tuning every experiment, the CLI and the demo use
+TUNING = LoopTuning()
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One simulated world.
+
+    Attributes:
+        name: label in reports.
+        dx, dy, dphi: the initial misalignment (the correction the stage must make)
+            [m, m, rad]; default the paper's Fig. 14 start.
+        base_offset_u: true base-point error of limb U along its axis [m].
+        h_scale: true stage size relative to nominal (1.003 = +0.3 %).
+        friction_scale: true friction relative to the controller's nominal value.
+        backlash: true backlash per limb [m].
+        camera_noise_scale: camera noise relative to the default σ.
+        qp_preload: internal-force preload the QP controllers hold [N]; a stage known to
+            have backlash is run with one (it takes up the play).
+        seed: seed of the scenario's randomness (camera noise).
+    """
+
+    name: str = "nominal"
+    dx: float = 750e-6
+    dy: float = 25e-6
+    dphi: float = FIG14_PHI
+    base_offset_u: float = 0.0
+    h_scale: float = 1.0
+    friction_scale: float = 1.0
+    backlash: float = 0.0
+    camera_noise_scale: float = 1.0
+    qp_preload: float = 0.0
+    seed: int = 0
+
+    @property
+    def misalignment(self) -> Pose2D:
+        """The initial correction as a pose."""
+        return Pose2D(self.dx, self.dy, self.dphi)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return asdict(self)
+
+
+STANDARD_SCENARIOS: tuple[Scenario, ...] = (
+    Scenario("nominal"),
+    Scenario("geometry", base_offset_u=50e-6, h_scale=1.003),
+    Scenario("friction x2", friction_scale=2.0),
+    Scenario("backlash 2 um", backlash=2e-6, qp_preload=TUNING.backlash_preload),
+    Scenario("camera noise x2", camera_noise_scale=2.0),
+)
+
+
+def _default_half_fov() -> tuple[float, float]:
+    """Half field of view (x, y) of the default camera [m] (640 × 480 px at 10 µm: 3.2, 2.4 mm)."""
+    from .vision.camera import Camera
+
+    cam = Camera()
+    return 0.5 * cam.shape[1] * cam.pixel_pitch, 0.5 * cam.shape[0] * cam.pixel_pitch
+
+
+#: half field of view of the default cameras [m]
+HALF_FOV = _default_half_fov()
+#: how far inside the field of view a whole mark must stay [m]: ring radius 1 mm + 0.2 mm
+FOV_MARGIN = 1.2e-3
+
+
+def marks_in_view(scenario: Scenario, marks: Any = None) -> bool:
+    """Whether every mark stays whole in its camera's view at the start and when aligned.
+
+    Pre-alignment puts the marks into the cameras' fields of view (the paper, §2.1); a world
+    whose panel marks lie so far out that the ring, once aligned onto them, would be cut by
+    the image border is not one the visual alignment is asked to solve.
+
+    Args:
+        scenario: the world.
+        marks: home positions of the mark pairs [m], shape (N, 2); default the scene's.
+    """
+    if marks is None:
+        from .sim.scene import DEFAULT_MARKS as marks
+    home = np.array(marks)
+    panel = scenario.misalignment.apply(home)
+    off = np.abs(panel - home)
+    return bool(np.all(off[:, 0] <= HALF_FOV[0] - FOV_MARGIN)
+                and np.all(off[:, 1] <= HALF_FOV[1] - FOV_MARGIN))
+
+
+def random_scenarios(n: int, seed: int = 0) -> list[Scenario]:
+    """``n`` random worlds: misalignment ±1 mm, ±0.5°; geometry errors; friction spread.
+
+    Worlds that put a mark out of the cameras' view are redrawn (see :func:`marks_in_view`).
+    """
+    rng = np.random.default_rng(seed)
+    out: list[Scenario] = []
+    while len(out) < int(n):
+        i = len(out)
+        candidate = Scenario(
+            name=f"mc{i:05d}",
+            dx=float(rng.uniform(-1e-3, 1e-3)), dy=float(rng.uniform(-1e-3, 1e-3)),
+            dphi=float(rng.uniform(-math.radians(0.5), math.radians(0.5))),
+            base_offset_u=float(rng.normal(0.0, 20e-6)),
+            h_scale=float(1.0 + rng.normal(0.0, 1e-3)),
+            friction_scale=float(rng.uniform(0.8, 1.25)),
+            seed=int(rng.integers(2**31)))
+        if marks_in_view(candidate):
+            out.append(candidate)
+    return out
+
+
+@dataclass(frozen=True)
+class ControllerRecipe:
+    """How one controller runs the stage: powered axes, controller, planner, estimator.
+
+    Attributes:
+        name: the key in :data:`CONTROLLERS` (``"qp4"`` …), used in reports and JSON.
+        description: one line for reports.
+        axes: 3 (X unpowered, the paper's configuration) or 4.
+        controller: ``controller(stage, nominal_params, dt, preload) -> Controller``.
+        paper_quintic: plan every move as the paper's quintic (rise time
+            ``TUNING.paper_quintic``) instead of the minimum-time planner.
+        three_axis_estimate: estimate the pose from U, V, W alone (``Stage.forward_3axis``,
+            what a 3-axis joint controller positions by) instead of the FK of all four.
+    """
+
+    name: str
+    description: str
+    axes: int
+    controller: Callable[[Stage, PlantParams, float, float], Any]
+    paper_quintic: bool = False
+    three_axis_estimate: bool = False
+
+    def __str__(self) -> str:
+        return self.description
+
+
+def _qp4(stage: Stage, params: PlantParams, dt: float, preload: float) -> Any:
+    from .control.controllers import RedundantQPController
+
+    # the relief runs once, in the hold after alignment (see align)
+    return RedundantQPController(stage, params, dt, relief=False, preload=preload,
+                                 **TUNING.qp_options)
+
+
+def _qp3(stage: Stage, params: PlantParams, dt: float, preload: float) -> Any:
+    from .control.controllers import RedundantQPController
+
+    return RedundantQPController(stage, params, dt, failed=("X",), **TUNING.qp_options)
+
+
+def _pid4(stage: Stage, params: PlantParams, dt: float, preload: float) -> Any:
+    from .control.controllers import FourAxisPID
+
+    return FourAxisPID(stage, params, dt)
+
+
+def _pid3(stage: Stage, params: PlantParams, dt: float, preload: float) -> Any:
+    from .control.controllers import ThreeAxisPID
+
+    return ThreeAxisPID(stage, params, dt)
+
+
+#: the controllers compared throughout, by name
+CONTROLLERS: dict[str, ControllerRecipe] = {r.name: r for r in (
+    ControllerRecipe("qp4", "RedundantQPController, 4 axes, minimum-time plan", 4, _qp4),
+    ControllerRecipe("qp3", "RedundantQPController with X failed (3 axes), minimum-time plan",
+                     3, _qp3),
+    ControllerRecipe("pid4", "FourAxisPID: four independent joint PIDs, minimum-time plan", 4,
+                     _pid4),
+    ControllerRecipe("pid3", "ThreeAxisPID: the paper's recipe, X unpowered, quintic 0.6 s", 3,
+                     _pid3, paper_quintic=True, three_axis_estimate=True),
+)}
+
+
+def recipe(name: str) -> ControllerRecipe:
+    """The recipe called ``name``; a :class:`ParameterError` listing the choices otherwise."""
+    try:
+        return CONTROLLERS[name]
+    except (KeyError, TypeError):
+        raise ParameterError(f"controller must be one of {sorted(CONTROLLERS)}, got {name!r}",
+                             name="controller", value=name) from None
+
+
+@dataclass
+class Setup:
+    """Everything one alignment run needs."""
+
+    stage: Stage
+    plant: Any
+    scene: Any
+    controller: Any
+    plan: Any
+    params: PlantParams
+    estimator: Callable[[np.ndarray], Pose2D] | None = None
+
+
+def plant_params(scenario: Scenario, controller: str) -> tuple[PlantParams, PlantParams]:
+    """(nominal, true) plant parameters; 3-axis recipes leave X unpowered on both."""
+    powered = (True, True, True, recipe(controller).axes == 4)
+    nominal = PlantParams(powered=powered)
+    true = replace(nominal, friction_coulomb=nominal.friction_coulomb * scenario.friction_scale,
+                   friction_static=nominal.friction_static * scenario.friction_scale,
+                   friction_viscous=nominal.friction_viscous * scenario.friction_scale,
+                   backlash=scenario.backlash)
+    return nominal, true
+
+
+@lru_cache(maxsize=1)
+def _planner() -> Any:
+    """The minimum-time planner, built once per process.
+
+    It plans with kinematic limits only (``TUNING.fast_limits``): their 8 m/s² is below what
+    the drives can give with three axes as well as four (≈ 12.6 and 26.9 m/s² in y), so the 3-
+    and 4-axis stages get the same plan here and differ in how they track it. The force-aware
+    3- vs 4-axis minimum times are compared in ``benchmarks/trajectory.py``.
+    """
+    from .control.trajectory import KinematicLimits, TrajectoryPlanner
+
+    v, a, j = TUNING.fast_limits
+    return TrajectoryPlanner(paper_stage(), KinematicLimits(velocity=v, acceleration=a, jerk=j))
+
+
+def make_controller(name: str, stage: Stage, params: PlantParams, dt: float, *,
+                    preload: float = 0.0, **qp_options: Any) -> Any:
+    """The controller of recipe ``name`` (see :data:`CONTROLLERS`) for the nominal model.
+
+    ``qp_options`` override ``TUNING.qp_options`` for the QP controllers (``qp4``, ``qp3``).
+    """
+    chosen = recipe(name)
+    if not qp_options:
+        return chosen.controller(stage, params, dt, preload)
+    from .control.controllers import RedundantQPController
+
+    if name not in ("qp4", "qp3"):
+        raise ParameterError(f"QP options apply to qp4 and qp3 only, not {name!r}",
+                             name="qp_options")
+    options = {**TUNING.qp_options, **qp_options}
+    if name == "qp4":
+        return RedundantQPController(stage, params, dt, relief=False, preload=preload,
+                                     **options)
+    return RedundantQPController(stage, params, dt, failed=("X",), **options)
+
+
+def make_plan(name: str) -> Callable[[Stage, Pose2D, Pose2D], Any]:
+    """How each move of recipe ``name`` is planned: the paper's quintic or minimum time."""
+    from .control.trajectory import quintic_trajectory
+
+    if recipe(name).paper_quintic:
+        rise = TUNING.paper_quintic
+        return lambda stage, p0, p1: quintic_trajectory(stage, p0, p1, duration=rise)
+    planner = _planner()
+    return lambda stage, p0, p1: planner.plan(p0, p1)
+
+
+def build_setup(scenario: Scenario, controller: str, *, dt: float = 1e-3) -> Setup:
+    """Plant, scene, controller and planner for one scenario and controller name."""
+    from .sim.plant import StagePlant
+    from .sim.scene import Scene
+
+    chosen = recipe(controller)
+    stage = paper_stage()
+    nominal, true = plant_params(scenario, controller)
+    true_stage = stage.perturbed(axis_offsets=[scenario.base_offset_u, 0.0, 0.0, 0.0],
+                                 h_scale=scenario.h_scale)
+    rng = np.random.default_rng(scenario.seed)
+    plant = StagePlant(stage, true, true_stage=true_stage, rng=rng)
+    scene = Scene(stage, panel_offset=scenario.misalignment,
+                  noise_sigma=5.0 * scenario.camera_noise_scale, rng=rng)
+    _warm_up_detector(scene)
+    estimator = ((lambda enc: stage.forward_3axis(enc[:3])) if chosen.three_axis_estimate
+                 else None)
+    return Setup(stage, plant, scene,
+                 chosen.controller(stage, nominal, dt, scenario.qp_preload),
+                 make_plan(controller), nominal, estimator)
+
+
+_WARMED_UP: set[Any] = set()
+
+
+def _warm_up_detector(scene: Any) -> None:
+    """Run the detector once per process and mark spec.
+
+    This way compile time is not counted as vision time.
+    """
+    if scene.spec in _WARMED_UP:
+        return
+    from .vision import detect_marks, render_marks
+
+    # a frame of its own (not scene.capture): the scene's noise generator stays untouched,
+    # so a run's camera noise does not depend on what ran before it in the process
+    image, _ = render_marks(scene.spec, circle=(320.0, 240.0), cross=(340.0, 230.0),
+                            noise_sigma=5.0, rng=0)
+    detect_marks(image, scene.spec)
+    _WARMED_UP.add(scene.spec)
+
+
+def run_scenario(scenario: Scenario, controller: str, *, tolerance: Tolerance | None = None,
+                 max_cycles: int = 5, keep_images: bool = False,
+                 final_hold: float | None = None) -> tuple[AlignmentResult, dict[str, Any]]:
+    """Align one scenario with one controller; return the result and its metrics.
+
+    ``tolerance`` and ``final_hold`` [s] default to ``TUNING``'s.
+    """
+    from .metrics import metrics
+
+    setup = build_setup(scenario, controller)
+    final_hold = TUNING.final_hold if final_hold is None else final_hold
+    result = align(setup.plant, setup.scene, setup.controller, setup.plan,
+                   estimator=setup.estimator,
+                   tolerance=TUNING.tolerance if tolerance is None else tolerance,
+                   max_cycles=max_cycles, keep_images=keep_images, final_hold=final_hold)
+    return result, metrics(result, setup)
+
+
+__all__ = ["CONTROLLERS", "FIG14_PHI", "STANDARD_SCENARIOS", "TUNING", "ControllerRecipe",
+           "LoopTuning", "Scenario", "Setup", "build_setup", "make_controller", "make_plan",
+           "marks_in_view", "plant_params", "random_scenarios", "recipe", "run_scenario"]
