@@ -6,10 +6,19 @@ import numpy as np
 import pytest
 from problems import STROKE, objective_value, random_instances, solve_reference
 
-from visalign_opt.control.allocation import RedundantAllocator
+from visalign_opt.control.allocation import (
+    BACKENDS,
+    AllocationProblem,
+    AllocationResult,
+    Backend,
+    Objective,
+    RedundantAllocator,
+    allocate,
+    make_backend,
+)
 from visalign_opt.exceptions import AllocationInfeasible, InputError, ParameterError
-from visalign_opt.pose import Pose2D
 from visalign_opt.params import PlantParams
+from visalign_opt.pose import Pose2D
 from visalign_opt.stage import paper_stage
 
 STAGE = paper_stage()
@@ -138,6 +147,12 @@ def test_infeasible_request_is_flagged_and_bounds_hold():
         strict.allocate(Pose2D(), [50.0, 0.0, 0.0], q=q, qd=qd)
     assert info.value.problem is not None
     assert info.value.problem.rows.hi[0] < solve_reach_min(info.value.problem, 0)
+    # the error carries what lenient mode returns: the best force-feasible command
+    attached = info.value.result
+    assert isinstance(attached, AllocationResult) and not attached.found
+    assert attached.status == res.status
+    np.testing.assert_array_equal(attached.u, res.u)
+    np.testing.assert_array_equal(strict.u_prev, 0.0)  # a raised step is not an anchor
 
 
 def solve_reach_min(problem, row):
@@ -207,3 +222,74 @@ def test_fresh_allocator_ignores_recycled_memory(monkeypatch):
     clean = RedundantAllocator(paper_stage(), PlantParams()).allocate(Pose2D(), [30.0, -10.0, 0.5])
     assert res.found and res.status == "optimal"
     np.testing.assert_allclose(res.u, clean.u, rtol=0, atol=1e-9)
+
+
+def test_solve_problem_leaves_the_live_step_alone():
+    """Solving recorded problems changes neither last_problem, u_prev nor the next step."""
+    rng = np.random.default_rng(8)
+    recorded = [_solve(inst)[0] for inst in random_instances(rng, 12)]
+    for backend in ("daqp", "active-set"):
+        used, fresh = (RedundantAllocator(STAGE, PARAMS, backend=backend) for _ in range(2))
+        q, qd = np.array([2.9e-3, 0.0, -1e-3, 0.0]), np.array([0.01, 0.0, 0.0, 0.0])
+        for alloc in (used, fresh):
+            alloc.allocate(Pose2D(1e-4, 0, 1e-3), [40.0, -5.0, 0.3], q=q, qd=qd)
+        before, anchor = used.last_problem(), used.u_prev.copy()
+        for problem in recorded:
+            used.solve_problem(problem)
+        after = used.last_problem()
+        for a, b in ((before.objective.H, after.objective.H), (before.rows.G, after.rows.G),
+                     (before.rows.hi, after.rows.hi), (before.lb, after.lb)):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(used.u_prev, anchor)
+        for k in range(5):  # the live steps after that equal those of an untouched allocator
+            pose, wrench = Pose2D(2e-4 * k, 0, 1e-3), [30.0 - k, 5.0, 0.2]
+            a = used.allocate(pose, wrench, q=q, qd=qd)
+            b = fresh.allocate(pose, wrench, q=q, qd=qd)
+            np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-9)
+            assert a.status == b.status
+
+
+def test_consecutive_recorded_problems_match_one_shot_solves():
+    """solve_problem on a sequence equals solving each problem with a new allocator."""
+    recorded = [_solve(inst)[0] for inst in random_instances(np.random.default_rng(9), 16)]
+    alloc = RedundantAllocator(STAGE, PARAMS, backend="active-set")
+    for problem in recorded:
+        one_shot = RedundantAllocator(STAGE, PARAMS, backend="active-set").solve_problem(problem)
+        np.testing.assert_allclose(alloc.solve_problem(problem).u, one_shot.u, atol=1e-9)
+
+
+def test_problem_is_typed_pairs():
+    """The objective is Objective(H, c) with H symmetric; the problem is an AllocationProblem."""
+    problem = RedundantAllocator(STAGE, PARAMS).build(Pose2D(), [1.0, 2.0, 0.1])
+    assert isinstance(problem, AllocationProblem)
+    assert isinstance(problem.objective, Objective)
+    H, c = problem.objective
+    assert H.shape == (4, 4) and c.shape == (4,)
+    np.testing.assert_array_equal(H, H.T)
+
+
+def test_backends_by_name_and_enum():
+    """make_backend takes names and Backend members; the registry rejects unknown settings."""
+    assert {b.value for b in Backend} <= set(BACKENDS)
+    for member in Backend:
+        alloc = RedundantAllocator(STAGE, PARAMS, backend=member)
+        assert alloc.backend_name == member.value
+        assert alloc.allocate(Pose2D(), [10.0, 0.0, 0.0]).found
+    with pytest.raises(ParameterError):
+        make_backend("daqp", no_such_setting=1.0)
+    with pytest.raises(ParameterError):
+        make_backend("active-set", eps=1.0)
+    with pytest.raises(ParameterError):
+        make_backend(3)
+
+
+def test_one_off_allocate_equals_an_allocator():
+    """allocate() (also exported from visalign_opt.control) equals a fresh allocator's answer."""
+    from visalign_opt import control
+
+    assert control.allocate is allocate
+    pose, wrench = Pose2D(1e-3, 0.0, 2e-3), [20.0, -3.0, 0.4]
+    one = allocate(STAGE, pose, wrench, internal_target=2.0, failed=("X",))
+    ref = RedundantAllocator(STAGE, PARAMS, failed=("X",), smoothness=0.0).allocate(
+        pose, wrench, internal_target=2.0)
+    np.testing.assert_array_equal(one.u, ref.u)

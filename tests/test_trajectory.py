@@ -11,16 +11,17 @@ import ruckig
 from visalign_opt import Pose2D, paper_stage
 from visalign_opt.control import Reference, TrajectorySample
 from visalign_opt.control.trajectory import (
-    DynamicLimits,
     KinematicLimits,
     TrajectoryPlanner,
     fastest_quintic,
     kinematic_bound,
     min_time_1d,
+    nominal_friction,
     quintic_trajectory,
+    usable_force,
 )
 from visalign_opt.exceptions import InputError, ParameterError, TrajectoryInfeasible
-from visalign_opt.sim import PlantParams
+from visalign_opt.params import PlantParams
 
 STAGE = paper_stage()
 LIMITS = KinematicLimits()  # 50 mm/s, 2 m/s², 100 m/s³
@@ -174,8 +175,8 @@ def test_trajectory_is_a_reference(planner):
     assert smp.q.shape == smp.qd.shape == smp.qdd.shape == smp.u_ff.shape == (4,)
 
 
-def test_warm_replan_equals_fresh_planner(planner, rng):
-    """A warm-started re-plan gives the same duration as a freshly built planner."""
+def test_replan_equals_fresh_planner(planner, rng):
+    """A planner that has planned before gives the same duration as a freshly built one."""
     p0, p1 = random_moves(rng, 1)[0]
     warm = planner.plan(p0, p1).duration
     fresh = TrajectoryPlanner(STAGE, LIMITS).plan(p0, p1).duration
@@ -239,7 +240,7 @@ def test_infeasible_limits_raise():
         TrajectoryPlanner(STAGE, LIMITS, objective="min_jerk").plan(p0, p1, duration=short)
     assert "stats" in info.value.diagnostics
     with pytest.raises(TrajectoryInfeasible):
-        TrajectoryPlanner(STAGE, LIMITS, dynamics=DynamicLimits(force_limit=5.0))
+        TrajectoryPlanner(STAGE, LIMITS, dynamics=PlantParams(force_limit=5.0))
     with pytest.raises(TrajectoryInfeasible):
         fastest_quintic(STAGE, p0, Pose2D(4e-3, 0, 0), LIMITS)
 
@@ -256,11 +257,11 @@ def test_zero_move_is_a_hold(planner):
 
 def test_feedforward_can_be_added_to_a_kinematic_plan(planner):
     """with_feedforward adds u_ff equal to that of a plan made with the same model."""
-    dyn = DynamicLimits.from_params(PlantParams())
+    dyn = PlantParams()
     traj = planner.plan(*DESIGN_MOVE)
     assert not np.any(traj.sample(0.3 * traj.duration).u_ff)
     smp = traj.with_feedforward(dyn).sample(0.3 * traj.duration)
-    limb = smp.u_ff - dyn.carriage_mass * smp.qdd - dyn.friction(smp.qd)
+    limb = smp.u_ff - dyn.carriage_mass * smp.qdd - nominal_friction(smp.qd, dyn)
     mass = np.array([dyn.platform_mass, dyn.platform_mass, dyn.platform_inertia])
     np.testing.assert_allclose(STAGE.jacobian(smp.pose).T @ limb, mass * smp.acceleration,
                                atol=1e-9)
@@ -280,14 +281,17 @@ def test_bad_arguments_raise_parameter_errors():
         TrajectoryPlanner(STAGE.perturbed(h_scale=1.001), LIMITS)
     with pytest.raises(ParameterError):
         TrajectoryPlanner(STAGE, LIMITS, dynamics=200.0)
+    with pytest.raises(ParameterError):  # fewer than three motors cannot move 3 DOF
+        TrajectoryPlanner(STAGE, LIMITS, dynamics=PlantParams(powered=(True, True, False, False)))
+    with pytest.raises(ParameterError):
+        quintic_trajectory(STAGE, Pose2D(), Pose2D(1e-4, 0, 0), dynamics=200.0)
 
 
 # -- motor-force limits ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def force_planners() -> dict[str, TrajectoryPlanner]:
     """Minimum-time planners for the 4-axis and the 3-axis (X passive) stage."""
-    return {"4": TrajectoryPlanner(STAGE, FAST_LIMITS,
-                                   dynamics=DynamicLimits.from_params(PlantParams())),
+    return {"4": TrajectoryPlanner(STAGE, FAST_LIMITS, dynamics=PlantParams()),
             "3": TrajectoryPlanner(STAGE, FAST_LIMITS, dynamics=PlantParams.three_axis())}
 
 
@@ -330,7 +334,7 @@ def test_feedforward_forces_obey_limits_and_newton(force_planners, rng):
             if name == "3":
                 np.testing.assert_array_equal(arr.u_ff[:, 3], 0.0)
             # limb forces from the carriage balance, platform wrench from Newton
-            limb = arr.u_ff - p.carriage_mass * arr.qdd - dyn.friction(arr.qd)
+            limb = arr.u_ff - p.carriage_mass * arr.qdd - nominal_friction(arr.qd, dyn)
             wrench = np.einsum("kij,ki->kj", STAGE.jacobian(arr.pose), limb)
             np.testing.assert_allclose(wrench, arr.acceleration * mass, atol=1e-6)
             quintic = fastest_quintic(STAGE, p0, p1, FAST_LIMITS, dynamics=dyn)
@@ -365,3 +369,42 @@ def test_plan_does_not_depend_on_earlier_plans():
     t = np.linspace(0.0, first.duration, 101)
     assert again.duration == first.duration
     assert np.array_equal(again.sample_many(t).q, first.sample_many(t).q)
+
+
+def test_nominal_friction_is_smoothed_coulomb_plus_viscous():
+    """nominal_friction is odd, F_c tanh(v/v_s) + b v, ≈ ±(F_c + b|v|) well above v_s."""
+    p = PlantParams()
+    v = np.array([-0.01, -1e-4, 0.0, 1e-4, 0.01])
+    f = nominal_friction(v, p)
+    np.testing.assert_array_equal(f, -nominal_friction(-v, p))
+    assert f[2] == 0.0
+    assert f[3] == pytest.approx(p.friction_coulomb * math.tanh(1.0) + p.friction_viscous * 1e-4)
+    assert f[4] == pytest.approx(p.friction_coulomb + p.friction_viscous * 0.01, rel=1e-12)
+
+
+def test_usable_force_keeps_the_friction_reserve():
+    """Four motors keep F_static + b·v each; with X passive, U, V, W also pull its share."""
+    p, v = PlantParams(), np.full(4, 0.05)
+    own = p.friction_static + p.friction_viscous * 0.05
+    np.testing.assert_allclose(usable_force(p, STAGE, v), p.force_limit - own)
+    still = usable_force(p, STAGE, v, moving=[True, False, True, False])
+    np.testing.assert_allclose(still, [p.force_limit - own, p.force_limit,
+                                       p.force_limit - own, p.force_limit])
+    three = usable_force(PlantParams.three_axis(), STAGE, v)
+    assert three[3] == 0.0
+    # nᵀJ = 0 gives J_X = J_U − J_V + J_W on the paper stage, so g = (1, −1, 1): each powered
+    # motor also carries the passive carriage's whole friction
+    np.testing.assert_allclose(three[:3], p.force_limit - 2 * own)
+    with pytest.raises(TrajectoryInfeasible):
+        usable_force(PlantParams(force_limit=5.0), STAGE, v)
+
+
+def test_baselines_do_not_import_casadi():
+    """Importing the trajectory package and its baselines leaves CasADi unimported."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from visalign_opt.control.trajectory import quintic_trajectory, "
+            "fastest_quintic, KinematicLimits; import visalign_opt.control.allocation; "
+            "assert 'casadi' not in sys.modules, 'casadi imported'")
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -105,8 +105,10 @@ class AllocationInfeasible(ControlError):
     """The force-allocation QP has no solution (or the solver failed).
 
     Attributes:
-        problem: the QP data that was solved.
-        result: the solver's result object, if any.
+        problem: the QP data that was solved (an ``AllocationProblem``).
+        result: what lenient mode would have returned for the same step (an
+            ``AllocationResult`` with ``found`` False: the best force-feasible command,
+            status ``"relaxed_rows"`` or ``"bounds_only"``), or None.
     """
 
     def __init__(self, message: str, *, problem: Any = None, result: Any = None) -> None:

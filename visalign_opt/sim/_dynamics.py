@@ -11,14 +11,13 @@ friction is solved implicitly per carriage (a Moreau-type velocity-level step): 
 friction impulse can stop it within the sub-step ends the kick at exactly zero velocity, so a
 stuck carriage does not creep; it breaks away only when its net force exceeds the static level.
 
-Geometry ``geo`` (float64, shape (4, 5)): rows (a_x, a_y, alpha, beta, k) per limb.
+Geometry ``geo`` (float64, shape (4, 5)): the true stage's ``ik_coefficients``, rows
+(a_x, a_y, alpha, beta, k) per limb; the Jacobian and the internal mode come from
+``stage/_kernels.py``.
 
-Parameter vector ``prm`` (float64, shape (14,)):
-0 platform mass, 1 platform inertia, 2 carriage mass, 3 limb stiffness, 4 limb damping,
-5 half backlash, 6 stroke, 7 stop stiffness, 8 stop damping, 9 Coulomb, 10 static,
-11 Stribeck velocity, 12 viscous, 13 motor force limit. Per-axis friction ``fric`` (float64,
-shape (4, 3)): rows (Coulomb, static, viscous) per carriage; entries 9, 10, 12 of ``prm`` are
-the nominal values only.
+Parameter vector ``prm`` (float64, shape (N_PARAMS,)), read through the ``PRM_*`` indices below
+and packed by :func:`pack_params`. Per-axis friction ``fric`` (float64, shape (4, 3)): rows
+(Coulomb, static, viscous) per carriage; ``prm``'s friction entries are the nominal values only.
 """
 
 from __future__ import annotations
@@ -28,7 +27,60 @@ import math
 import numpy as np
 from numba import njit
 
+from ..params import PlantParams
+from ..stage._kernels import (
+    COEF_ALPHA,
+    COEF_AX,
+    COEF_AY,
+    COEF_BETA,
+    COEF_K,
+    jacobian_into,
+    jacobian_phi,
+    null_vector_into,
+)
+
+# -- the parameter vector ``prm`` ------------------------------------------------------------
+PRM_PLATFORM_MASS = 0  # [kg]
+PRM_PLATFORM_INERTIA = 1  # [kg m²]
+PRM_CARRIAGE_MASS = 2  # [kg]
+PRM_LIMB_STIFFNESS = 3  # [N/m]
+PRM_LIMB_DAMPING = 4  # [N s/m]
+PRM_HALF_BACKLASH = 5  # [m]
+PRM_STROKE = 6  # [m]
+PRM_STOP_STIFFNESS = 7  # [N/m]
+PRM_STOP_DAMPING = 8  # [N s/m]
+PRM_COULOMB = 9  # [N], nominal
+PRM_STATIC = 10  # [N], nominal
+PRM_STRIBECK_VELOCITY = 11  # [m/s]
+PRM_VISCOUS = 12  # [N s/m], nominal
+PRM_FORCE_LIMIT = 13  # [N]
 N_PARAMS = 14
+
+
+def pack_params(params: PlantParams, stroke: float) -> np.ndarray:
+    """The ``prm`` vector, shape (N_PARAMS,), of the plant's parameters and its stroke [m].
+
+    The damping coefficients follow from the damping ratios with the carriage mass:
+    d = 2ζ√(k m_c).
+    """
+    prm = np.empty(N_PARAMS)
+    prm[PRM_PLATFORM_MASS] = params.platform_mass
+    prm[PRM_PLATFORM_INERTIA] = params.inertia
+    prm[PRM_CARRIAGE_MASS] = params.carriage_mass
+    prm[PRM_LIMB_STIFFNESS] = params.limb_stiffness
+    prm[PRM_LIMB_DAMPING] = 2.0 * params.limb_damping_ratio * math.sqrt(
+        params.limb_stiffness * params.carriage_mass)
+    prm[PRM_HALF_BACKLASH] = 0.5 * params.backlash
+    prm[PRM_STROKE] = stroke
+    prm[PRM_STOP_STIFFNESS] = params.hard_stop_stiffness
+    prm[PRM_STOP_DAMPING] = 2.0 * params.hard_stop_damping_ratio * math.sqrt(
+        params.hard_stop_stiffness * params.carriage_mass)
+    prm[PRM_COULOMB] = params.friction_coulomb
+    prm[PRM_STATIC] = params.friction_static
+    prm[PRM_STRIBECK_VELOCITY] = params.stribeck_velocity
+    prm[PRM_VISCOUS] = params.friction_viscous
+    prm[PRM_FORCE_LIMIT] = params.force_limit
+    return prm
 
 
 @njit(cache=True)
@@ -37,12 +89,13 @@ def _limb_forces(x, v, geo, prm, f, jphi, cphi, sphi):
 
     ``cphi``, ``sphi`` are cos, sin of x[2].
     """
-    k, d, half_b = prm[3], prm[4], prm[5]
+    k, d, half_b = prm[PRM_LIMB_STIFFNESS], prm[PRM_LIMB_DAMPING], prm[PRM_HALF_BACKLASH]
     for i in range(4):
-        ax, ay, alpha, beta = geo[i, 0], geo[i, 1], geo[i, 2], geo[i, 3]
-        jp = cphi * beta - sphi * alpha
+        ax, ay = geo[i, COEF_AX], geo[i, COEF_AY]
+        alpha, beta = geo[i, COEF_ALPHA], geo[i, COEF_BETA]
+        jp = jacobian_phi(geo, i, cphi, sphi)
         jphi[i] = jp
-        g = ax * x[0] + ay * x[1] + cphi * alpha + sphi * beta - geo[i, 4]
+        g = ax * x[0] + ay * x[1] + cphi * alpha + sphi * beta - geo[i, COEF_K]
         gap = x[3 + i] - g
         if gap > half_b:
             e = gap - half_b
@@ -58,7 +111,7 @@ def _limb_forces(x, v, geo, prm, f, jphi, cphi, sphi):
 @njit(cache=True)
 def _stop_force(c, cd, prm):
     """End-stop force on a carriage at c [m] moving at cd [m/s]; it only pushes, never pulls."""
-    stroke, ks, ds = prm[6], prm[7], prm[8]
+    stroke, ks, ds = prm[PRM_STROKE], prm[PRM_STOP_STIFFNESS], prm[PRM_STOP_DAMPING]
     if c > stroke:
         return min(-ks * (c - stroke) - ds * cd, 0.0)
     if c < -stroke:
@@ -72,7 +125,7 @@ def _friction_kick(vc, force, h, prm, fric, i):
 
     The carriage's friction (row i of ``fric``) acts as well.
     """
-    m, v_s = prm[2], prm[11]
+    m, v_s = prm[PRM_CARRIAGE_MASS], prm[PRM_STRIBECK_VELOCITY]
     f_c, f_s, sigma = fric[i, 0], fric[i, 1], fric[i, 2]
     z = m * vc + h * force  # momentum without friction [N s]
     if abs(z) <= h * f_s:
@@ -93,8 +146,8 @@ def advance(x, v, u, wrench, n_sub, h, geo, prm, fric, stop_hit):
     f = np.empty(4)
     jphi = np.empty(4)
     xm = np.empty(7)
-    inv_m, inv_i = 1.0 / prm[0], 1.0 / prm[1]
-    stroke = prm[6]
+    inv_m, inv_i = 1.0 / prm[PRM_PLATFORM_MASS], 1.0 / prm[PRM_PLATFORM_INERTIA]
+    stroke = prm[PRM_STROKE]
     # cos/sin of phi by a Taylor expansion about the period's start: within one control
     # period |Δφ| is ≲ 1e-4 rad, so the O(Δφ⁴/24) error is far below rounding of q [m]
     phi0 = x[2]
@@ -112,8 +165,8 @@ def advance(x, v, u, wrench, n_sub, h, geo, prm, fric, stop_hit):
         _limb_forces(xm, v, geo, prm, f, jphi, cphi, sphi)
         fx, fy, mz = wrench[0], wrench[1], wrench[2]
         for i in range(4):
-            fx += geo[i, 0] * f[i]
-            fy += geo[i, 1] * f[i]
+            fx += geo[i, COEF_AX] * f[i]
+            fy += geo[i, COEF_AY] * f[i]
             mz += jphi[i] * f[i]
         v[0] += h * inv_m * fx
         v[1] += h * inv_m * fy
@@ -129,35 +182,6 @@ def advance(x, v, u, wrench, n_sub, h, geo, prm, fric, stop_hit):
 
 
 @njit(cache=True)
-def internal_mode(jphi, geo):
-    """Unit null vector n (4,) of Jᵀ for J rows [a_i, jphi_i], signed so that n[0] > 0."""
-    n = np.empty(4)
-    jac = np.empty((4, 3))
-    for i in range(4):
-        jac[i, 0], jac[i, 1], jac[i, 2] = geo[i, 0], geo[i, 1], jphi[i]
-    minor = np.empty((3, 3))
-    for i in range(4):
-        row = 0
-        for r in range(4):
-            if r != i:
-                minor[row, :] = jac[r, :]
-                row += 1
-        a, b, c = minor[0], minor[1], minor[2]
-        det = (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-               + a[2] * (b[0] * c[1] - b[1] * c[0]))
-        n[i] = det if i % 2 == 0 else -det
-    norm = math.sqrt(n[0] ** 2 + n[1] ** 2 + n[2] ** 2 + n[3] ** 2)
-    sign = 1.0
-    for i in range(4):
-        if n[i] != 0.0:
-            sign = 1.0 if n[i] > 0.0 else -1.0
-            break
-    for i in range(4):
-        n[i] *= sign / norm
-    return n
-
-
-@njit(cache=True)
 def observe(x, v, geo, prm, resolution, out):
     """Fill ``out`` (13,) with the observation of the state (x, v).
 
@@ -166,14 +190,18 @@ def observe(x, v, geo, prm, resolution, out):
     """
     f = np.empty(4)
     jphi = np.empty(4)
-    _limb_forces(x, v, geo, prm, f, jphi, math.cos(x[2]), math.sin(x[2]))
-    n = internal_mode(jphi, geo)
+    jac = np.empty((4, 3))
+    n = np.empty(4)
+    cphi, sphi = math.cos(x[2]), math.sin(x[2])
+    _limb_forces(x, v, geo, prm, f, jphi, cphi, sphi)
+    jacobian_into(geo, cphi, sphi, jac)
+    null_vector_into(jac, n)  # the true stage's internal mode, signed as Stage.internal_mode
     s = 0.0
     for i in range(4):
         out[i] = f[i]
         s += n[i] * f[i]
     out[4] = s
-    stroke = prm[6]
+    stroke = prm[PRM_STROKE]
     for i in range(4):
         c = x[3 + i]
         out[5 + i] = c if resolution <= 0.0 else resolution * math.floor(c / resolution + 0.5)
@@ -190,7 +218,7 @@ def step(x, v, u_cmd, powered, wrench, n_sub, h, geo, prm, fric, resolution, sto
 
     Returns False when the input or the resulting state is not finite (state then invalid).
     """
-    lim = prm[13]
+    lim = prm[PRM_FORCE_LIMIT]
     for i in range(4):
         ui = u_cmd[i]
         if not math.isfinite(ui):

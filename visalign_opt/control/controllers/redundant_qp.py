@@ -16,9 +16,11 @@ import numpy as np
 from numba import njit
 
 from ..._validate import finite, positive
+from ...exceptions import ControlError
 from ...params import PlantParams
 from ...pose import Pose2D
-from ...stage import Stage
+from ...stage import Stage, task_inertia
+from ...stage._kernels import COEF_AX, COEF_AY, FK_OK, jacobian_phi, paper_forward_into
 from ..allocation import RedundantAllocator
 from ..reference import Reference
 from .base import ControllerBase, pid_gains
@@ -26,19 +28,8 @@ from .relief import InternalForceRelief, Phase, ReliefOptions
 
 
 @njit(cache=True)
-def _paper_fk(enc, h, out):  # pragma: no cover - compiled
-    """Closed-form least-squares FK of the paper's stage (see Stage.forward)."""
-    u, v, w, x = enc[0], enc[1], enc[2], enc[3]
-    arg = (1.0 + 0.5 * (u + v + w + x) / h) / np.sqrt(2.0)
-    arg = min(max(arg, -1.0), 1.0)
-    out[0] = 0.5 * (u - w)
-    out[1] = 0.5 * (v - x)
-    out[2] = np.arcsin(arg) - np.pi / 4.0
-
-
-@njit(cache=True)
-def _task_kernel(pose, enc, state, ref_p, ref_v, ref_a, ref_qd, gains, cfg, geo, wrench,
-                 qd_out, integrate, rest_tol):  # pragma: no cover - compiled
+def _task_kernel(pose, enc, state, ref_p, ref_v, ref_a, ref_qd, gains, cfg, coef, null0,
+                 wrench, qd_out, integrate, rest_tol):  # pragma: no cover - compiled
     """Velocity estimates, task PID with inertia and friction feed-forward.
 
     state rows: 0 previous pose, 1 filtered pose velocity, 2 integral of the pose error,
@@ -70,9 +61,9 @@ def _task_kernel(pose, enc, state, ref_p, ref_v, ref_a, ref_qd, gains, cfg, geo,
         qd_out[i] = state[4, i]
     jac = np.empty((4, 3))
     for i in range(4):
-        jac[i, 0] = geo[4, i]
-        jac[i, 1] = geo[5, i]
-        jac[i, 2] = c * geo[0, i] + s * geo[1, i]
+        jac[i, 0] = coef[i, COEF_AX]
+        jac[i, 1] = coef[i, COEF_AY]
+        jac[i, 2] = jacobian_phi(coef, i, c, s)
     acc = np.empty(3)
     for k in range(3):
         e = ref_p[k] - pose[k]
@@ -97,7 +88,7 @@ def _task_kernel(pose, enc, state, ref_p, ref_v, ref_a, ref_qd, gains, cfg, geo,
             total += jac[i, k] * (cfg[4] * jv + fric[i])
         wrench[k] = total
     for i in range(4):
-        internal += fric[i] * geo[6, i]
+        internal += fric[i] * null0[i]
     return internal, moved
 
 
@@ -152,8 +143,7 @@ class RedundantQPController(ControllerBase):
             max(self.slip_force, 1e-12))
         self._relieve = self.relief  # this move ends with a relief
         jac0 = stage.jacobian(Pose2D())
-        task_mass = (np.diag([p.platform_mass, p.platform_mass, p.inertia])
-                     + p.carriage_mass * jac0.T @ jac0)
+        task_mass = task_inertia(stage, p, Pose2D())
         gains = np.array([pid_gains(m, bandwidth, integral=integral)
                           for m in np.ones(3)])  # acceleration-level: M is applied separately
         self._gains = np.ascontiguousarray(gains.T)  # rows kp, kd, ki
@@ -167,8 +157,8 @@ class RedundantQPController(ControllerBase):
         fv = p.friction_viscous if friction_feedforward else 0.0
         self._cfg = np.array([self.dt, self._alpha, p.platform_mass, p.inertia, p.carriage_mass,
                               fc, fv, 1e-5, *limits])
-        geo = self.allocator._geo  # col0, col90, null0, null90 of the nominal Jacobian
-        self._geo = np.vstack([geo, jac0[:, 0], jac0[:, 1], n0])
+        self._coef = np.ascontiguousarray(stage.ik_coefficients)
+        self._null0 = np.ascontiguousarray(n0)
         self._paper_h = stage.paper_h
         # length that turns a rotation error into a corner displacement: h for the paper stage
         self._phi_arm = 2.0 * float(np.max(np.abs(jac0[:, 2])))
@@ -182,8 +172,8 @@ class RedundantQPController(ControllerBase):
         self._ref = np.zeros((3, 3))
         self.internal_command = 0.0
         _task_kernel(self._pose, self._qd, self._state.copy(), self._pose, self._pose,
-                     self._pose, self._qd, self._gains, self._cfg, self._geo, self._wrench,
-                     self._qd.copy(), True, 1.0)  # compile before the first real step
+                     self._pose, self._qd, self._gains, self._cfg, self._coef, self._null0,
+                     self._wrench, self._qd.copy(), True, 1.0)  # compile before the first real step
 
     @property
     def settle_budget(self) -> float:
@@ -199,7 +189,10 @@ class RedundantQPController(ControllerBase):
     # -- estimation ------------------------------------------------------------------------
     def _estimate(self, enc: np.ndarray) -> None:
         if self._paper_h is not None:
-            _paper_fk(enc, self._paper_h, self._pose)
+            if paper_forward_into(enc, self._paper_h, self._pose) != FK_OK:
+                raise ControlError(
+                    f"encoder readings {enc} imply no real platform rotation (beyond the "
+                    "stage's range): check the encoders")
         else:
             pose = self.stage.forward(enc)
             self._pose[:] = (pose.x, pose.y, pose.phi)
@@ -251,7 +244,8 @@ class RedundantQPController(ControllerBase):
         moving = phase == Phase.MOVE or not self._relieve  # without relief: servo on
         fric_internal, moved = _task_kernel(
             self._pose, enc, self._state, r[0], r[1], r[2], ref.qd, self._gains, self._cfg,
-            self._geo, self._wrench, self._qd, moving and self.integral and self._unsaturated(),
+            self._coef, self._null0, self._wrench, self._qd,
+            moving and self.integral and self._unsaturated(),
             self._rest_tol)
         if moved:
             self._rest_since = t

@@ -1,0 +1,63 @@
+"""A drive's computation delay: each command reaches the motors whole periods after it was computed.
+
+A real servo reads its encoders at the start of a period, computes, and its command takes effect
+at the start of the next one (or later). :class:`CommandDelay` wraps any plant so that the
+command given to ``step`` at period k is applied during period k + ``periods``; until then the
+motors keep the commands already in flight (zero force after a reset).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from .._validate import as_array
+from ..exceptions import ParameterError
+
+
+class CommandDelay:
+    """A plant whose commands are applied ``periods`` control periods late.
+
+    Args:
+        plant: the plant (``state``, ``step(u, dt)``, ``reset(...)``); its other attributes
+            are reachable through the wrapper.
+        periods: whole control periods of delay, ≥ 0 (0 passes commands straight through).
+
+    Raises:
+        ParameterError: ``periods`` not a non-negative integer.
+    """
+
+    def __init__(self, plant: Any, periods: int = 1) -> None:
+        if isinstance(periods, bool) or not isinstance(periods, int | np.integer) \
+                or periods < 0:
+            raise ParameterError(f"periods must be an integer >= 0, got {periods!r}",
+                                 name="periods", value=periods)
+        self.plant = plant
+        self.periods = int(periods)
+        self._pending: deque[np.ndarray] = deque(np.zeros(4) for _ in range(self.periods))
+
+    @property
+    def state(self) -> Any:
+        """The wrapped plant's latest state."""
+        return self.plant.state
+
+    def step(self, u: object, dt: float = 1e-3, **options: Any) -> Any:
+        """Queue ``u`` [N], shape (4,); apply the command of ``periods`` periods ago for ``dt``."""
+        if self.periods == 0:
+            return self.plant.step(u, dt, **options)
+        self._pending.append(np.array(as_array(u, "u", (4,))))
+        return self.plant.step(self._pending.popleft(), dt, **options)
+
+    def reset(self, *args: Any, **kwargs: Any) -> Any:
+        """Reset the wrapped plant; the commands in flight are dropped (zero force)."""
+        for cmd in self._pending:
+            cmd[:] = 0.0
+        return self.plant.reset(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.plant, name)
+
+
+__all__ = ["CommandDelay"]
