@@ -14,24 +14,33 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from visalign_opt._cli_errors import ArgumentParser, check_output, cli_main, output_file
 from visalign_opt.reporting import is_fast
 
 #: how to get the optional peers some benchmarks compare against
 TEST_EXTRA = "pip install 'visalign_opt[test]'"
 
 
-def parse_args(description: str, argv: Sequence[str] | None) -> argparse.Namespace:
-    """The common benchmark arguments: ``--json PATH`` and ``--fast`` (or VISALIGN_FAST=1).
+def parse_args(description: str, argv: Sequence[str] | None, *,
+               default_json: str | None = None) -> argparse.Namespace:
+    """The benchmark arguments: ``--json PATH``, ``--fast`` (or VISALIGN_FAST=1), ``--debug``.
+
+    A bad argument exits 2 with one line on stderr; ``--json`` (or, without it, the script's
+    ``default_json``) is checked to be writable before the benchmark runs.
 
     Args:
         description: the ``--help`` text.
         argv: arguments without the program name (None: ``sys.argv[1:]``).
+        default_json: the file written without ``--json``.
     """
-    parser = argparse.ArgumentParser(description=description)
-    parser.add_argument("--json", metavar="PATH", help="write results as JSON to PATH")
+    parser = ArgumentParser(description=description)
+    parser.add_argument("--json", metavar="PATH", type=output_file,
+                        help="write results as JSON to PATH")
     parser.add_argument("--fast", action="store_true", help="few repetitions (smoke run)")
     args = parser.parse_args(argv)
     args.fast = is_fast(args.fast)
+    if args.json is None and default_json is not None:
+        check_output(default_json, "--json")
     return args
 
 
@@ -52,3 +61,6 @@ def missing_extra(benchmark: str, *modules: str) -> bool:
         print(f"the {benchmark} benchmark needs {', '.join(missing)} (test extra): {TEST_EXTRA}",
               file=sys.stderr)
     return bool(missing)
+
+
+__all__ = ["TEST_EXTRA", "cli_main", "missing_extra", "parse_args"]

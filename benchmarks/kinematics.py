@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from _common import parse_args
+from _common import cli_main, parse_args
 
 from visalign_opt.pose import Pose2D
 from visalign_opt.reporting import markdown_table, summary_us, time_calls, write_json
@@ -55,9 +55,10 @@ def run(fast: bool = False) -> dict:
             "target_us": 10.0, "meets_target": ik_jac <= 10.0, "fast": fast}
 
 
+@cli_main("kinematics.py")
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the Markdown table and write JSON (default ``results/kinematics_benchmark.json``)."""
-    args = parse_args(__doc__ or "", argv)
+    args = parse_args(__doc__ or "", argv, default_json=DEFAULT_JSON)
     results = run(args.fast)
     print(markdown_table(results["rows"], ["case", "median_us", "p99_us", "per_pose_ns", "n"],
                          ["case", "median [µs]", "p99 [µs]", "per pose [ns]", "calls"]))

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from _common import parse_args
+from _common import cli_main, parse_args
 
 from visalign_opt.control.analysis import growth_per_step
 from visalign_opt.reporting import markdown_table, write_json
@@ -76,9 +76,10 @@ def run(fast: bool = False, *, n_worlds: int = 40, n_jobs: int = -1) -> dict[str
             "fast": fast}
 
 
+@cli_main("loop_margin.py")
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the Markdown table and write JSON (default ``results/loop_margin_benchmark.json``)."""
-    args = parse_args(__doc__ or "", argv)
+    args = parse_args(__doc__ or "", argv, default_json=DEFAULT_JSON)
     results = run(args.fast)
     print(markdown_table(
         results["rows"],

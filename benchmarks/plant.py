@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from _common import parse_args
+from _common import cli_main, parse_args
 
 from visalign_opt.pose import Pose2D
 from visalign_opt.reporting import markdown_table, write_json
@@ -172,9 +172,10 @@ def run(fast: bool = False) -> dict:
             "substep_s": StagePlant().substep, "fast": fast}
 
 
+@cli_main("plant.py")
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the Markdown tables and write JSON (default ``results/plant_benchmark.json``)."""
-    args = parse_args(__doc__ or "", argv)
+    args = parse_args(__doc__ or "", argv, default_json=DEFAULT_JSON)
     res = run(args.fast)
     print(markdown_table(res["speed"], ["case", "loop", "wall_s", "speedup", "substeps",
                                         "step_us", "per_substep_ns"],

@@ -33,7 +33,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 import numpy as np
-from _common import missing_extra, parse_args
+from _common import cli_main, missing_extra, parse_args
 
 from visalign_opt.control.allocation import BACKENDS, AllocationProblem, RedundantAllocator
 from visalign_opt.control.controllers import FourAxisPID, RedundantQPController, ThreeAxisPID
@@ -189,9 +189,11 @@ def relief_statistics(stage: Stage, params: PlantParams, fast: bool) -> list[dic
     return rows
 
 
+@cli_main("qp.py")
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the Markdown tables and write JSON (default ``results/qp_benchmark.json``)."""
-    args = parse_args("Allocation-QP backends, controller step time and internal force.", argv)
+    args = parse_args("Allocation-QP backends, controller step time and internal force.", argv,
+                      default_json=DEFAULT_JSON)
     if missing_extra("qp", "quadprog", "proxsuite"):
         return 2
     stage, params = paper_stage(), PlantParams()

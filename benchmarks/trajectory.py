@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 import numpy as np
-from _common import missing_extra, parse_args
+from _common import cli_main, missing_extra, parse_args
 
 from visalign_opt.params import PlantParams
 from visalign_opt.pose import Pose2D
@@ -205,9 +205,10 @@ def run(fast: bool) -> dict[str, Any]:
             "min_jerk": min_jerk_case(3 if fast else 30)}
 
 
+@cli_main("trajectory.py")
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the tables and write JSON (default ``results/trajectory_benchmark.json``)."""
-    args = parse_args(__doc__.splitlines()[0], argv)
+    args = parse_args(__doc__.splitlines()[0], argv, default_json=DEFAULT_JSON)
     if missing_extra("trajectory", "ruckig"):
         return 2
     res = run(args.fast)

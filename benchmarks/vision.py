@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-from _common import parse_args
+from _common import cli_main, parse_args
 
 from visalign_opt.reporting import markdown_table, write_json
 from visalign_opt.vision import METHODS, MarkSpec, detect_marks, overlap_case, render_marks
@@ -164,11 +164,13 @@ def _checks(res: dict[str, dict[str, dict[str, Any]]]) -> dict[str, Any]:
     return out
 
 
+@cli_main("vision.py")
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; print a Markdown table; write JSON if asked."""
     import cv2
 
-    args = parse_args("Vision benchmark: all detectors, time and accuracy.", argv)
+    args = parse_args("Vision benchmark: all detectors, time and accuracy.", argv,
+                      default_json=DEFAULT_JSON)
     cv2.setNumThreads(1)
     spec = MarkSpec.paper()
     n = 3 if args.fast else 50

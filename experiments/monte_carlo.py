@@ -6,26 +6,39 @@ Every finished run is appended to ``--results`` (JSON lines) at once; rerunning 
 command after an interruption resumes without redoing finished runs.
 """
 
-import argparse
 import sys
 
+from visalign_opt._cli_errors import (
+    ArgumentParser,
+    cli_main,
+    joblib_backend,
+    n_jobs_int,
+    output_file,
+    positive_int,
+    seed_int,
+)
 from visalign_opt.metrics import summarise, sweep_task
 from visalign_opt.reporting import is_fast, markdown_table, write_json
 from visalign_opt.scenarios import CONTROLLERS, random_scenarios
 from visalign_opt.sweep import run_sweep
 
 
+@cli_main("monte_carlo.py")
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--n", type=int, default=1000, help="number of random scenarios")
-    parser.add_argument("--seed", type=int, default=0)
+    parser = ArgumentParser(description=__doc__)
+    parser.add_argument("--n", type=positive_int, default=1000,
+                        help="number of random scenarios (>= 1)")
+    parser.add_argument("--seed", type=seed_int, default=0)
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS),
                         choices=list(CONTROLLERS))
-    parser.add_argument("--n-jobs", type=int, default=-1, help="joblib workers (-1: all cores)")
-    parser.add_argument("--backend", default=None, help="joblib backend (default loky)")
-    parser.add_argument("--results", default="results/monte_carlo.jsonl",
+    parser.add_argument("--n-jobs", type=n_jobs_int, default=-1,
+                        help="joblib workers (-1: all cores; not 0)")
+    parser.add_argument("--backend", type=joblib_backend, default=None,
+                        help="joblib backend (default loky)")
+    parser.add_argument("--results", default="results/monte_carlo.jsonl", type=output_file,
                         help="JSON-lines file the runs are appended to")
-    parser.add_argument("--json", default="results/monte_carlo.json", help="summary JSON")
+    parser.add_argument("--json", default="results/monte_carlo.json", type=output_file,
+                        help="summary JSON")
     parser.add_argument("--fast", action="store_true", help="a handful of scenarios")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)

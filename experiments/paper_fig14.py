@@ -8,11 +8,11 @@ Prints a table, the fastest tact any one-move alignment of this world could have
 largest possible speed-up over the paper's recipe), writes JSON and Fig. 14/15-style figures.
 """
 
-import argparse
 import sys
 from pathlib import Path
 
 from visalign_opt import paper_stage
+from visalign_opt._cli_errors import ArgumentParser, cli_main, output_dir, output_file
 from visalign_opt.reporting import markdown_table, plot_joints, plot_misalignment, write_json
 from visalign_opt.scenarios import CONTROLLERS, TUNING, Scenario, run_scenario
 
@@ -31,10 +31,11 @@ def one_move_floor(result) -> float:
             + first.timing["motion"] + TUNING.qp_rest_window + last.timing["vision"])
 
 
+@cli_main("paper_fig14.py")
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--json", default="results/paper_fig14.json")
-    parser.add_argument("--plots", default="results/paper_fig14")
+    parser = ArgumentParser(description=__doc__)
+    parser.add_argument("--json", default="results/paper_fig14.json", type=output_file)
+    parser.add_argument("--plots", default="results/paper_fig14", type=output_dir)
     parser.add_argument("--fast", action="store_true",
                         help="accepted for uniformity: the two runs take a few seconds anyway")
     args = parser.parse_args(argv)

@@ -135,13 +135,15 @@ def test_infeasible_request_is_flagged_and_bounds_hold():
     q, qd = np.array([STROKE - 25e-6, 0.0, 0.0, 0.0]), np.array([0.3, 0.0, 0.0, 0.0])
     lenient = RedundantAllocator(STAGE, PARAMS)
     res = lenient.allocate(Pose2D(), [50.0, 0.0, 0.0], q=q, qd=qd)
-    assert not res.found and res.status != "optimal"
+    assert not res.found and res.status == "infeasible_rows"  # found before the solver
+    assert res.safe_command == "braking"
     assert np.all(np.isfinite(res.u)) and np.all(np.abs(res.u) <= 200.0)
     assert res.u[0] == -200.0  # brakes as hard as the bounds allow
     for backend in ("active-set", "osqp"):
         other = RedundantAllocator(STAGE, PARAMS, backend=backend).allocate(
             Pose2D(), [50.0, 0.0, 0.0], q=q, qd=qd)
         assert not other.found and np.all(np.abs(other.u) <= 200.0)
+        np.testing.assert_allclose(other.u, res.u, atol=1e-9)  # the same safe command
     strict = RedundantAllocator(STAGE, PARAMS, strict=True)
     with pytest.raises(AllocationInfeasible) as info:
         strict.allocate(Pose2D(), [50.0, 0.0, 0.0], q=q, qd=qd)

@@ -14,6 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted((ROOT / "experiments").glob("*.py"))
 BENCHMARKS = sorted(p for p in (ROOT / "benchmarks").glob("*.py") if not p.name.startswith("_"))
 ENV = {**os.environ, "VISALIGN_FAST": "1", "MPLBACKEND": "Agg"}
+#: benchmarks whose default result file is not results/NAME_benchmark.json
+DEFAULT_STEMS = {"fuzz": "fuzz"}
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=[s.stem for s in SCRIPTS])
@@ -29,7 +31,7 @@ def test_experiment_script_runs_fast(script, tmp_path):
 
 @pytest.mark.parametrize("script", BENCHMARKS, ids=[s.stem for s in BENCHMARKS])
 def test_benchmark_script_runs_fast(script, tmp_path):
-    """The benchmark exits 0 in fast mode, prints a table and writes results/NAME_benchmark*.json.
+    """The benchmark exits 0 in fast mode, prints a table and writes its default JSON file.
 
     No ``--json``: the default result file (relative to the working folder) is the one written.
     """
@@ -38,8 +40,8 @@ def test_benchmark_script_runs_fast(script, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "|" in proc.stdout  # a Markdown table
     written = sorted((tmp_path / "results").glob("*.json"))
-    assert [p.name for p in written] in ([f"{script.stem}_benchmark.json"],
-                                         [f"{script.stem}_benchmark_fast.json"])
+    stem = DEFAULT_STEMS.get(script.stem, f"{script.stem}_benchmark")
+    assert [p.name for p in written] in ([f"{stem}.json"], [f"{stem}_fast.json"])
     assert json.loads(written[0].read_text())
 
 

@@ -67,11 +67,12 @@ def test_missing_marks_exit_status(tmp_path, capsys):
 
 
 def test_bad_files(tmp_path, capsys):
-    """A missing file, a wrong suffix or an undecodable file is a clean CLI error."""
-    assert main(["detect", str(tmp_path / "none.png")]) == 1
+    """A missing file, a wrong suffix or an undecodable file is a one-line CLI error, status 2."""
+    assert main(["detect", str(tmp_path / "none.png")]) == 2
     bad = tmp_path / "junk.png"
     bad.write_bytes(b"not an image")
-    assert main(["detect", str(bad)]) == 1
-    assert "error" in capsys.readouterr().err
+    assert main(["detect", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and err.count("\n") == 2 and "Traceback" not in err
     with pytest.raises(InputError):
         read_image(tmp_path / "frame.jpg")

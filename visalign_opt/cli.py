@@ -3,6 +3,9 @@
 Each subcommand lives in ``visalign_opt.commands.<name>`` with ``configure(parser)`` and
 ``run(args) -> int``; a subcommand whose module is not part of this build answers
 "not available yet" with exit status 2.
+
+Errors follow :mod:`visalign_opt._cli_errors`: a bad argument or a library error is one line
+on stderr and exit status 2, a failed alignment exits 1, ``--debug`` shows the traceback.
 """
 
 from __future__ import annotations
@@ -13,8 +16,8 @@ import sys
 from collections.abc import Sequence
 from types import ModuleType
 
+from ._cli_errors import EXIT_ERROR, ArgumentParser, guarded
 from ._version import __version__
-from .exceptions import VisalignError
 
 #: subcommand -> one-line help
 COMMANDS: dict[str, str] = {
@@ -39,14 +42,14 @@ def _load(name: str) -> ModuleType | None:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser with every subcommand registered."""
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="visalign",
         description="Visual mask-panel alignment on a redundant 4PPR stage (simulated or real).")
     parser.add_argument("--version", action="version", version=f"visalign {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, help_text in COMMANDS.items():
         module = _load(name)
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        p = sub.add_parser(name, help=help_text, description=help_text, debug_flag="suppress")
         if module is None:
             p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
             p.set_defaults(_run=_not_available(name))
@@ -59,25 +62,28 @@ def build_parser() -> argparse.ArgumentParser:
 def _not_available(name: str):  # noqa: ANN202 - a small closure
     def run(args: argparse.Namespace) -> int:
         print(f"visalign {name}: not available yet in visalign {__version__}", file=sys.stderr)
-        return 2
+        return EXIT_ERROR
 
     return run
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``visalign`` console script; returns the exit status."""
+    """Entry point of the ``visalign`` console script; returns the exit status.
+
+    Exit status: 0 success, 1 a failed alignment or detection, 2 a bad argument or a library
+    error (one line on stderr), 70 an unexpected error (a bug). ``--help``, ``--version`` and
+    argument errors raise :class:`SystemExit` as argparse does.
+    """
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
-    if extra and getattr(args, "_run", None) is not None and not hasattr(args, "rest"):
+    if extra and not hasattr(args, "rest"):
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if args.command is None:
         parser.print_help()
-        return 2
-    try:
-        return int(args._run(args) or 0)
-    except VisalignError as err:
-        print(f"visalign {args.command}: error: {err}", file=sys.stderr)
-        return 1
+        print("visalign: error: a command is required (see --help)", file=sys.stderr)
+        return EXIT_ERROR
+    return guarded(f"visalign {args.command}", lambda: args._run(args),
+                   debug=bool(getattr(args, "debug", False)))
 
 
 if __name__ == "__main__":  # pragma: no cover

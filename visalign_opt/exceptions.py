@@ -102,13 +102,14 @@ class ControlError(VisalignError):
 
 
 class AllocationInfeasible(ControlError):
-    """The force-allocation QP has no solution (or the solver failed).
+    """The force-allocation QP has no verified solution (infeasible, bad data, solver failed).
 
     Attributes:
-        problem: the QP data that was solved (an ``AllocationProblem``).
+        problem: the QP data of the step (an ``AllocationProblem``).
         result: what lenient mode would have returned for the same step (an
-            ``AllocationResult`` with ``found`` False: the best force-feasible command,
-            status ``"relaxed_rows"`` or ``"bounds_only"``), or None.
+            ``AllocationResult`` with ``found`` False, its ``status`` naming why, e.g.
+            ``"infeasible_rows"``, and ``u`` the safe command named by ``safe_command``), or
+            None.
     """
 
     def __init__(self, message: str, *, problem: Any = None, result: Any = None) -> None:
@@ -118,10 +119,13 @@ class AllocationInfeasible(ControlError):
 
 
 class TrajectoryInfeasible(ControlError):
-    """A trajectory could not be planned within the given limits.
+    """A trajectory could not be planned within the given limits (or the planner's budget).
 
     Attributes:
-        diagnostics: solver statistics and return status.
+        diagnostics: solver statistics and return status; from the planner's solve loop a
+            dict with ``reason`` (``"solver_failed"``, ``"iteration_limit"``,
+            ``"time_limit"`` or ``"not_converged"``), ``statuses``, ``iterations``, ``elapsed_s``,
+            ``time_limit_s`` and ``T_k``.
     """
 
     def __init__(self, message: str, *, diagnostics: Any = None) -> None:

@@ -12,12 +12,23 @@ from typing import Any
 
 import numpy as np
 
+from ._validate import finite
+from .exceptions import ParameterError
 from .loop import AlignmentResult
 from .scenarios import CONTROLLERS, Scenario, Setup, run_scenario
 
 
 def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
-    """The comparison metrics of one run (SI units, with µm/µrad copies for reports)."""
+    """The comparison metrics of one run (SI units, with µm/µrad copies for reports).
+
+    Raises:
+        ParameterError: ``result`` is not an AlignmentResult or ``setup`` not a Setup.
+    """
+    if not isinstance(result, AlignmentResult):
+        raise ParameterError(f"result must be an AlignmentResult, got {type(result).__name__}",
+                             name="result")
+    if not isinstance(setup, Setup):
+        raise ParameterError(f"setup must be a Setup, got {type(setup).__name__}", name="setup")
     traces = result.traces()
     final = result.final_true
     out: dict[str, Any] = {
@@ -51,43 +62,82 @@ def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
 
 
 def sweep_task(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
-    """One Monte-Carlo task (picklable): ``(scenario.to_dict(), controller)`` → metrics row."""
+    """One Monte-Carlo task (picklable): ``(scenario.to_dict(), controller)`` → metrics row.
+
+    Raises:
+        ParameterError: ``item`` is not a (scenario dict, controller name) pair of valid values.
+    """
+    if not isinstance(item, tuple | list) or len(item) != 2:
+        raise ParameterError(f"a sweep item must be (scenario dict, controller), got {item!r}",
+                             name="item")
     scenario_dict, controller = item
-    scenario = Scenario(**scenario_dict)
+    scenario = Scenario.from_dict(scenario_dict)
     _, m = run_scenario(scenario, controller)
     return {"scenario": scenario.name, "controller": controller, **m}
 
 
-def _p90_abs(values: list[Any]) -> float:
-    """90th percentile of |v| over the values that exist (NaN if none)."""
+def _p90_abs(values: list[Any]) -> float | None:
+    """90th percentile of |v| over the values that exist (None if none)."""
     present = [abs(v) for v in values if v is not None]
-    return float(np.percentile(present, 90)) if present else float("nan")
+    return float(np.percentile(present, 90)) if present else None
 
 
 def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per-controller summary of Monte-Carlo rows.
 
     Per controller: success rate, tact-time percentiles of the successful runs, and the 90th
-    percentile of |nᵀf| after the post-alignment hold (aligned runs only).
+    percentile of |nᵀf| after the post-alignment hold (aligned runs only). A figure with no
+    run to take it from (no successful run, no hold) is None, not NaN.
+
+    Raises:
+        ParameterError: ``rows`` is not a list of metric rows (dicts with ``controller``,
+            ``success``, ``tact_s`` and ``cycles``; ``tact_s`` finite when ``success``).
     """
+    _check_rows(rows)
     out = []
     for name in CONTROLLERS:
         mine = [r for r in rows if r.get("controller") == name]
         if not mine:
             continue
         ok = [r for r in mine if r["success"]]
-        tact = np.array([r["tact_s"] for r in ok]) if ok else np.array([np.nan])
+        tact = np.array([r["tact_s"] for r in ok])
+
+        def pct(q: float, tact: np.ndarray = tact) -> float | None:
+            return float(np.percentile(tact, q)) if tact.size else None
+
         out.append({
             "controller": name, "runs": len(mine), "success_rate": len(ok) / len(mine),
             "true_success_rate": sum(bool(r.get("true_within_tolerance")) for r in mine)
             / len(mine),
-            "tact_p50_s": float(np.percentile(tact, 50)),
-            "tact_p90_s": float(np.percentile(tact, 90)),
-            "tact_p99_s": float(np.percentile(tact, 99)),
+            "tact_p50_s": pct(50), "tact_p90_s": pct(90), "tact_p99_s": pct(99),
             "moves_mean": float(np.mean([r["cycles"] for r in mine])),
             "hold_internal_abs_p90_N": _p90_abs([r.get("hold_final_internal_N") for r in mine]),
         })
     return out
+
+
+def _check_rows(rows: Any) -> None:
+    if not isinstance(rows, list | tuple):
+        raise ParameterError(f"rows must be a list of dicts, got {type(rows).__name__}",
+                             name="rows")
+    for i, row in enumerate(rows):
+        if not isinstance(row, dict):
+            raise ParameterError(f"rows[{i}] must be a dict, got {type(row).__name__}",
+                                 name="rows")
+        if row.get("controller") not in CONTROLLERS:
+            continue  # other controllers' rows are not summarised
+        missing = [k for k in ("success", "tact_s", "cycles") if k not in row]
+        if missing:
+            raise ParameterError(f"rows[{i}] lacks {missing}", name="rows")
+        if not isinstance(row["success"], bool):
+            raise ParameterError(f"rows[{i}]['success'] must be a bool, got {row['success']!r}",
+                                 name="rows")
+        finite(row["cycles"], f"rows[{i}]['cycles']")
+        if row["success"]:
+            finite(row["tact_s"], f"rows[{i}]['tact_s']")
+        hold = row.get("hold_final_internal_N")
+        if hold is not None:
+            finite(hold, f"rows[{i}]['hold_final_internal_N']")
 
 
 __all__ = ["metrics", "summarise", "sweep_task"]

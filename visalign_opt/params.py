@@ -14,8 +14,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ._validate import positive
-from .exceptions import ParameterError
+from ._validate import as_array, positive
+from .exceptions import InputError, ParameterError
 
 
 @dataclass(frozen=True)
@@ -63,29 +63,27 @@ class PlantParams:
         zero_ok = {"backlash", "friction_coulomb", "friction_static", "friction_viscous",
                    "limb_damping_ratio", "encoder_resolution", "hard_stop_damping_ratio"}
         for f in fields(self):
-            value = getattr(self, f.name)
             if f.name in ("powered", "friction_scale"):
                 continue
-            positive(value, f.name, allow_zero=f.name in zero_ok)
+            # a real number (Python or numpy), stored as float: strings, bools, None refused
+            value = positive(getattr(self, f.name), f.name, allow_zero=f.name in zero_ok)
+            object.__setattr__(self, f.name, value)
         if self.friction_static < self.friction_coulomb:
             raise ParameterError("friction_static must be >= friction_coulomb",
                                  name="friction_static", value=self.friction_static)
-        if len(self.powered) != 4 or not all(isinstance(b, bool | np.bool_)
-                                             for b in self.powered):
-            raise ParameterError("powered must be 4 booleans (U, V, W, X)", name="powered",
-                                 value=self.powered)
-        object.__setattr__(self, "powered", tuple(bool(b) for b in self.powered))
+        powered = self.powered
+        if (not isinstance(powered, tuple | list | np.ndarray) or len(powered) != 4
+                or not all(isinstance(b, bool | np.bool_) for b in powered)):
+            raise ParameterError(f"powered must be 4 booleans (U, V, W, X), got {powered!r}",
+                                 name="powered", value=powered)
+        object.__setattr__(self, "powered", tuple(bool(b) for b in powered))
         try:
-            scale = tuple(float(x) for x in self.friction_scale)
-        except (TypeError, ValueError) as err:
-            raise ParameterError("friction_scale must be 4 numbers (U, V, W, X)",
-                                 name="friction_scale", value=self.friction_scale) from err
-        if len(scale) != 4:
-            raise ParameterError("friction_scale must have 4 entries (U, V, W, X)",
-                                 name="friction_scale", value=self.friction_scale)
-        for x in scale:
-            positive(x, "friction_scale")
-        object.__setattr__(self, "friction_scale", scale)
+            scale = as_array(self.friction_scale, "friction_scale", (4,))
+        except InputError as err:
+            raise ParameterError(f"friction_scale must be 4 numbers (U, V, W, X): {err}",
+                                 name="friction_scale", value=self.friction_scale) from None
+        object.__setattr__(self, "friction_scale",
+                           tuple(positive(float(x), "friction_scale") for x in scale))
 
     @property
     def inertia(self) -> float:

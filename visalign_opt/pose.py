@@ -7,18 +7,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import as_array
-from .exceptions import InputError
+from ._validate import as_array, as_points, finite
+from .exceptions import InputError, ParameterError
+
+
+def _angle(phi: object, name: str = "phi") -> float:
+    """``phi`` as a finite float [rad] (fast for a finite float), else :class:`InputError`."""
+    if type(phi) is float and math.isfinite(phi):
+        return phi
+    try:
+        return finite(phi, name)
+    except ParameterError as err:
+        raise InputError(str(err), name=name) from None
 
 
 def rotation(phi: float) -> np.ndarray:
-    """Return the 2x2 rotation matrix R(phi) [rad]."""
+    """Return the 2x2 rotation matrix R(phi) [rad].
+
+    Raises:
+        InputError: ``phi`` is not a finite real number.
+    """
+    phi = _angle(phi)
     c, s = math.cos(phi), math.sin(phi)
     return np.array([[c, -s], [s, c]])
 
 
 def wrap_angle(phi: float) -> float:
-    """Wrap an angle [rad] to [-pi, pi)."""
+    """Wrap an angle [rad] to [-pi, pi).
+
+    Raises:
+        InputError: ``phi`` is not a finite real number.
+    """
+    phi = _angle(phi)
     return (phi + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -37,13 +57,10 @@ class Pose2D:
     def __post_init__(self) -> None:
         for name in ("x", "y", "phi"):
             value = getattr(self, name)
-            try:
+            if isinstance(value, float) and math.isfinite(value):  # the hot path
                 f = float(value)
-            except (TypeError, ValueError) as err:
-                raise InputError(f"Pose2D.{name} must be a real number, got {value!r}",
-                                 name=name) from err
-            if not math.isfinite(f):
-                raise InputError(f"Pose2D.{name} must be finite, got {value!r}", name=name)
+            else:  # refuses bools, strings, complex, None, NaN and inf with the field's name
+                f = _angle(value, f"Pose2D.{name}")
             object.__setattr__(self, name, f)
 
     @classmethod
@@ -67,7 +84,14 @@ class Pose2D:
         return rotation(self.phi)
 
     def compose(self, other: Pose2D) -> Pose2D:
-        """Return self ∘ other (apply ``other`` first, then ``self``)."""
+        """Return self ∘ other (apply ``other`` first, then ``self``).
+
+        Raises:
+            InputError: ``other`` is not a :class:`Pose2D`.
+        """
+        if not isinstance(other, Pose2D):
+            raise InputError(f"can only compose with a Pose2D, got {type(other).__name__}",
+                             name="other")
         t = self.rotation @ other.translation + self.translation
         return Pose2D(float(t[0]), float(t[1]), self.phi + other.phi)
 
@@ -80,9 +104,7 @@ class Pose2D:
 
     def apply(self, points: object) -> np.ndarray:
         """Map points [m] of shape (N, 2) (or a single (2,) point) by this pose."""
-        pts = np.asarray(points, dtype=float)
-        single = pts.shape == (2,)
-        pts = as_array(pts.reshape(1, 2) if single else pts, "points", (None, 2))
+        pts, single = as_points(points, "points")
         out = pts @ self.rotation.T + self.translation
         return out[0] if single else out
 

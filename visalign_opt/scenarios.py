@@ -19,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import ParameterError
+from ._validate import as_array, finite, in_range, integer, positive
+from ._validate import seed as _seed
+from .exceptions import InputError, ParameterError
 from .loop import AlignmentResult, Tolerance, align
 from .params import PlantParams
 from .pose import Pose2D
@@ -41,13 +43,16 @@ class LoopTuning:
         final_hold: post-alignment hold [s]: every controller is held this long after
             alignment, so that internal forces are compared at the same moment (the QP
             controller runs its relief then).
+        dt: control period of every controller [s].
         qp_bandwidth: the QP controller's task bandwidth in the loop [Hz]: 60 Hz lands a
             1 mm move within the tolerance in one move more often than not. Margin: at 1 ms
             sampling 60 Hz is at the task loop's linear stability limit (≈ 60.4 Hz on the
             frictionless plant, error ×0.9975 per ms; 70 Hz diverges), and part of its
             one-move landings come from that barely damped oscillation working against
             stiction (55 Hz: more damping, fewer one-move landings); see
-            ``benchmarks/loop_margin.py``.
+            ``benchmarks/loop_margin.py``. Its successor, designed in discrete time with the
+            drive's delay, is :mod:`visalign_opt.control.servo`
+            (``benchmarks/servo_margins.py``).
         qp_settle_max: a move that has not reached its settle tolerance this long after the
             reference ends is measured as it is [s].
         qp_rest_window: encoders still for this long count as at rest [s]. The two were
@@ -63,12 +68,29 @@ class LoopTuning:
 
     tolerance: Tolerance = Tolerance(xy=1e-6, phi=5e-6)
     final_hold: float = 1.2
+    dt: float = 1e-3
     qp_bandwidth: float = 60.0
     qp_settle_max: float = 0.035
     qp_rest_window: float = 0.01
     fast_limits: tuple[float, float, float] = (0.05, 8.0, 2000.0)
     backlash_preload: float = 30.0
     paper_quintic: float = 0.6
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.tolerance, Tolerance):
+            raise ParameterError(f"tolerance must be a Tolerance, got {self.tolerance!r}",
+                                 name="tolerance")
+        object.__setattr__(self, "final_hold", in_range(self.final_hold, "final_hold", 0.0, 60.0))
+        for name in ("dt", "qp_bandwidth", "qp_settle_max", "qp_rest_window", "paper_quintic"):
+            object.__setattr__(self, name, positive(getattr(self, name), name))
+        object.__setattr__(self, "backlash_preload",
+                           positive(self.backlash_preload, "backlash_preload", allow_zero=True))
+        try:
+            limits = as_array(self.fast_limits, "fast_limits", (3,))
+        except InputError as err:
+            raise ParameterError(str(err), name="fast_limits") from None
+        object.__setattr__(self, "fast_limits",
+                           tuple(positive(float(v), "fast_limits") for v in limits))
 
     @property
     def qp_options(self) -> dict[str, Any]:
@@ -110,6 +132,31 @@ class Scenario:
     camera_noise_scale: float = 1.0
     qp_preload: float = 0.0
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise ParameterError(f"name must be a string, got {self.name!r}", name="name")
+        for name in ("dx", "dy", "dphi", "base_offset_u", "qp_preload"):
+            object.__setattr__(self, name, finite(getattr(self, name), name))
+        for name in ("h_scale", "friction_scale"):
+            object.__setattr__(self, name, positive(getattr(self, name), name))
+        for name in ("backlash", "camera_noise_scale"):
+            object.__setattr__(self, name, positive(getattr(self, name), name, allow_zero=True))
+        seed = _seed(self.seed, "seed")
+        if seed is None:  # a scenario's noise is always seeded
+            raise ParameterError("seed must be an integer >= 0, got None", name="seed")
+        object.__setattr__(self, "seed", seed)
+
+    @classmethod
+    def from_dict(cls, data: Any) -> Scenario:
+        """The scenario of :meth:`to_dict`'s output; a :class:`ParameterError` for bad data."""
+        if not isinstance(data, dict):
+            raise ParameterError(f"a scenario must be a dict, got {type(data).__name__}",
+                                 name="scenario")
+        unknown = sorted(set(data) - set(cls.__dataclass_fields__), key=str)
+        if unknown:
+            raise ParameterError(f"unknown scenario fields {unknown}", name="scenario")
+        return cls(**data)
 
     @property
     def misalignment(self) -> Pose2D:
@@ -155,9 +202,10 @@ def marks_in_view(scenario: Scenario, marks: Any = None) -> bool:
         scenario: the world.
         marks: home positions of the mark pairs [m], shape (N, 2); default the scene's.
     """
+    _scenario(scenario)
     if marks is None:
         from .sim.scene import DEFAULT_MARKS as marks
-    home = np.array(marks)
+    home = as_array(marks, "marks", (None, 2))
     panel = scenario.misalignment.apply(home)
     off = np.abs(panel - home)
     return bool(np.all(off[:, 0] <= HALF_FOV[0] - FOV_MARGIN)
@@ -168,10 +216,14 @@ def random_scenarios(n: int, seed: int = 0) -> list[Scenario]:
     """``n`` random worlds: misalignment ±1 mm, ±0.5°; geometry errors; friction spread.
 
     Worlds that put a mark out of the cameras' view are redrawn (see :func:`marks_in_view`).
+
+    Raises:
+        ParameterError: ``n`` not an integer >= 0, or ``seed`` not an integer >= 0.
     """
-    rng = np.random.default_rng(seed)
+    n = integer(n, "n", minimum=0)
+    rng = np.random.default_rng(_seed(seed, "seed"))
     out: list[Scenario] = []
-    while len(out) < int(n):
+    while len(out) < n:
         i = len(out)
         candidate = Scenario(
             name=f"mc{i:05d}",
@@ -274,6 +326,7 @@ class Setup:
 
 def plant_params(scenario: Scenario, controller: str) -> tuple[PlantParams, PlantParams]:
     """(nominal, true) plant parameters; 3-axis recipes leave X unpowered on both."""
+    _scenario(scenario)
     powered = (True, True, True, recipe(controller).axes == 4)
     nominal = PlantParams(powered=powered)
     true = replace(nominal, friction_coulomb=nominal.friction_coulomb * scenario.friction_scale,
@@ -303,8 +356,15 @@ def make_controller(name: str, stage: Stage, params: PlantParams, dt: float, *,
     """The controller of recipe ``name`` (see :data:`CONTROLLERS`) for the nominal model.
 
     ``qp_options`` override ``TUNING.qp_options`` for the QP controllers (``qp4``, ``qp3``).
+
+    Raises:
+        ParameterError: an unknown recipe, a ``stage`` that is not a Stage, ``params`` not
+            PlantParams, ``dt`` not in (0, 10 ms], or a non-finite ``preload``.
     """
     chosen = recipe(name)
+    _stage_params(stage, params)
+    dt = _period(dt)
+    preload = finite(preload, "preload")
     if not qp_options:
         return chosen.controller(stage, params, dt, preload)
     from .control.controllers import RedundantQPController
@@ -330,12 +390,19 @@ def make_plan(name: str) -> Callable[[Stage, Pose2D, Pose2D], Any]:
     return lambda stage, p0, p1: planner.plan(p0, p1)
 
 
-def build_setup(scenario: Scenario, controller: str, *, dt: float = 1e-3) -> Setup:
-    """Plant, scene, controller and planner for one scenario and controller name."""
+def build_setup(scenario: Scenario, controller: str, *, dt: float | None = None) -> Setup:
+    """Plant, scene, controller and planner for one scenario and controller name.
+
+    Raises:
+        ParameterError: not a :class:`Scenario`, an unknown controller, or ``dt`` not in
+            (0, 10 ms].
+    """
     from .sim.plant import StagePlant
     from .sim.scene import Scene
 
+    _scenario(scenario)
     chosen = recipe(controller)
+    dt = TUNING.dt if dt is None else _period(dt)
     stage = paper_stage()
     nominal, true = plant_params(scenario, controller)
     true_stage = stage.perturbed(axis_offsets=[scenario.base_offset_u, 0.0, 0.0, 0.0],
@@ -350,6 +417,26 @@ def build_setup(scenario: Scenario, controller: str, *, dt: float = 1e-3) -> Set
     return Setup(stage, plant, scene,
                  chosen.controller(stage, nominal, dt, scenario.qp_preload),
                  make_plan(controller), nominal, estimator)
+
+
+def _scenario(scenario: Any) -> Scenario:
+    if not isinstance(scenario, Scenario):
+        raise ParameterError(f"scenario must be a Scenario, got {type(scenario).__name__}",
+                             name="scenario")
+    return scenario
+
+
+def _stage_params(stage: Any, params: Any) -> None:
+    if not isinstance(stage, Stage):
+        raise ParameterError(f"stage must be a Stage, got {type(stage).__name__}", name="stage")
+    if not isinstance(params, PlantParams):
+        raise ParameterError(f"params must be PlantParams, got {type(params).__name__}",
+                             name="params")
+
+
+def _period(dt: Any) -> float:
+    """A control period in (0, 10 ms] [s] (the plant's ``MAX_DT``)."""
+    return in_range(dt, "dt", 0.0, 10e-3, lo_open=True)
 
 
 _WARMED_UP: set[Any] = set()
@@ -378,9 +465,21 @@ def run_scenario(scenario: Scenario, controller: str, *, tolerance: Tolerance | 
     """Align one scenario with one controller; return the result and its metrics.
 
     ``tolerance`` and ``final_hold`` [s] default to ``TUNING``'s.
+
+    Raises:
+        ParameterError: a bad scenario, controller name or loop argument (see
+            :func:`~visalign_opt.loop.align`), checked before the run.
     """
     from .metrics import metrics
 
+    _scenario(scenario)
+    recipe(controller)
+    if tolerance is not None and not isinstance(tolerance, Tolerance):
+        raise ParameterError(f"tolerance must be a Tolerance, got {type(tolerance).__name__}",
+                             name="tolerance")
+    max_cycles = integer(max_cycles, "max_cycles", minimum=1, maximum=1000)
+    if final_hold is not None:
+        final_hold = in_range(final_hold, "final_hold", 0.0, 60.0)
     setup = build_setup(scenario, controller)
     final_hold = TUNING.final_hold if final_hold is None else final_hold
     result = align(setup.plant, setup.scene, setup.controller, setup.plan,

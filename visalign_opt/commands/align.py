@@ -9,29 +9,43 @@ from pathlib import Path
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Register the align arguments (misalignment in µm and µrad)."""
+    from .._cli_errors import (
+        finite_float,
+        int_in,
+        nonnegative_float,
+        output_file,
+        positive_float,
+        seed_int,
+    )
     from ..scenarios import CONTROLLERS, Scenario
 
     d = Scenario()
-    parser.add_argument("--dx-um", type=float, default=d.dx * 1e6, help="initial Δx [µm]")
-    parser.add_argument("--dy-um", type=float, default=d.dy * 1e6, help="initial Δy [µm]")
-    parser.add_argument("--dphi-urad", type=float, default=d.dphi * 1e6,
+    parser.add_argument("--dx-um", type=finite_float, default=d.dx * 1e6,
+                        help="initial Δx [µm]")
+    parser.add_argument("--dy-um", type=finite_float, default=d.dy * 1e6,
+                        help="initial Δy [µm]")
+    parser.add_argument("--dphi-urad", type=finite_float, default=d.dphi * 1e6,
                         help="initial Δφ [µrad]")
     parser.add_argument("--controller", choices=sorted(CONTROLLERS), default="qp4")
-    parser.add_argument("--base-offset-um", type=float, default=0.0,
+    parser.add_argument("--base-offset-um", type=finite_float, default=0.0,
                         help="true base-point error of limb U along its axis [µm]")
-    parser.add_argument("--friction-scale", type=float, default=1.0,
+    parser.add_argument("--friction-scale", type=positive_float, default=1.0,
                         help="true friction relative to nominal")
-    parser.add_argument("--backlash-um", type=float, default=0.0, help="true backlash [µm]")
-    parser.add_argument("--preload", type=float, default=0.0,
+    parser.add_argument("--backlash-um", type=nonnegative_float, default=0.0,
+                        help="true backlash [µm]")
+    parser.add_argument("--preload", type=finite_float, default=0.0,
                         help="internal-force preload the QP controller holds [N] (takes up "
                              "backlash; the standard backlash scenario uses 30)")
-    parser.add_argument("--max-cycles", type=int, default=5)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--json", metavar="PATH", help="write the metrics as JSON")
+    parser.add_argument("--max-cycles", type=int_in(1, 1000), default=5,
+                        help="most look-and-move cycles, 1..1000 (default 5)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of the camera noise")
+    parser.add_argument("--json", metavar="PATH", type=output_file,
+                        help="write the metrics as JSON")
 
 
 def run(args: argparse.Namespace) -> int:
     """Align and print the per-cycle report; exit 0 only when aligned."""
+    from .._validate import write_text
     from ..scenarios import Scenario, run_scenario
 
     scenario = Scenario("cli", dx=args.dx_um * 1e-6, dy=args.dy_um * 1e-6,
@@ -41,8 +55,8 @@ def run(args: argparse.Namespace) -> int:
     result, metrics = run_scenario(scenario, args.controller, max_cycles=args.max_cycles)
     print(result.report())
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"scenario": scenario.to_dict(),
-                                               "controller": args.controller,
-                                               "metrics": metrics}, indent=2) + "\n")
+        write_text(Path(args.json), json.dumps({"scenario": scenario.to_dict(),
+                                                "controller": args.controller,
+                                                "metrics": metrics}, indent=2) + "\n",
+                   "--json")
     return 0 if result.success else 1

@@ -13,13 +13,15 @@ import runpy
 import sys
 from pathlib import Path
 
-BENCHMARKS = ("kinematics", "vision", "plant", "qp", "trajectory", "loop_margin")
+BENCHMARKS = ("kinematics", "vision", "plant", "qp", "trajectory", "loop_margin", "fuzz")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Register the bench arguments."""
+    from .._cli_errors import output_file
+
     parser.add_argument("name", choices=BENCHMARKS, help="which benchmark to run")
-    parser.add_argument("--json", metavar="PATH",
+    parser.add_argument("--json", metavar="PATH", type=output_file,
                         help="write the results as JSON to PATH (default results/NAME_benchmark"
                              ".json)")
     parser.add_argument("--fast", action="store_true", help="few repetitions (smoke run)")
@@ -45,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"visalign bench {args.name}: the benchmarks ship with the source repository "
               "(benchmarks/ in a checkout), not with the installed package", file=sys.stderr)
         return 2
-    argv = (["--json", args.json] if args.json else []) + (["--fast"] if args.fast else [])
+    argv = ((["--json", args.json] if args.json else []) + (["--fast"] if args.fast else [])
+            + (["--debug"] if getattr(args, "debug", False) else []))
     # a script imports its sibling helpers as when run as `python benchmarks/NAME.py`
     sys.path.insert(0, str(folder))
     try:

@@ -12,6 +12,7 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
+from .._cli_errors import ArgumentParser, cli_main
 from ..reporting.tables import is_fast, markdown_table, write_json
 
 COLUMNS = ["scenario", "controller", "success", "true_within_tolerance", "cycles", "tact_s",
@@ -24,9 +25,13 @@ HEADERS = ["scenario", "controller", "ok", "true in tol", "moves", "tact [s]", "
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Register the compare arguments."""
+    from .._cli_errors import output_dir, output_file
+
     parser.add_argument("--json", metavar="PATH", default="results/compare_axes.json",
+                        type=output_file,
                         help="write results as JSON (default results/compare_axes.json)")
     parser.add_argument("--plots", metavar="DIR", default="results/compare_axes",
+                        type=output_dir,
                         help="folder for the figures (default results/compare_axes)")
     parser.add_argument("--fast", action="store_true", help="two scenarios only (smoke run)")
 
@@ -67,8 +72,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+@cli_main("compare_axes.py")
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``experiments/compare_axes.py``."""
-    parser = argparse.ArgumentParser(description=__doc__)
+    """Entry point of ``experiments/compare_axes.py`` (errors: see ``_cli_errors``)."""
+    parser = ArgumentParser(description=__doc__)
     configure(parser)
     return run(parser.parse_args(argv))

@@ -22,7 +22,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Align, print the per-cycle report, write the HTML report."""
+    from .._cli_errors import check_output
     from ..scenarios import CONTROLLERS, TUNING, Scenario, run_scenario
+
+    if not args.no_report:  # the report folder is checked before the (long) runs
+        check_output(args.out, "--out", kind="dir")
 
     scenario = Scenario()
     names = ["qp4", "pid3"] if args.compare else ["qp4"]

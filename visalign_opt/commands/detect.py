@@ -11,13 +11,15 @@ from ..vision.result import METHODS
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Register the detect arguments."""
+    from .._cli_errors import output_image, positive_float
+
     parser.add_argument("image", help="PNG, TIFF or BMP file (8 or 16 bit; colour -> grey)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
-    parser.add_argument("--overlay", metavar="OUT.png",
+    parser.add_argument("--overlay", metavar="OUT.png", type=output_image,
                         help="write a picture with the detected ring, cross and angle")
     parser.add_argument("--method", choices=METHODS, default="subpixel",
                         help="detector (default: subpixel)")
-    parser.add_argument("--pitch-um", type=float, default=10.0,
+    parser.add_argument("--pitch-um", type=positive_float, default=10.0,
                         help="object-side pixel pitch [µm/px] (default 10)")
     parser.add_argument("--polarity", choices=("dark", "bright"), default="dark",
                         help="marks darker or brighter than the background (default dark)")

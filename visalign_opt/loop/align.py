@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import positive
+from .._validate import in_range, integer, positive
 from ..control.reference import HoldReference, Reference
 from ..exceptions import (
     AlignmentFailed,
@@ -94,7 +94,7 @@ def align(
     estimator: Callable[[np.ndarray], Pose2D] | None = None,
     tolerance: Tolerance | None = None,
     max_cycles: int = 4,
-    dt: float = 1e-3,
+    dt: float | None = None,
     settle_timeout: float = 0.5,
     coarse_fraction: float = 0.01,
     final_hold: float = 0.0,
@@ -116,19 +116,19 @@ def align(
             the controller positions by (``forward_3axis`` of U, V, W for a 3-axis joint
             controller), or geometry errors make the corrections drift.
         tolerance: alignment tolerance (default 1 µm, 5 µrad).
-        max_cycles: maximum number of moves.
-        dt: control period [s].
+        max_cycles: maximum number of moves, 1 .. 1000.
+        dt: control period [s]; default the controller's ``dt``.
         settle_timeout: time allowed after a trajectory's end to settle [s] (at least the
             controller's ``settle_budget``); the next look is taken then even if the
-            controller has not reported the move finished.
+            controller has not reported the move finished; at most 60 s.
         coarse_fraction: a move counts as settled once the controller is at rest within this
             fraction of the move's length (never tighter than the controller's own settle
             tolerance): a coarse first move need not settle to the final tolerance, the next
-            look corrects what is left.
+            look corrects what is left; in (0, 1].
         final_hold: after alignment, hold the pose this long [s] (the same for every
             controller, so internal forces are compared at the same moment); the controller
             runs its internal-force relief then, if it has one. The hold is not part of the
-            tact time; its traces are in ``AlignmentResult.hold``.
+            tact time; its traces are in ``AlignmentResult.hold``. In [0, 60] s.
         free_running: cameras run free at the scene's frame rate (a capture waits for the next
             frame start); default triggered cameras (exposure starts on request).
         strict: raise :class:`AlignmentFailed` (with the result) instead of returning a failure.
@@ -136,21 +136,48 @@ def align(
 
     Returns:
         The :class:`AlignmentResult`; ``success`` tells whether the tolerance was met.
+
+    Raises:
+        ParameterError: an argument of the wrong type or out of its range (checked before
+            the first capture).
+        AlignmentFailed: ``strict`` and the tolerance was not met.
     """
+    # -- arguments (all checked before the first capture) --------------------------------
+    for name, obj, kind in (("plant", plant, Plant), ("scene", scene, CameraRig),
+                            ("controller", controller, Controller)):
+        if not isinstance(obj, kind):
+            raise ParameterError(f"{name} must implement the {kind.__name__} protocol, got "
+                                 f"{type(obj).__name__}", name=name)
+    if not callable(plan):
+        raise ParameterError(f"plan must be callable, got {type(plan).__name__}", name="plan")
+    if estimator is not None and not callable(estimator):
+        raise ParameterError(f"estimator must be callable or None, got "
+                             f"{type(estimator).__name__}", name="estimator")
     tolerance = Tolerance() if tolerance is None else tolerance
-    if not isinstance(max_cycles, int | np.integer) or isinstance(max_cycles, bool) \
-            or max_cycles < 1:
-        raise ParameterError(f"max_cycles must be an integer >= 1, got {max_cycles!r}",
-                             name="max_cycles", value=max_cycles)
-    settle_timeout = max(positive(settle_timeout, "settle_timeout"),
+    if not isinstance(tolerance, Tolerance):
+        raise ParameterError(f"tolerance must be a Tolerance, got {type(tolerance).__name__}",
+                             name="tolerance")
+    max_cycles = integer(max_cycles, "max_cycles", minimum=1, maximum=1000)
+    # waits are simulated stage time: 60 s is far beyond any settle or hold, yet bounded
+    settle_timeout = max(in_range(settle_timeout, "settle_timeout", 0.0, 60.0, lo_open=True),
                          float(controller.settle_budget))
-    dt = positive(dt, "dt")
+    dt = positive(getattr(controller, "dt", 1e-3) if dt is None else dt, "dt")
+    coarse_fraction = in_range(coarse_fraction, "coarse_fraction", 0.0, 1.0, lo_open=True)
+    final_hold = in_range(final_hold, "final_hold", 0.0, 60.0)
+    for name, flag in (("free_running", free_running), ("strict", strict),
+                       ("keep_images", keep_images)):
+        if not isinstance(flag, bool | np.bool_):
+            raise ParameterError(f"{name} must be a bool, got {flag!r}", name=name)
     if detector is None:
         detectors = default_detectors(scene)
     elif callable(detector):
         detectors = tuple(detector for _ in scene.cameras)
-    else:
+    elif isinstance(detector, Sequence) and not isinstance(detector, str | bytes) and len(
+            detector) == len(scene.cameras) and all(callable(d) for d in detector):
         detectors = tuple(detector)
+    else:
+        raise ParameterError(f"detector must be None, a callable or one callable per camera "
+                             f"({len(scene.cameras)}), got {detector!r}", name="detector")
     stage = controller.stage
     estimate = stage.forward if estimator is None else estimator
     cycles: list[Cycle] = []

@@ -17,6 +17,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from .._validate import output_path
+from ..exceptions import InputError
 from ..stage.geometry import JOINT_NAMES
 
 if TYPE_CHECKING:
@@ -31,10 +33,16 @@ def _figure(figsize: tuple[float, float]) -> Figure:
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    """Save ``fig`` as ``path`` (parents created); a bad path is an :class:`InputError`."""
+    formats = tuple(f".{k}" for k in fig.canvas.get_supported_filetypes())
+    out = output_path(path, "path", suffixes=formats)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.tight_layout()
+        fig.savefig(out, dpi=110)
+    except OSError as err:
+        raise InputError(f"cannot write figure {out}: {err.strerror or err}",
+                         name="path") from err
     return out
 
 

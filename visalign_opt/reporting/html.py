@@ -7,6 +7,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from .._validate import output_path, write_text
+from ..exceptions import InputError, ParameterError
 from .figures import plot_frames, plot_internal_force, plot_joints, plot_misalignment
 
 if TYPE_CHECKING:
@@ -19,9 +21,20 @@ def write_report(results: Mapping[str, AlignmentResult], out_dir: str | Path, *,
 
     The first entry is the main run: its camera frames and joint traces are drawn.
     Returns the path of ``index.html``.
+
+    Raises:
+        InputError: ``out_dir`` cannot be a folder written to (checked first).
+        ParameterError: ``results`` is not a non-empty mapping of label to result.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_path(out_dir, "out_dir", kind="dir")
+    if not isinstance(results, Mapping) or not results:
+        raise ParameterError("results must be a non-empty mapping of label -> "
+                             "AlignmentResult", name="results")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"out_dir: cannot create {out}: {err.strerror or err}",
+                         name="out_dir") from err
     figures: list[tuple[str, Path]] = []
     main_label, main = next(iter(results.items()))
     figures.append((f"Camera frames, first and last look ({main_label})",
@@ -59,7 +72,7 @@ img{{max-width:100%}}figure{{margin:1.5em 0}}pre{{background:#f6f6f6;padding:8px
 </body></html>
 """
     index = out / "index.html"
-    index.write_text(page)
+    write_text(index, page, "out_dir")
     return index
 
 

@@ -6,11 +6,13 @@ import json
 import os
 import platform
 import time
-from collections.abc import Callable, Sequence
-from pathlib import Path
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+
+from .._validate import as_array, integer, output_path, write_text
+from ..exceptions import ParameterError
 
 
 def is_fast(argv_fast: bool = False) -> bool:
@@ -28,7 +30,15 @@ def time_calls(fn: Callable[[], Any], repeats: int, *, warmup: int = 3) -> np.nd
 
     Returns:
         The wall time of each timed call [s], shape (repeats,).
+
+    Raises:
+        ParameterError: ``fn`` not callable, ``repeats`` not an integer >= 1 or ``warmup``
+            not an integer >= 0.
     """
+    if not callable(fn):
+        raise ParameterError(f"fn must be callable, got {type(fn).__name__}", name="fn")
+    repeats = integer(repeats, "repeats", minimum=1)
+    warmup = integer(warmup, "warmup", minimum=0)
     for _ in range(warmup):
         fn()
     out = np.empty(repeats)
@@ -41,8 +51,12 @@ def time_calls(fn: Callable[[], Any], repeats: int, *, warmup: int = 3) -> np.nd
 
 
 def summary_us(samples_s: np.ndarray) -> dict[str, float]:
-    """Median, p99 and mean [µs] and the count of a timing sample given in seconds."""
-    us = np.asarray(samples_s) * 1e6
+    """Median, p99 and mean [µs] and the count of a timing sample given in seconds.
+
+    Raises:
+        InputError: ``samples_s`` is not a non-empty, finite 1-D array of times.
+    """
+    us = as_array(samples_s, "samples_s", (None,)) * 1e6
     return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
             "mean_us": float(np.mean(us)), "n": int(us.size)}
 
@@ -55,8 +69,21 @@ def markdown_table(rows: Sequence[dict[str, Any]], columns: Sequence[str],
         rows: one dict per table row; a missing key gives an empty cell.
         columns: the keys to show, in order.
         headers: column titles (default: the keys).
+
+    Raises:
+        ParameterError: ``rows`` not a sequence of dicts, ``columns`` not strings, or
+            ``headers`` not one per column.
     """
-    heads = list(headers or columns)
+    if isinstance(rows, str | bytes) or not isinstance(rows, Sequence) or not all(
+            isinstance(r, Mapping) for r in rows):
+        raise ParameterError("rows must be a sequence of dicts", name="rows")
+    if isinstance(columns, str | bytes) or not isinstance(columns, Sequence) or not all(
+            isinstance(c, str) for c in columns):
+        raise ParameterError("columns must be a sequence of strings", name="columns")
+    if headers is not None and (isinstance(headers, str | bytes) or not isinstance(
+            headers, Sequence) or len(headers) != len(columns)):
+        raise ParameterError("headers must be one string per column", name="headers")
+    heads = [str(h) for h in (headers or columns)]
 
     def fmt(v: Any) -> str:
         if isinstance(v, float | np.floating):
@@ -78,14 +105,34 @@ def machine_info() -> dict[str, Any]:
 def write_json(path: str | os.PathLike[str] | None, results: dict[str, Any]) -> None:
     """Write ``results`` (plus :func:`machine_info`) as indented JSON to ``path`` if given.
 
+    NaN and inf are written as ``null`` (they are not JSON).
+
     Parent folders are created; numpy arrays and scalars are converted to lists and numbers.
+
+    Raises:
+        InputError: ``path`` cannot be written (a folder, a parent that is a file, ...).
     """
-    if not path:
+    if path is None or path == "":
         return
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    payload = {"machine": machine_info(), **results}
-    out.write_text(json.dumps(payload, indent=2, default=_jsonable) + "\n")
+    out = output_path(path, "json")
+    if not isinstance(results, Mapping):
+        raise ParameterError(f"results must be a dict, got {type(results).__name__}",
+                             name="results")
+    payload = _finite_or_none({"machine": machine_info(), **results})
+    write_text(out, json.dumps(payload, indent=2, default=_jsonable) + "\n", "json")
+
+
+def _finite_or_none(obj: Any) -> Any:
+    """``obj`` with every non-finite float (NaN, inf) replaced by None, recursively."""
+    if isinstance(obj, float | np.floating):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, np.ndarray) and obj.dtype.kind == "f":
+        return [_finite_or_none(v) for v in obj.tolist()]
+    if isinstance(obj, Mapping):
+        return {k: _finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite_or_none(v) for v in obj]
+    return obj
 
 
 def _jsonable(obj: Any) -> Any:

@@ -7,6 +7,7 @@ from ..params import PlantParams as PlantParams
 
 _LAZY = {
     "StagePlant": "plant",
+    "CommandDelay": "delay",
     "PlantState": "plant",
     "Scene": "scene",
     "Capture": "scene",

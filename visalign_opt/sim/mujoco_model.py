@@ -51,6 +51,11 @@ def build_mjcf(stage: Stage | None = None, params: PlantParams | None = None, *,
     """
     stage = paper_stage() if stage is None else stage
     p = PlantParams() if params is None else params
+    if not isinstance(stage, Stage):
+        raise ParameterError(f"stage must be a Stage, got {type(stage).__name__}", name="stage")
+    if not isinstance(p, PlantParams):
+        raise ParameterError(f"params must be PlantParams, got {type(p).__name__}",
+                             name="params")
     if stage.n_limbs != 4:
         raise ParameterError("the MuJoCo model needs a 4-limb stage", name="stage")
     timestep = positive(timestep, "timestep")

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import as_array, positive
+from .._validate import rng as as_rng
 from ..exceptions import InputError, ParameterError, SimulationError, StrokeError
 from ..params import PlantParams
 from ..pose import Pose2D
@@ -47,6 +48,13 @@ from . import _dynamics
 
 #: default ω_max · h of the sub-steps (position Verlet is stable below 2)
 DEFAULT_COURANT = 0.01
+#: longest control period :meth:`StagePlant.step` accepts [s]: the motor forces are held over
+#: the whole period, so a longer one is not a control period (and, at ~1.5 µs sub-steps, one
+#: call would run for seconds to hours); advance longer times by repeated steps
+MAX_DT = 10e-3
+#: most integration sub-steps one :meth:`StagePlant.step` may take (about 0.2 s of compute);
+#: a ``substep`` so short that a period needs more is refused instead of hanging
+MAX_SUBSTEPS = 1_000_000
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -99,7 +107,8 @@ class StagePlant:
             ω_max the stiffest mode (limbs and end stops), about 1.5 µs with the defaults.
 
     Raises:
-        ParameterError: a stage without 4 limbs, or a non-positive ``substep``.
+        ParameterError: a stage without 4 limbs, a non-positive ``substep``, or a ``rng``
+            that is neither None, a Generator nor a seed >= 0.
     """
 
     def __init__(self, stage: Stage | None = None, params: PlantParams | None = None, *,
@@ -116,7 +125,7 @@ class StagePlant:
         self.stage = stage
         self.true_stage = true_stage
         self.params = params
-        self.rng = rng
+        self.rng = None if rng is None else as_rng(rng, "rng")
         self._geo = np.ascontiguousarray(true_stage.ik_coefficients)  # g(p), (4, 5)
         self._prm = self._param_vector(params, true_stage.stroke)
         self._powered = np.array(params.powered, dtype=float)
@@ -132,7 +141,7 @@ class StagePlant:
         self._u = np.zeros(4)
         self._t = 0.0
         self._t_base, self._k = 0.0, 0  # t = t_base + k dt while dt stays the same
-        self._dt = -1.0
+        self._dt = math.nan  # no period yet: the first step validates its dt
         self._n_sub = 1
         self._zero3 = np.zeros(3)
         self._state = self.reset()
@@ -166,8 +175,29 @@ class StagePlant:
         return float(math.sqrt(max(eig.max(), 0.0)))
 
     def substeps(self, dt: float) -> int:
-        """Number of integration sub-steps used for a control period ``dt`` [s]."""
-        return max(1, math.ceil(positive(dt, "dt") / self.substep - 1e-9))
+        """Number of integration sub-steps used for a control period ``dt`` [s].
+
+        Raises:
+            ParameterError: ``dt`` not a number in (0, :data:`MAX_DT`], or needing more than
+                :data:`MAX_SUBSTEPS` sub-steps of this plant's ``substep``.
+        """
+        dt = self._period(dt)
+        n = max(1, math.ceil(dt / self.substep - 1e-9))
+        if n > MAX_SUBSTEPS:
+            raise ParameterError(
+                f"dt = {dt:g} s needs {n} sub-steps of {self.substep:.3g} s, more than "
+                f"{MAX_SUBSTEPS}; use a longer substep or a shorter dt", name="dt", value=dt)
+        return n
+
+    @staticmethod
+    def _period(dt: object) -> float:
+        """``dt`` as a float in (0, MAX_DT] [s], else :class:`ParameterError`."""
+        value = positive(dt, "dt")
+        if value > MAX_DT:
+            raise ParameterError(
+                f"dt must be <= {MAX_DT:g} s (one control period; advance longer times by "
+                f"repeated steps), got {dt!r}", name="dt", value=dt)
+        return value
 
     # -- state ------------------------------------------------------------------------
     @property
@@ -213,12 +243,12 @@ class StagePlant:
         self._v[:3], self._v[3:] = v, cv
         self._stop_hit[:] = False
         self._u[:] = 0.0
-        self._t, self._t_base, self._k, self._dt = 0.0, 0.0, 0, -1.0
+        self._t, self._t_base, self._k, self._dt = 0.0, 0.0, 0, math.nan
         if settle:
             zero = np.zeros(4)
             for _ in range(50):
                 self.step(zero, 1e-3)
-            self._t, self._t_base, self._k, self._dt = 0.0, 0.0, 0, -1.0
+            self._t, self._t_base, self._k, self._dt = 0.0, 0.0, 0, math.nan
         self._state = self._observe()
         return self._state
 
@@ -228,21 +258,24 @@ class StagePlant:
         Args:
             u: motor force commands (U, V, W, X) [N], shape (4,); saturated to
                 ±``force_limit``; ignored on unpowered axes.
-            dt: control period [s], > 0.
+            dt: control period [s], in (0, :data:`MAX_DT`] (10 ms).
             disturbance: external platform wrench (F_x [N], F_y [N], M_z [N m]), shape (3,).
 
         Raises:
             InputError: ``u`` or ``disturbance`` of the wrong shape or not finite.
-            ParameterError: ``dt`` ≤ 0.
+            ParameterError: ``dt`` not a number in (0, :data:`MAX_DT`], or needing more than
+                :data:`MAX_SUBSTEPS` sub-steps.
             SimulationError: the state became non-finite.
         """
         if isinstance(u, np.ndarray) and u.shape == (4,) and u.dtype == np.float64:
             u_cmd = u  # fast path; finiteness is checked in the kernel
         else:
             u_cmd = as_array(u, "u", (4,))
-        if dt != self._dt:
-            self._n_sub, self._dt = self.substeps(dt), dt
-            self._t_base, self._k = self._t, 0
+        if type(dt) is not float or dt != self._dt:  # validated once per new period
+            dt = self._period(dt)
+            if dt != self._dt:
+                self._n_sub, self._dt = self.substeps(dt), dt
+                self._t_base, self._k = self._t, 0
         wrench = self._zero3 if disturbance is None else as_array(disturbance, "disturbance",
                                                                   (3,))
         out = np.empty(13)
@@ -285,4 +318,4 @@ class StagePlant:
                      + 0.5 * p.hard_stop_stiffness * pen @ pen)
 
 
-__all__ = ["DEFAULT_COURANT", "PlantState", "StagePlant"]
+__all__ = ["DEFAULT_COURANT", "MAX_DT", "MAX_SUBSTEPS", "PlantState", "StagePlant"]

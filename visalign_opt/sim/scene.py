@@ -20,16 +20,21 @@ from typing import Any, cast
 
 import numpy as np
 
-from .._validate import as_array, positive
+from .._validate import as_array, finite, in_range, positive
+from .._validate import rng as as_rng
 from ..exceptions import InputError, ParameterError
 from ..pose import Pose2D
 from ..stage import Stage, paper_stage
 from ..vision import Camera, MarkSpec, render_marks
+from ..vision.render import MAX_NOISE
 
 #: home positions of the two mark pairs in the stage frame [m] (DESIGN §5)
 DEFAULT_MARKS = ((-0.06, 0.0), (0.06, 0.0))
 #: illumination and optics of the default frames (see render_marks)
 DEFAULT_RENDER = {"gradient": (0.25, 0.10), "vignetting": 0.10, "blur_sigma": 1.0}
+#: the keywords of ``render_marks`` a scene's ``render_options`` may set
+RENDER_OPTIONS = frozenset({"gradient", "vignetting", "blur_sigma", "dust", "dtype",
+                            "background", "foreground"})
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,7 +80,9 @@ class Scene:
         rng: random generator (or seed) for the image noise and the illumination jitter.
 
     Raises:
-        ParameterError: fps ≤ 0, or not one camera per mark pair.
+        ParameterError: fps ≤ 0, not one camera per mark pair, an unknown render option, or
+            another argument of the wrong type or out of range.
+        InputError: ``marks`` not a finite (N, 2) array, or ``panel_offset`` not a Pose2D.
     """
 
     stage: Stage = field(default_factory=paper_stage)
@@ -90,7 +97,17 @@ class Scene:
     rng: np.random.Generator | int | None = None
 
     def __post_init__(self) -> None:
+        if not isinstance(self.stage, Stage):
+            raise ParameterError(f"stage must be a Stage, got {type(self.stage).__name__}",
+                                 name="stage")
+        if not isinstance(self.spec, MarkSpec):
+            raise ParameterError(f"spec must be a MarkSpec, got {type(self.spec).__name__}",
+                                 name="spec")
         self.marks = as_array(self.marks, "marks", (None, 2))
+        if self.cameras is not None and (isinstance(self.cameras, str | bytes) or not isinstance(
+                self.cameras, Sequence)):
+            raise ParameterError(f"cameras must be a sequence of Camera, got {self.cameras!r}",
+                                 name="cameras")
         if self.cameras is None:
             self.cameras = tuple(Camera(position=(float(m[0]), float(m[1])),
                                         pixel_pitch=self.spec.pixel_pitch)
@@ -107,13 +124,19 @@ class Scene:
         if not isinstance(self.panel_offset, Pose2D):
             raise InputError("panel_offset must be a Pose2D", name="panel_offset")
         self.fps = positive(self.fps, "fps")
-        self.noise_sigma = positive(self.noise_sigma, "noise_sigma", allow_zero=True)
-        self.illumination_jitter = positive(self.illumination_jitter, "illumination_jitter",
-                                            allow_zero=True)
+        self.noise_sigma = in_range(self.noise_sigma, "noise_sigma", 0.0, MAX_NOISE)
+        self.illumination_jitter = in_range(self.illumination_jitter, "illumination_jitter",
+                                            0.0, 1.0)
+        if self.render_options is not None and not isinstance(self.render_options, dict):
+            raise ParameterError(f"render_options must be a dict, got "
+                                 f"{type(self.render_options).__name__}", name="render_options")
         self.render_options = dict(DEFAULT_RENDER if self.render_options is None
                                    else self.render_options)
-        if not isinstance(self.rng, np.random.Generator):
-            self.rng = np.random.default_rng(self.rng)
+        unknown = sorted(set(self.render_options) - RENDER_OPTIONS, key=str)
+        if unknown:
+            raise ParameterError(f"unknown render_options {unknown}; allowed: "
+                                 f"{sorted(RENDER_OPTIONS)}", name="render_options")
+        self.rng = as_rng(self.rng, "rng")
         self._specs = tuple(self.spec.scaled(self.spec.pixel_pitch / cam.pixel_pitch)
                             for cam in self.cameras)
 
@@ -154,8 +177,8 @@ class Scene:
         return 1.0 / self.fps
 
     def next_frame_time(self, t: float) -> float:
-        """Start of the first frame at or after time ``t`` [s]."""
-        k = math.ceil(float(t) * self.fps - 1e-9)
+        """Start of the first frame at or after time ``t`` [s] (finite)."""
+        k = math.ceil(finite(t, "t") * self.fps - 1e-9)
         return k / self.fps
 
     def capture(self, source: Any, *, t: float | None = None) -> Capture:
@@ -173,6 +196,8 @@ class Scene:
         pose = _pose(pose)
         if t is None and not isinstance(source, Pose2D):
             t = getattr(source, "t", None)
+        if t is not None:
+            t = finite(t, "t")
         mask, panel = self.mask_marks(pose), self.panel_marks
         images, truths = [], []
         assert self.cameras is not None  # a tuple after __post_init__

@@ -13,12 +13,11 @@ projection of the attachment point onto the axis:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_array
+from .._validate import as_array, integer, positive
 from ..exceptions import InputError, StageGeometryError
 from ..pose import rotation
 
@@ -42,6 +41,8 @@ class Limb:
     name: str = ""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise InputError(f"limb name must be a string, got {self.name!r}", name="name")
         base = as_array(self.base, f"limb {self.name} base", (2,))
         axis = as_array(self.axis, f"limb {self.name} axis", (2,))
         attach = as_array(self.attach, f"limb {self.name} attach", (2,))
@@ -59,8 +60,10 @@ def paper_limbs(h: float = 0.15) -> tuple[Limb, ...]:
     Base points P, Q, R, S and platform corners A, B, C, D at (±h/2, ±h/2); joints
     U = x_B - x_Q, V = y_C - y_R, W = x_S - x_D, X = y_P - y_A.
     """
-    if isinstance(h, bool) or not isinstance(h, int | float) or not (math.isfinite(h) and h > 0):
-        raise InputError(f"h must be finite and > 0 [m], got {h!r}", name="h")
+    try:
+        h = positive(h, "h")
+    except ValueError:
+        raise InputError(f"h must be finite and > 0 [m], got {h!r}", name="h") from None
     a = h / 2.0
     p, q, r, s = (-a, -a), (a, -a), (a, a), (-a, a)  # base points P Q R S
     corner_a, corner_b, corner_c, corner_d = p, q, r, s  # platform corners A B C D at home
@@ -92,6 +95,9 @@ def perturb_limbs(
         axis_tilt: rotation of each active axis [rad], shape (L,).
         attach_offsets: attachment-point offsets in the platform frame [m], shape (L, 2).
     """
+    if not isinstance(limbs, list | tuple) or not limbs or not all(
+            isinstance(b, Limb) for b in limbs):
+        raise StageGeometryError(f"limbs must be a non-empty sequence of Limb, got {limbs!r}")
     n = len(limbs)
     base_off = np.zeros((n, 2)) if base_offsets is None else as_array(
         base_offsets, "base_offsets", (n, 2))
@@ -99,8 +105,10 @@ def perturb_limbs(
     tilt = np.zeros(n) if axis_tilt is None else as_array(axis_tilt, "axis_tilt", (n,))
     att_off = np.zeros((n, 2)) if attach_offsets is None else as_array(
         attach_offsets, "attach_offsets", (n, 2))
-    if not (math.isfinite(h_scale) and h_scale > 0):
-        raise StageGeometryError(f"h_scale must be finite and > 0, got {h_scale!r}")
+    try:
+        h_scale = positive(h_scale, "h_scale")
+    except ValueError as err:
+        raise StageGeometryError(str(err)) from None
     out = []
     for i, limb in enumerate(limbs):
         axis = rotation(float(tilt[i])) @ limb.axis
@@ -121,4 +129,9 @@ def grubler_mobility(n_links: int, n_joints: int, joint_freedoms: int, *, dim: i
         dim: λ, 3 for planar mechanisms.
         passive: f_p, passive (idle) freedoms.
     """
+    n_links = integer(n_links, "n_links", minimum=0)
+    n_joints = integer(n_joints, "n_joints", minimum=0)
+    joint_freedoms = integer(joint_freedoms, "joint_freedoms", minimum=0)
+    dim = integer(dim, "dim", minimum=1)
+    passive = integer(passive, "passive", minimum=0)
     return dim * (n_links - n_joints - 1) + joint_freedoms - passive

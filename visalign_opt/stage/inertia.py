@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..exceptions import ParameterError
+
 if TYPE_CHECKING:  # annotations only: the stage package does not import the model at run time
     from ..params import PlantParams
     from .kinematics import Stage
@@ -31,7 +33,19 @@ def task_inertia(stage: Stage, params: PlantParams, pose: object) -> np.ndarray:
 
     Returns:
         M, shape (3, 3), or (N, 3, 3) for (N, 3) poses; blocks in [kg], [kg·m], [kg·m²].
+
+    Raises:
+        ParameterError: ``stage`` is not a Stage or ``params`` not PlantParams.
+        InputError: a bad ``pose``.
     """
+    from ..params import PlantParams
+    from .kinematics import Stage
+
+    if not isinstance(stage, Stage):
+        raise ParameterError(f"stage must be a Stage, got {type(stage).__name__}", name="stage")
+    if not isinstance(params, PlantParams):
+        raise ParameterError(f"params must be PlantParams, got {type(params).__name__}",
+                             name="params")
     jac = stage.jacobian(pose)  # (L, 3) or (N, L, 3)
     platform = np.diag([params.platform_mass, params.platform_mass, params.inertia])
     return platform + params.carriage_mass * np.swapaxes(jac, -1, -2) @ jac

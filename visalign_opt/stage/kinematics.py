@@ -12,8 +12,14 @@ from typing import Literal, overload
 
 import numpy as np
 
-from .._validate import as_array
-from ..exceptions import InputError, KinematicsError, StageGeometryError, StrokeError
+from .._validate import as_array, positive
+from ..exceptions import (
+    InputError,
+    KinematicsError,
+    ParameterError,
+    StageGeometryError,
+    StrokeError,
+)
 from ..pose import Pose2D
 from .geometry import JOINT_NAMES, Limb, grubler_mobility, paper_limbs, perturb_limbs
 
@@ -39,13 +45,19 @@ class ForwardResult:
 
 
 def _pose_array(pose: object) -> np.ndarray:
-    """Return a pose as array (3,) or (N, 3)."""
+    """Return a pose as array (3,) or (N, 3): a Pose2D, an array, or a sequence of Pose2D."""
     if isinstance(pose, Pose2D):
         return np.array([pose.x, pose.y, pose.phi])
-    arr = np.asarray(pose, dtype=float) if not isinstance(pose, np.ndarray) else pose
-    if arr.ndim == 1:
-        return as_array(arr, "pose", (3,))
-    return as_array(arr, "poses", (None, 3))
+    if isinstance(pose, list | tuple) and pose and all(isinstance(p, Pose2D) for p in pose):
+        return np.array([(p.x, p.y, p.phi) for p in pose])
+    if isinstance(pose, np.ndarray):
+        ndim = pose.ndim
+    else:  # a (nested) sequence: one pose unless its first entry is itself a sequence
+        first = pose[0] if isinstance(pose, list | tuple) and pose else None
+        ndim = 2 if isinstance(first, list | tuple | np.ndarray) else 1
+    if ndim == 1:
+        return as_array(pose, "pose", (3,))
+    return as_array(pose, "poses", (None, 3))
 
 
 class Stage:
@@ -62,14 +74,19 @@ class Stage:
 
     def __init__(self, limbs: tuple[Limb, ...] | list[Limb], stroke: float = 3e-3, *,
                  q0: object = None, paper_h: float | None = None) -> None:
+        if not isinstance(limbs, list | tuple) or not all(isinstance(b, Limb) for b in limbs):
+            raise StageGeometryError(f"limbs must be a sequence of Limb, got {limbs!r}")
         limbs = tuple(limbs)
         if len(limbs) < 3:
             raise StageGeometryError(f"a planar stage needs at least 3 limbs, got {len(limbs)}")
         if not _positive_real(stroke):
             raise StageGeometryError(f"stroke must be finite and > 0 [m], got {stroke!r}")
+        if paper_h is not None and not _positive_real(paper_h):
+            raise StageGeometryError(f"paper_h must be None or finite and > 0 [m], got "
+                                     f"{paper_h!r}")
         self.limbs = limbs
         self.stroke = float(stroke)
-        self.paper_h = paper_h
+        self.paper_h = None if paper_h is None else float(paper_h)
         self.names = tuple(limb.name or f"q{i}" for i, limb in enumerate(limbs))
         self._axes = np.array([limb.axis for limb in limbs])  # (L, 2)
         att = np.array([limb.attach for limb in limbs])
@@ -184,13 +201,32 @@ class Stage:
         return n if lead > 0 else -n
 
     # -- strokes -----------------------------------------------------------------------
+    def _joints(self, q: object) -> np.ndarray:
+        """Joint values [m] as a finite array of shape (L,) or (N, L), else InputError."""
+        ndim = q.ndim if isinstance(q, np.ndarray) else (
+            2 if isinstance(q, list | tuple) and q and isinstance(q[0], list | tuple | np.ndarray)
+            else 1)
+        return as_array(q, "q", (self.n_limbs,) if ndim == 1 else (None, self.n_limbs))
+
     def stroke_excess(self, q: object) -> np.ndarray:
-        """How far each joint is beyond ±stroke [m] (0 inside), same shape as ``q``."""
-        return np.maximum(np.abs(np.asarray(q, dtype=float)) - self.stroke, 0.0)
+        """How far each joint is beyond ±stroke [m] (0 inside), same shape as ``q``.
+
+        Args:
+            q: joint values [m], shape (L,) or (N, L); finite.
+
+        Raises:
+            InputError: ``q`` of the wrong shape, not real or not finite.
+        """
+        return np.maximum(np.abs(self._joints(q)) - self.stroke, 0.0)
 
     def check_stroke(self, q: object) -> None:
-        """Raise :class:`StrokeError` naming the joints beyond the stroke and by how much."""
-        qa = np.asarray(q, dtype=float)
+        """Raise :class:`StrokeError` naming the joints beyond the stroke and by how much.
+
+        Raises:
+            StrokeError: a joint is beyond ±stroke.
+            InputError: ``q`` of the wrong shape (L,) or (N, L), not real or not finite.
+        """
+        qa = self._joints(q)
         excess = self.stroke_excess(qa)
         if not np.any(excess > 0):
             return
@@ -223,9 +259,17 @@ class Stage:
             q: joint readings [m], shape (L,).
             return_report: return a :class:`ForwardResult` with residual and closure.
             max_inconsistency: if set, raise :class:`KinematicsError` when the readings'
-                closure |closure| exceeds it [m].
+                closure |closure| exceeds it [m] (finite, >= 0).
+
+        Raises:
+            InputError: ``q`` not a finite array of shape (L,).
+            ParameterError: ``max_inconsistency`` not None and not a finite number >= 0.
+            KinematicsError: the readings imply no pose, or are inconsistent beyond
+                ``max_inconsistency``.
         """
         qa = as_array(q, "q", (self.n_limbs,))
+        if max_inconsistency is not None:
+            max_inconsistency = positive(max_inconsistency, "max_inconsistency", allow_zero=True)
         if self.paper_h is not None:
             pose, iters = self._forward_paper(qa), 0
         else:
@@ -301,9 +345,10 @@ def paper_stage(h: float = 0.15, stroke: float = 3e-3) -> Stage:
 
 def _positive_real(value: object) -> bool:
     """True for a finite real number > 0 (Python or numpy), False for bools and the rest."""
-    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
+    try:
+        return positive(value, "value") > 0
+    except ParameterError:
         return False
-    return math.isfinite(float(value)) and float(value) > 0
 
 
 __all__ = ["ForwardResult", "JOINT_NAMES", "Stage", "paper_stage"]

@@ -29,7 +29,7 @@ def _mark_pairs(panel_marks: object, mask_marks: object, *,
     if panel.shape[0] < 2:
         raise MisalignmentError(f"need at least 2 mark pairs, got {panel.shape[0]}")
     for name, arr in (("panel_marks", panel), ("mask_marks", mask)):
-        spread = float(np.max(np.linalg.norm(arr - arr.mean(axis=0), axis=1)))
+        spread = float(np.max(np.hypot(*(arr - arr.mean(axis=0)).T)))  # hypot: no overflow
         if spread < MIN_MARK_SPREAD:
             raise MisalignmentError(
                 f"{name} are coincident (spread {spread:.3g} m): rotation is undefined")
@@ -67,6 +67,8 @@ def _fit(panel_marks: object, mask_marks: object, center: object
     panel, mask = _mark_pairs(panel_marks, mask_marks)
     c = as_array(center, "center", (2,))
     lc, cc = mask - mask.mean(axis=0), panel - panel.mean(axis=0)
+    # the angle does not depend on the scale: normalise so that the products cannot overflow
+    lc, cc = lc / np.max(np.abs(lc)), cc / np.max(np.abs(cc))
     phi = math.atan2(float(np.sum(lc[:, 0] * cc[:, 1] - lc[:, 1] * cc[:, 0])),
                      float(np.sum(lc[:, 0] * cc[:, 0] + lc[:, 1] * cc[:, 1])))
     rot = rotation(phi)
@@ -97,7 +99,10 @@ def misalignment_fit(panel_marks: object, mask_marks: object, *,
                      center: object = (0.0, 0.0)) -> MisalignmentFit:
     """:func:`misalignment` with its RMS fit residual [m] (arguments and errors the same)."""
     pose, moved, panel, _, _ = _fit(panel_marks, mask_marks, center)
-    return MisalignmentFit(pose, float(np.sqrt(np.mean(np.sum((moved - panel) ** 2, axis=1)))))
+    dist = np.hypot(*(moved - panel).T)  # per pair [m]; hypot does not overflow
+    peak = float(np.max(dist))
+    rms = peak * float(np.sqrt(np.mean((dist / peak) ** 2))) if peak > 0 else 0.0
+    return MisalignmentFit(pose, rms)
 
 
 __all__ = ["MIN_MARK_SPREAD", "MisalignmentFit", "misalignment", "misalignment_fit",

@@ -19,9 +19,13 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import as_array, positive
+from .._validate import as_array, as_points, positive
 from ..exceptions import CalibrationError, InputError
-from ..pose import rotation
+from ..pose import Pose2D, rotation
+
+#: largest stage move and pixel coordinate :func:`calibrate_camera` accepts [m], [px]
+MAX_MOVE = 1.0
+MAX_PIXEL = 1e6
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,8 @@ class Camera:
             raise InputError(f"shape must be two positive integers, got {self.shape!r}",
                              name="shape")
         object.__setattr__(self, "shape", (int(shp[0]), int(shp[1])))
+        if not isinstance(self.flip_y, bool | np.bool_):
+            raise InputError(f"flip_y must be a bool, got {self.flip_y!r}", name="flip_y")
         object.__setattr__(self, "flip_y", bool(self.flip_y))
 
     @property
@@ -69,15 +75,15 @@ class Camera:
 
     def to_stage(self, px: Any) -> np.ndarray:
         """Pixel coordinates (x, y), shape (2,) or (N, 2), to stage-frame points [m], same shape."""
-        arr = _points(px, "px")
+        arr, single = as_points(px, "px")
         out = (arr - self.center_px) @ self.matrix.T + np.asarray(self.position)
-        return out[0] if np.ndim(px) == 1 else out
+        return out[0] if single else out
 
     def to_pixel(self, points_m: Any) -> np.ndarray:
         """Stage-frame points [m], shape (2,) or (N, 2), to pixel coordinates (x, y), same shape."""
-        arr = _points(points_m, "points_m")
+        arr, single = as_points(points_m, "points_m")
         out = (arr - np.asarray(self.position)) @ np.linalg.inv(self.matrix).T + self.center_px
-        return out[0] if np.ndim(points_m) == 1 else out
+        return out[0] if single else out
 
     def moved(self, *, position: tuple[float, float] | None = None,
               rotation: float | None = None, pixel_pitch: float | None = None) -> Camera:
@@ -86,12 +92,6 @@ class Camera:
                       self.rotation if rotation is None else rotation,
                       self.pixel_pitch if pixel_pitch is None else pixel_pitch,
                       self.shape, self.flip_y)
-
-
-def _points(value: Any, name: str) -> np.ndarray:
-    if np.ndim(value) == 1:
-        return as_array(value, name, (2,)).reshape(1, 2)
-    return as_array(value, name, (None, 2))
 
 
 @dataclass(frozen=True)
@@ -139,11 +139,18 @@ def calibrate_camera(poses: Any, pixels: Any, *, shape: tuple[int, int] = (480, 
         CalibrationError: too few valid observations or a degenerate set of moves.
     """
     q = _poses(poses)
+    if np.any(np.abs(q[:, :2]) > MAX_MOVE) or np.any(np.abs(q[:, 2]) > 2 * math.pi):
+        raise CalibrationError(f"poses must be stage moves in m and rad (|x|, |y| <= "
+                               f"{MAX_MOVE:g} m, |phi| <= 2 pi)")
     u = as_array(pixels, "pixels", (q.shape[0], 2), finite=False)
+    if np.any(np.abs(u[np.isfinite(u)]) > MAX_PIXEL):
+        raise CalibrationError(f"pixels must be within ±{MAX_PIXEL:g} px")
+    if not isinstance(flip_y, bool | np.bool_):
+        raise InputError(f"flip_y must be a bool, got {flip_y!r}", name="flip_y")
     ok = np.all(np.isfinite(u), axis=1)
     q, u = q[ok], u[ok]
     n = q.shape[0]
-    need = 3 if mark_home is None and np.ptp(q[:, 2]) > 0 else 2
+    need = 3 if mark_home is None and n and np.ptp(q[:, 2]) > 0 else 2
     if n < need:
         raise CalibrationError(f"need at least {need} valid observations, got {n}")
     cam0 = Camera(shape=shape, flip_y=flip_y)
@@ -168,7 +175,13 @@ def calibrate_camera(poses: Any, pixels: Any, *, shape: tuple[int, int] = (480, 
     # scale columns so pixel and metre unknowns are comparably conditioned
     scale = np.maximum(np.linalg.norm(A, axis=0), 1e-300)
     As = A / scale
-    sv = np.linalg.svd(As, compute_uv=False)
+    if not (np.all(np.isfinite(As)) and np.all(np.isfinite(b))):
+        raise CalibrationError("the poses and pixels are too large to calibrate from "
+                               "(non-finite normal equations); give them in m, rad and px")
+    try:
+        sv = np.linalg.svd(As, compute_uv=False)
+    except np.linalg.LinAlgError as err:
+        raise CalibrationError(f"calibration failed: {err}") from err
     if sv[-1] < 1e-9 * sv[0]:
         raise CalibrationError(
             "the stage moves do not determine the camera: add translations in x and y"
@@ -181,6 +194,8 @@ def calibrate_camera(poses: Any, pixels: Any, *, shape: tuple[int, int] = (480, 
     pitch = math.hypot(a, bb)
     if not pitch > 0:
         raise CalibrationError("calibration gave a zero pixel pitch")
+    if not (math.isfinite(pitch) and np.all(np.isfinite(sol))):
+        raise CalibrationError("calibration gave a non-finite camera")
     cam = Camera((float(cx), float(cy)), math.atan2(bb, a), pitch, shape, flip_y)
     return CameraCalibration(cam, home, float(np.sqrt(np.mean(norms**2))), float(norms.max()),
                              n)
@@ -199,11 +214,15 @@ def calibrate_cameras(poses: Any, pixels_per_camera: Sequence[Any], **kwargs: An
     Returns:
         One :class:`CameraCalibration` per camera.
     """
+    if isinstance(pixels_per_camera, str | bytes) or not isinstance(
+            pixels_per_camera, Sequence | np.ndarray) or len(pixels_per_camera) == 0:
+        raise InputError("pixels_per_camera must be a non-empty sequence of (N, 2) pixel "
+                         f"arrays, got {type(pixels_per_camera).__name__}",
+                         name="pixels_per_camera")
     return [calibrate_camera(poses, px, **kwargs) for px in pixels_per_camera]
 
 
 def _poses(poses: Any) -> np.ndarray:
-    items = list(poses) if not isinstance(poses, np.ndarray) else poses
-    if len(items) and hasattr(items[0], "phi"):
-        items = [(p.x, p.y, p.phi) for p in items]
-    return as_array(items, "poses", (None, 3))
+    if isinstance(poses, list | tuple) and poses and all(isinstance(p, Pose2D) for p in poses):
+        return np.array([(p.x, p.y, p.phi) for p in poses])
+    return as_array(poses, "poses", (None, 3))

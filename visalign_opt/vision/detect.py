@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import choice, integer
 from ..exceptions import MarkNotFound, ParameterError
 from .marks import MarkSpec
 from .methods import REGISTRY
@@ -51,17 +52,14 @@ class MarkDetector:
 
     def __init__(self, spec: MarkSpec, method: str = "subpixel", *, factor: int | None = None,
                  n_rays: int = 360) -> None:
-        if method not in METHODS:
-            raise ParameterError(f"method must be one of {METHODS}, got {method!r}",
-                                 name="method", value=method)
+        if not isinstance(spec, MarkSpec):
+            raise ParameterError(f"spec must be a MarkSpec, got {type(spec).__name__}",
+                                 name="spec")
+        choice(method, "method", METHODS)
         if factor is None:
             factor = max(1, min(4, int(min(spec.ring_width, spec.cross_width) // 5)))
-        if not isinstance(factor, int | np.integer) or not 1 <= factor <= 8:
-            raise ParameterError(f"factor must be an integer in 1..8, got {factor!r}",
-                                 name="factor", value=factor)
-        if not isinstance(n_rays, int | np.integer) or n_rays < 36:
-            raise ParameterError(f"n_rays must be an integer >= 36, got {n_rays!r}",
-                                 name="n_rays", value=n_rays)
+        factor = integer(factor, "factor", minimum=1, maximum=8)
+        n_rays = integer(n_rays, "n_rays", minimum=36, maximum=100_000)
         self.spec = spec
         self.method = method
         self.factor = int(factor)
@@ -119,11 +117,16 @@ def detect_marks(image: np.ndarray, spec: MarkSpec | None = None, *, method: str
     spec = MarkSpec.paper() if spec is None else spec
     if not isinstance(spec, MarkSpec):
         raise ParameterError(f"spec must be a MarkSpec, got {type(spec).__name__}", name="spec")
-    try:
-        det = _detector(spec, method, tuple(sorted(options.items())))
-    except TypeError as err:
-        raise ParameterError(f"unknown detector option in {sorted(options)}: {err}",
-                             name="options") from err
+    choice(method, "method", METHODS)
+    unknown = sorted(set(options) - {"factor", "n_rays"})
+    if unknown:
+        raise ParameterError(f"unknown detector option(s) {unknown}; the options are factor "
+                             "and n_rays", name="options")
+    if options.get("factor") is not None:  # validated here so that the cache key hashes
+        options["factor"] = integer(options["factor"], "factor", minimum=1, maximum=8)
+    if "n_rays" in options:
+        options["n_rays"] = integer(options["n_rays"], "n_rays", minimum=36, maximum=100_000)
+    det = _detector(spec, method, tuple(sorted(options.items())))
     result = det.detect(image)
     if strict and not result.ok:
         raise MarkNotFound(f"marks not found ({result.status}): {result.message}",

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from ..exceptions import ParameterError
 from .marks import MarkSpec
 
 
@@ -369,6 +370,12 @@ class CrossRefiner:
         self.step = step
         hl, hw = 0.5 * spec.cross_length, 0.5 * spec.cross_width
         t = np.arange(hw + gap, hl - end + 1e-9, station_step)
+        if t.size < 2:  # no arm left between the centre square and the end caps to fit
+            raise ParameterError(
+                f"the cross is too small for the edge fits: its arms must reach at least "
+                f"{gap + end + station_step:g} px beyond the centre square, got "
+                f"{hl - hw:g} px (cross_length {spec.cross_length:g}, cross_width "
+                f"{spec.cross_width:g}); use larger marks or method='paper'", name="spec")
         t = np.concatenate([-t[::-1], t])
         v = np.arange(-hw + cap_inset, hw - cap_inset + 1e-9, station_step)
         rows = []  # (t along, across, n_u, n_v, is_long, is_cap, bar) in the cross frame

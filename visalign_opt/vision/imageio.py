@@ -9,8 +9,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..exceptions import InputError, VisionError
+from .._validate import output_path
+from ..exceptions import InputError, ParameterError, VisionError
 from .marks import MarkSpec
+from .preprocess import as_float_image
 from .result import MarkDetection
 
 SUFFIXES = (".png", ".tif", ".tiff", ".bmp")
@@ -24,22 +26,33 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
     Raises:
         InputError: the file is missing, of an unsupported type or cannot be decoded.
     """
+    if not isinstance(path, str | os.PathLike) or not os.fspath(path):
+        raise InputError(f"path must be a file name, got {path!r}", name="path")
     p = Path(path)
     if p.suffix.lower() not in SUFFIXES:
         raise InputError(f"image must be one of {', '.join(SUFFIXES)}, got {p.name!r}",
                          name="path")
     if not p.is_file():
         raise InputError(f"no such image file: {p}", name="path")
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise InputError(f"cannot decode image {p}", name="path")
+    try:
+        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    except cv2.error as err:  # a corrupt file some decoders raise on
+        raise InputError(f"cannot decode image {p}: {err}", name="path") from err
+    if img is None or img.size == 0:
+        raise InputError(f"cannot decode image {p} (corrupt, empty or not an image)",
+                         name="path")
     if img.ndim == 3:
-        if img.shape[2] == 4:
-            img = img[:, :, :3]
-        img = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_BGR2GRAY)
-    if img.dtype not in (np.uint8, np.uint16, np.float32):
-        raise InputError(f"unsupported pixel type {img.dtype} in {p}", name="path")
-    return img
+        channels = img.shape[2]
+        if channels in (1, 2):  # grey, or grey + alpha
+            img = img[:, :, 0]
+        elif channels in (3, 4):  # BGR, or BGR + alpha
+            img = cv2.cvtColor(np.ascontiguousarray(img[:, :, :3]), cv2.COLOR_BGR2GRAY)
+        else:
+            raise InputError(f"unsupported image with {channels} channels in {p}", name="path")
+    if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16, np.float32):
+        raise InputError(f"unsupported pixel type {img.dtype} (shape {img.shape}) in {p}",
+                         name="path")
+    return np.ascontiguousarray(img)
 
 
 def overlay(image: np.ndarray, detection: MarkDetection, spec: MarkSpec) -> np.ndarray:
@@ -47,8 +60,17 @@ def overlay(image: np.ndarray, detection: MarkDetection, spec: MarkSpec) -> np.n
 
     The ring is drawn in green (its fitted or nominal radii), the cross in magenta along its
     detected angle, the centres as small crosshairs, and the status written top left.
+
+    Raises:
+        InputError: ``image`` is not a finite 2-D image of an accepted dtype.
+        ParameterError: ``detection`` is not a MarkDetection or ``spec`` not a MarkSpec.
     """
-    img = np.asarray(image, dtype=np.float32)
+    img = as_float_image(image)
+    if not isinstance(detection, MarkDetection):
+        raise ParameterError(f"detection must be a MarkDetection, got "
+                             f"{type(detection).__name__}", name="detection")
+    if not isinstance(spec, MarkSpec):
+        raise ParameterError(f"spec must be a MarkSpec, got {type(spec).__name__}", name="spec")
     lo, hi = float(img.min()), float(img.max())
     grey = np.zeros(img.shape, np.uint8) if hi <= lo else (
         (img - lo) * (255.0 / (hi - lo))).astype(np.uint8)
@@ -87,19 +109,49 @@ def _crosshair(out, x, y, colour, pt) -> None:
         cv2.line(out, pt(x - dx, y - dy), pt(x + dx, y + dy), colour, 1, cv2.LINE_AA, 4)
 
 
-def write_image(path: str | os.PathLike[str], image: np.ndarray) -> None:
-    """Write an image file (type from the suffix).
+def check_image_path(path: str | os.PathLike[str], name: str = "path") -> Path:
+    """Check that an image file can be written at ``path`` (suffix, folder), before the work.
 
     Raises:
+        InputError: an unsupported suffix, a folder, or a parent that is a file or not
+            writable.
+    """
+    return output_path(path, name, suffixes=SUFFIXES)
+
+
+def write_image(path: str | os.PathLike[str], image: np.ndarray) -> None:
+    """Write an image file (type from the suffix; parent folders are created).
+
+    Args:
+        path: a ``.png``, ``.tif``/``.tiff`` or ``.bmp`` file name.
+        image: (H, W) grey or (H, W, 3) BGR / (H, W, 4) BGRA, uint8 (any format), uint16
+            (PNG, TIFF) or float32 (TIFF).
+
+    Raises:
+        InputError: a bad path (see :func:`check_image_path`) or an image the format cannot
+            hold.
         VisionError: the file cannot be written.
     """
-    p = Path(path)
-    if p.suffix.lower() not in SUFFIXES:
-        raise InputError(f"output must be one of {', '.join(SUFFIXES)}, got {p.name!r}",
-                         name="path")
-    p.parent.mkdir(parents=True, exist_ok=True)
+    p = check_image_path(path)
+    suffix = p.suffix.lower()
+    allowed = {np.dtype(np.uint8): SUFFIXES, np.dtype(np.uint16): (".png", ".tif", ".tiff"),
+               np.dtype(np.float32): (".tif", ".tiff")}
+    if not isinstance(image, np.ndarray) or image.dtype not in allowed:
+        what = image.dtype if isinstance(image, np.ndarray) else type(image).__name__
+        raise InputError(f"image must be a uint8, uint16 or float32 array, got {what}",
+                         name="image")
+    if suffix not in allowed[image.dtype]:
+        raise InputError(f"a {p.suffix} file cannot hold a {image.dtype} image", name="image")
+    if image.size == 0 or not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (3, 4))):
+        raise InputError(f"image must be (H, W), (H, W, 3) or (H, W, 4), got {image.shape}",
+                         name="image")
+    if image.dtype.kind == "f" and not np.isfinite(image).all():
+        raise InputError("image contains NaN or inf", name="image")
     try:
-        ok = cv2.imwrite(str(p), image)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        ok = cv2.imwrite(str(p), np.ascontiguousarray(image))
+    except OSError as err:
+        raise InputError(f"cannot write {p}: {err.strerror or err}", name="path") from err
     except cv2.error as err:
         raise VisionError(f"cannot write {p}: {err}") from err
     if not ok:

@@ -13,6 +13,8 @@ from .._validate import positive
 from ..exceptions import ParameterError
 
 POLARITIES = ("dark", "bright")
+#: largest mark size [px] (ring radius, cross length): a mark must fit a camera frame
+MAX_MARK_PX = 4096.0
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,10 @@ class MarkSpec:
         polarity: ``"dark"`` (dark marks on a bright background, the paper's case) or
             ``"bright"``.
         pixel_pitch: object-side size of one pixel [m/px].
+
+    Raises:
+        ParameterError: a size that is not a finite number in (0, :data:`MAX_MARK_PX`], a
+            band or bar as wide as its mark, or an unknown polarity.
     """
 
     ring_outer_radius: float = 100.0
@@ -41,6 +47,11 @@ class MarkSpec:
         for name in ("ring_outer_radius", "ring_width", "cross_length", "cross_width",
                      "pixel_pitch"):
             object.__setattr__(self, name, positive(getattr(self, name), name))
+        for name in ("ring_outer_radius", "cross_length"):
+            if getattr(self, name) > MAX_MARK_PX:
+                raise ParameterError(f"{name} must be <= {MAX_MARK_PX:g} px, got "
+                                     f"{getattr(self, name)!r}", name=name,
+                                     value=getattr(self, name))
         if self.ring_width >= self.ring_outer_radius:
             raise ParameterError(
                 f"ring_width must be < ring_outer_radius, got {self.ring_width} >= "
@@ -49,7 +60,7 @@ class MarkSpec:
             raise ParameterError(
                 f"cross_width must be < cross_length, got {self.cross_width} >= "
                 f"{self.cross_length}", name="cross_width", value=self.cross_width)
-        if self.polarity not in POLARITIES:
+        if not isinstance(self.polarity, str) or self.polarity not in POLARITIES:
             raise ParameterError(f"polarity must be one of {POLARITIES}, got {self.polarity!r}",
                                  name="polarity", value=self.polarity)
 

@@ -2,8 +2,9 @@
 
 Dtype policy: uint8, uint16, float32 and float64 images are accepted. Integer images keep
 their grey levels (converted to float32 without loss); float images must be finite and are
-divided by their largest absolute value when that exceeds 1e6 (a positive factor keeps the
-multiplicative illumination model intact). Everything else (bool, signed integers, complex,
+divided by their largest absolute value when that exceeds 1e6 or is below 1e-6 (a positive
+factor keeps the multiplicative illumination model intact, and the levels stay well inside
+float32's range either way). Everything else (bool, signed integers, complex,
 colour stacks) is rejected with :class:`~visalign_opt.exceptions.InputError`.
 """
 
@@ -42,7 +43,7 @@ def as_float_image(image: Any) -> np.ndarray:
         if not np.isfinite(image).all():
             raise InputError("image contains NaN or inf", name="image")
         peak = float(np.abs(image).max())
-        if peak > 1e6:
+        if peak > 1e6 or 0.0 < peak < 1e-6:
             return np.ascontiguousarray(image / peak, dtype=np.float32)
     return np.ascontiguousarray(image, dtype=np.float32)
 

@@ -16,18 +16,27 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import Any
 
 import cv2
 import numba
 import numpy as np
 
-from .._validate import as_array, positive
+from .._validate import as_array, finite, in_range, integer
+from .._validate import rng as as_rng
 from ..exceptions import InputError, ParameterError
 from .marks import MarkSpec
 from .preprocess import ACCEPTED_DTYPE_NAMES, ACCEPTED_DTYPES
 
 HALF_DIAG = 0.7072  # half a pixel diagonal [px], slightly rounded up
+#: largest frame side :func:`render_marks` draws [px]
+MAX_SIDE = 8192
+#: ranges of the rendering options (beyond them the frame is not a camera image: negative
+#: light, noise or blur larger than the frame, levels that overflow the output)
+MAX_LEVEL = 1e4  # grey levels (8-bit scale)
+MAX_NOISE = 1e3  # grey levels (8-bit scale)
+MAX_BLUR = 100.0  # px
+MAX_DUST = 10_000
 
 #: keyword presets for :func:`render_marks` (the benchmark's nominal and harsh conditions)
 NOMINAL = {"gradient": (0.25, 0.10), "vignetting": 0.10, "blur_sigma": 1.0, "noise_sigma": 6.0}
@@ -241,7 +250,9 @@ def coverage(spec: MarkSpec, *, circle: tuple[float, float] | None = None,
     Returns:
         (ring, cross) float64 arrays of shape ``shape`` with values in [0, 1].
     """
+    spec = _spec(spec)
     shape = _shape(shape)
+    ang = _angle(cross_angle)
     ring = np.zeros(shape)
     crs = np.zeros(shape)
     if circle is not None:
@@ -253,10 +264,6 @@ def coverage(spec: MarkSpec, *, circle: tuple[float, float] | None = None,
                          spec.ring_outer_radius)
     if cross is not None:
         c = _point(cross, "cross")
-        ang = float(cross_angle)
-        if not math.isfinite(ang):
-            raise InputError(f"cross_angle must be finite, got {cross_angle!r}",
-                             name="cross_angle")
         win = _window(c, spec.cross_extent + 1.0, shape)
         if win is not None:
             i0, i1, j0, j1 = win
@@ -277,10 +284,35 @@ def illumination(shape: tuple[int, int], gradient: float | tuple[float, float] =
 
     Returns:
         float32 array of shape ``shape``.
+
+    Raises:
+        ParameterError: a gradient with |gx| + |gy| >= 2 (the field would turn negative at a
+            corner) or not finite, or ``vignetting`` outside [0, 1).
+        InputError: a ``shape`` that is not two positive integers up to :data:`MAX_SIDE`.
     """
-    g = ((float(cast(float, gradient)), 0.0) if np.ndim(gradient) == 0
-         else as_array(gradient, "gradient", (2,)))
-    return _illumination(tuple(shape), float(g[0]), float(g[1]), float(vignetting))
+    shape = _shape(shape)
+    gx, gy = _gradient(gradient)
+    return _illumination(shape, gx, gy, _vignetting(vignetting))
+
+
+def _gradient(gradient: Any) -> tuple[float, float]:
+    """(gx, gy) of a scalar or pair gradient, with |gx| + |gy| < 2."""
+    if isinstance(gradient, list | tuple | np.ndarray) and np.ndim(gradient) != 0:
+        try:
+            g = as_array(gradient, "gradient", (2,))
+        except InputError as err:
+            raise ParameterError(str(err), name="gradient", value=gradient) from None
+        gx, gy = float(g[0]), float(g[1])
+    else:
+        gx, gy = finite(gradient, "gradient"), 0.0
+    if not abs(gx) + abs(gy) < 2.0:
+        raise ParameterError(f"gradient must have |gx| + |gy| < 2 (positive illumination "
+                             f"everywhere), got {gradient!r}", name="gradient", value=gradient)
+    return gx, gy
+
+
+def _vignetting(vignetting: Any) -> float:
+    return in_range(vignetting, "vignetting", 0.0, 1.0, hi_open=True)
 
 
 @functools.lru_cache(maxsize=16)
@@ -335,23 +367,33 @@ def render_marks(
     Returns:
         (image, truth): the frame, shape ``shape`` and the requested dtype, and its
         :class:`RenderTruth`.
+
+    Raises:
+        InputError: a bad ``shape`` (two positive integers up to :data:`MAX_SIDE`), ``dtype``,
+            mark centre or ``cross_angle``.
+        ParameterError: an option outside its range: ``blur_sigma`` in [0, :data:`MAX_BLUR`],
+            ``noise_sigma`` in [0, :data:`MAX_NOISE`], ``vignetting`` in [0, 1), ``gradient``
+            with |gx| + |gy| < 2, ``dust`` an integer in [0, :data:`MAX_DUST`], levels in
+            [0, :data:`MAX_LEVEL`], ``rng`` a Generator or a seed >= 0.
     """
+    spec = _spec(spec)
     shape = _shape(shape)
-    dt = np.dtype(dtype)
-    if dt.type not in ACCEPTED_DTYPES:
-        raise InputError(f"dtype must be {ACCEPTED_DTYPE_NAMES}, got {dt}", name="dtype")
-    blur_sigma = positive(blur_sigma, "blur_sigma", allow_zero=True)
-    noise_sigma = positive(noise_sigma, "noise_sigma", allow_zero=True)
-    vignetting = float(vignetting)
-    if not 0.0 <= vignetting < 1.0:
-        raise ParameterError(f"vignetting must be in [0, 1), got {vignetting}", name="vignetting",
-                             value=vignetting)
-    if int(dust) < 0:
-        raise ParameterError(f"dust must be >= 0, got {dust}", name="dust", value=dust)
-    if not isinstance(rng, np.random.Generator):
-        rng = np.random.default_rng(rng)
-    bg = (200.0 if spec.dark else 40.0) if background is None else float(background)
-    fg = (40.0 if spec.dark else 200.0) if foreground is None else float(foreground)
+    try:
+        dt = None if dtype is None else np.dtype(dtype)  # np.dtype(None) would be float64
+    except (TypeError, ValueError):
+        dt = None
+    if dt is None or dt.type not in ACCEPTED_DTYPES:
+        raise InputError(f"dtype must be {ACCEPTED_DTYPE_NAMES}, got {dtype!r}", name="dtype")
+    blur_sigma = in_range(blur_sigma, "blur_sigma", 0.0, MAX_BLUR)
+    noise_sigma = in_range(noise_sigma, "noise_sigma", 0.0, MAX_NOISE)
+    vignetting = _vignetting(vignetting)
+    _gradient(gradient)
+    dust = integer(dust, "dust", minimum=0, maximum=MAX_DUST)
+    rng = as_rng(rng, "rng")
+    bg = ((200.0 if spec.dark else 40.0) if background is None
+          else in_range(background, "background", 0.0, MAX_LEVEL))
+    fg = ((40.0 if spec.dark else 200.0) if foreground is None
+          else in_range(foreground, "foreground", 0.0, MAX_LEVEL))
 
     ring, crs = coverage(spec, circle=circle, cross=cross, cross_angle=cross_angle, shape=shape)
     union = ring + crs - ring * crs  # exact except at the few pixels crossed by both edges
@@ -367,7 +409,7 @@ def render_marks(
     truth = RenderTruth(
         circle=None if circle is None else _point(circle, "circle"),
         cross=None if cross is None else _point(cross, "cross"),
-        cross_angle=float(cross_angle) % (0.5 * math.pi),
+        cross_angle=_angle(cross_angle) % (0.5 * math.pi),
         case=overlap_case(spec, circle, cross, cross_angle),
         shape=shape,
     )
@@ -383,10 +425,12 @@ def overlap_case(spec: MarkSpec, circle: tuple[float, float] | None,
         cross lies inside the hole), ``"touching"`` (the cross meets the ring band),
         ``"single"`` when only one mark is given, ``"none"`` when neither.
     """
+    spec = _spec(spec)
     if circle is None or cross is None:
         return "none" if circle is None and cross is None else "single"
-    c = np.asarray(circle, dtype=float)
-    p = np.asarray(cross, dtype=float)
+    c = np.array(_point(circle, "circle"))
+    p = np.array(_point(cross, "cross"))
+    cross_angle = _angle(cross_angle)
     ca, sa = math.cos(cross_angle), math.sin(cross_angle)
     hl, hw = 0.5 * spec.cross_length, 0.5 * spec.cross_width
     d = c - p
@@ -432,9 +476,24 @@ def _quantise(img: np.ndarray, dt: np.dtype) -> np.ndarray:
 
 def _shape(shape: Any) -> tuple[int, int]:
     arr = as_array(shape, "shape", (2,))
-    if np.any(arr < 1) or np.any(arr != np.round(arr)):
-        raise InputError(f"shape must be two positive integers, got {shape!r}", name="shape")
+    if np.any(arr < 1) or np.any(arr != np.round(arr)) or np.any(arr > MAX_SIDE):
+        raise InputError(f"shape must be two positive integers up to {MAX_SIDE}, got "
+                         f"{shape!r}", name="shape")
     return int(arr[0]), int(arr[1])
+
+
+def _spec(spec: Any) -> MarkSpec:
+    if not isinstance(spec, MarkSpec):
+        raise ParameterError(f"spec must be a MarkSpec, got {type(spec).__name__}", name="spec",
+                             value=spec)
+    return spec
+
+
+def _angle(value: Any, name: str = "cross_angle") -> float:
+    try:
+        return finite(value, name)
+    except ParameterError as err:
+        raise InputError(str(err), name=name) from None
 
 
 def _point(p: Any, name: str) -> tuple[float, float]:

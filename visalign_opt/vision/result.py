@@ -7,10 +7,16 @@ other vision module can depend on it without an import cycle, and
 
 from __future__ import annotations
 
+import math
+import numbers
 import time
 from dataclasses import asdict, dataclass, field
 from enum import Enum
 from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..exceptions import ParameterError
 
 #: the detection methods, in the order the documentation and the CLI list them
 METHODS = ("subpixel", "paper", "ncc", "ncc_rot", "pc", "hough")
@@ -97,7 +103,23 @@ class MarkDetection:
     message: str = ""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "status", Status(self.status))
+        try:
+            object.__setattr__(self, "status", Status(self.status))
+        except ValueError:
+            raise ParameterError(f"status must be one of {STATUSES}, got {self.status!r}",
+                                 name="status") from None
+        for name in ("circle", "cross"):
+            point = getattr(self, name)
+            if point is None:
+                continue
+            if (not isinstance(point, tuple | list | np.ndarray) or len(point) != 2
+                    or not all(_is_finite_real(v) for v in point)):
+                raise ParameterError(f"{name} must be None or two finite numbers (x, y) [px], "
+                                     f"got {point!r}", name=name)
+            object.__setattr__(self, name, (float(point[0]), float(point[1])))
+        if self.cross_angle is not None and not _is_finite_real(self.cross_angle):
+            raise ParameterError(f"cross_angle must be None or a finite number, got "
+                                 f"{self.cross_angle!r}", name="cross_angle")
 
     @property
     def ok(self) -> bool:
@@ -110,6 +132,11 @@ class MarkDetection:
         d["status"] = self.status.value
         d["branch"] = list(self.branch)
         return d
+
+
+def _is_finite_real(value: Any) -> bool:
+    return (isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+            and math.isfinite(float(value)))
 
 
 class Timer:

@@ -26,18 +26,29 @@ force is a secondary objective, so when a force bound binds, or an actuator has 
 wrench is tracked first. The Hessian's condition number is then ~100, harmless for the exact
 active-set backends; OSQP runs at eps 1e-9.
 
+Safety (DESIGN §6c): a solver's "optimal" is evidence only after it is checked. Each step's
+data is checked before the solver is called (finite; no bound above its upper bound; every
+row within reach of the force bounds), the answer is verified against the bounds and rows
+(1 mN + 1e-6 relative), and every solver call is bounded (iteration and time limits, see
+:mod:`.backends`). Without a verified answer the result has ``found=False``, a status naming
+why and a safe command that respects the force bounds and accelerates no joint towards a
+stop its row brakes it from (:class:`AllocationResult`); strict mode raises
+:class:`~visalign_opt.exceptions.AllocationInfeasible` instead.
+
 The QP is built once; each step overwrites preallocated arrays, updates a persistent solver
 and warm-starts it. Modules: :mod:`.problem` (the typed data and result), :mod:`.allocator`
 (:class:`RedundantAllocator`, :func:`allocate`), :mod:`.backends` (DAQP, OSQP, qpsolvers and
 the registry behind :func:`make_backend`), :mod:`.active_set` (the compiled Goldfarb–Idnani
-solver) and :mod:`._kernels` (the compiled fill and check kernels).
+solver) and :mod:`._kernels` (the compiled fill, check, verification and safe-command
+kernels).
 """
 
 from __future__ import annotations
 
 from .allocator import RedundantAllocator, allocate
-from .backends import BACKENDS, Backend, QPBackend, make_backend
-from .problem import AllocationProblem, AllocationResult, Constraint, Objective
+from .backends import BACKENDS, Backend, BackendError, QPBackend, make_backend
+from .problem import STATUSES, AllocationProblem, AllocationResult, Constraint, Objective
 
-__all__ = ["BACKENDS", "AllocationProblem", "AllocationResult", "Backend", "Constraint",
-           "Objective", "QPBackend", "RedundantAllocator", "allocate", "make_backend"]
+__all__ = ["BACKENDS", "STATUSES", "AllocationProblem", "AllocationResult", "Backend",
+           "BackendError", "Constraint", "Objective", "QPBackend", "RedundantAllocator",
+           "allocate", "make_backend"]

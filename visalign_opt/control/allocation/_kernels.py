@@ -1,9 +1,18 @@
-"""Compiled per-step kernels of the allocator: write one step's QP data, check the answer.
+"""Compiled per-step kernels of the allocator: fill and check the QP, verify, safe command.
 
 :func:`fill_kernel` overwrites the preallocated QP data in place (the maths is in
 :meth:`RedundantAllocator._fill <visalign_opt.control.allocation.RedundantAllocator._fill>`);
-the Jacobian, the internal mode and the task inertia come from ``stage/_kernels.py``.
-:func:`post_kernel` clips the solver's u to its bounds and fills the result's evidence.
+the Jacobian, the internal mode and the task inertia come from ``stage/_kernels.py``. It also
+checks the data before any solver sees it (:func:`rows_verdict`; :func:`check_problem` does
+the same for a recorded problem). :func:`post_kernel` verifies the solver's u against the
+bounds and rows, clips it onto the force bounds and fills the result's evidence;
+:func:`safe_kernel` computes the command applied when there is no verified solution.
+
+Tolerances (the contract of ``AllocationResult.found``): a value x checked against a bound b
+may be beyond it by at most ``VERIFY_ATOL + VERIFY_RTOL * max(|x|, |b|)``, i.e. 1 mN plus
+1e-6 relative (the rows are scaled to newtons, so both tolerances are in newtons); bounds
+with ``|b| >= ABSENT`` are absent. Rows whose bounds cross by less than that tolerance are
+replaced by the equality at their midpoint (DAQP and OSQP refuse any crossing silently).
 
 The scalar options reach the kernel as one float vector ``cfg``, read through the ``CFG_*``
 indices below and packed by :func:`pack_config`.
@@ -15,11 +24,37 @@ import numpy as np
 from numba import njit
 
 from ...stage._kernels import jacobian_into, null_vector_into, task_inertia_into
+from .active_set import GI_INFEASIBLE, GI_OPTIMAL, gi_kernel
 from .problem import BIG, CHANGED_G, CHANGED_H
 
 ACTIVE_TOL = 1e-6  # a constraint within this of its bound [N] is reported active
 H_TOL = 1e-12  # Hessian entries are refreshed when they moved by more than this
 G_TOL = 1e-6  # unit-norm stroke-row entries are refreshed when they moved by more than this
+VERIFY_ATOL = 1e-3  # absolute tolerance of the checks [N]
+VERIFY_RTOL = 1e-6  # relative tolerance of the checks, to max(|value|, |bound|) [-]
+ABSENT = 1e19  # a bound at or beyond this magnitude is absent [N]
+SAFE_TOL = 1e-9  # constraint tolerance of the safe command's active-set solve [N]
+
+# -- verdict bits of fill_kernel / check_problem (above the CHANGED_* bits) -------------------
+REJECT_NONFINITE = 8  # NaN / inf in the inputs or the QP data
+REJECT_CONTRADICTORY = 16  # a lower bound above its upper bound beyond tolerance
+REJECT_UNREACHABLE = 32  # a row the force bounds cannot reach
+REJECT_SHAPE = 64  # an input array of the wrong length (nothing was written)
+REJECTED = REJECT_NONFINITE | REJECT_CONTRADICTORY | REJECT_UNREACHABLE | REJECT_SHAPE
+
+# -- the ``violated`` code of post_kernel: -1, a constraint index 0..7, or one of these ------
+VERIFIED = -1
+VIOLATION_NONFINITE = 8  # u has a NaN or inf
+VIOLATION_SHAPE = 9  # u is not of shape (4,)
+
+# -- the stage returned by safe_kernel ----------------------------------------------------------
+SAFE_STAGE_EXACT = 0
+SAFE_STAGE_BRAKING = 1
+SAFE_STAGE_ZERO = 2
+SAFE_STAGE_MASK = 3
+SAFE_PROVEN_INFEASIBLE = 8  # bit: the bounds and rows admit no u
+SAFE_PROVEN_FEASIBLE = 16  # bit: the bounds and rows admit some u
+SAFE_TRACKING_WEIGHT = 1e-6  # weight of the original objective in the braking stage [-]
 
 # -- the option vector ``cfg`` ---------------------------------------------------------------
 CFG_RHO = 0  # internal-force weight ρ [-]
@@ -55,9 +90,112 @@ def pack_config(*, internal_weight: float, smoothness: float, platform_mass: flo
 
 
 @njit(cache=True)
+def _tol(value, bound):  # pragma: no cover - compiled
+    """The check tolerance for ``value`` against ``bound`` [N] (see the module docstring)."""
+    return VERIFY_ATOL + VERIFY_RTOL * max(abs(value), abs(bound))
+
+
+@njit(cache=True)
+def _finite(x):  # pragma: no cover - compiled
+    """True when x is neither NaN nor ±inf."""
+    return abs(x) < np.inf
+
+
+@njit(cache=True)
+def rows_verdict(G, bl, bu):  # pragma: no cover - compiled
+    """Check the bounds bl ≤ (u, G u) ≤ bu before a solve; tidy them in place.
+
+    ±inf bounds become ±BIG (finite ones are kept: the checks and the backends treat
+    |b| ≥ ABSENT as absent); bounds crossing by less than the tolerance become the equality
+    at their midpoint. G must be finite (the callers check it).
+
+    Args:
+        G: rows, shape (4, 4).
+        bl: lower bounds of (u, G u) [N], shape (8,).
+        bu: upper bounds of (u, G u) [N], shape (8,).
+
+    Returns:
+        0 or the bits REJECT_NONFINITE (a NaN bound), REJECT_CONTRADICTORY (lower above upper
+        beyond tolerance), REJECT_UNREACHABLE (a row beyond the reach of the force box).
+    """
+    verdict = 0
+    for k in range(8):
+        lo, hi = bl[k], bu[k]
+        if lo != lo or hi != hi:
+            verdict |= REJECT_NONFINITE
+            continue
+        if abs(lo) == np.inf:
+            lo = BIG if lo > 0.0 else -BIG
+        if abs(hi) == np.inf:
+            hi = BIG if hi > 0.0 else -BIG
+        if lo > hi:
+            if lo - hi > _tol(lo, hi):
+                verdict |= REJECT_CONTRADICTORY
+            else:
+                lo = hi = 0.5 * (lo + hi)
+        bl[k], bu[k] = lo, hi
+    if verdict:
+        return verdict
+    for i in range(4):
+        reach_lo = reach_hi = 0.0
+        for j in range(4):
+            a, b = G[i, j] * bl[j], G[i, j] * bu[j]
+            reach_lo += min(a, b)
+            reach_hi += max(a, b)
+        lo, hi = bl[4 + i], bu[4 + i]
+        if reach_lo - hi > _tol(reach_lo, hi) or lo - reach_hi > _tol(lo, reach_hi):
+            verdict |= REJECT_UNREACHABLE
+    return verdict
+
+
+@njit(cache=True)
+def check_problem(H, c, G, bl, bu, jac, n, wrench, target):  # pragma: no cover - compiled
+    """:func:`rows_verdict` plus finiteness of all other data, for a recorded problem.
+
+    Args:
+        H: Hessian, shape (4, 4).
+        c: linear term, shape (4,).
+        G: rows, shape (4, 4).
+        bl: lower bounds of (u, G u) [N], shape (8,); tidied in place.
+        bu: upper bounds of (u, G u) [N], shape (8,); tidied in place.
+        jac: J, shape (4, 3).
+        n: the internal mode, shape (4,).
+        wrench: w* [N, N, N·m], shape (3,).
+        target: f* [N].
+
+    Returns:
+        0 or REJECT_* bits.
+    """
+    ok = _finite(target)
+    for i in range(4):
+        ok = ok and _finite(c[i]) and _finite(n[i])
+        for j in range(4):
+            ok = ok and _finite(H[i, j]) and _finite(G[i, j])
+        for k in range(3):
+            ok = ok and _finite(jac[i, k])
+    for k in range(3):
+        ok = ok and _finite(wrench[k])
+    if not ok:
+        return REJECT_NONFINITE
+    return rows_verdict(G, bl, bu)
+
+
+_FILL_SIGNATURE = ("int64(float64, float64[::1], float64, float64[::1], float64[::1], "
+                   "boolean, float64[:, ::1], float64[::1], float64[::1], float64[::1], "
+                   "float64[::1], "
+                   "float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], "
+                   "float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], "
+                   "float64[::1])")
+
+
+@njit(_FILL_SIGNATURE, cache=True)
 def fill_kernel(phi, wrench, target, q, qd, rows_on, coef, w, mass_c, cfg, u_prev,
-                jac, n, H, lin, G, bl, bu, scratch):  # pragma: no cover - compiled
-    """Write one step's QP data in place.
+                jac, n, H, lin, G, bl, bu, scratch, wrench_out):  # pragma: no cover - compiled
+    """Write one step's QP data in place and check it.
+
+    Compiled for these types only (contiguous float64 arrays): a call with other types
+    (complex, integer, read-only or strided arrays) raises ``TypeError`` before anything is
+    written.
 
     Args:
         phi: estimated platform rotation [rad].
@@ -79,10 +217,24 @@ def fill_kernel(phi, wrench, target, q, qd, rows_on, coef, w, mass_c, cfg, u_pre
         bl: lower bounds of (u, G u), shape (8,): the row part is written.
         bu: upper bounds of (u, G u), shape (8,): the row part is written.
         scratch: work array, shape SCRATCH_SHAPE.
+        wrench_out: output, a copy of ``wrench``, shape (3,).
 
     Returns:
-        Bits CHANGED_H, CHANGED_G: which of H and G were rewritten.
+        Bits CHANGED_H, CHANGED_G: which of H and G were rewritten; plus REJECT_SHAPE (an
+        input of the wrong length: nothing written), REJECT_NONFINITE (a NaN or inf input or
+        QP entry; NaN entries of H and G are not stored), REJECT_CONTRADICTORY or
+        REJECT_UNREACHABLE (see :func:`rows_verdict`).
     """
+    if wrench.shape[0] != 3 or q.shape[0] != 4 or qd.shape[0] != 4 or u_prev.shape[0] != 4:
+        return REJECT_SHAPE
+    # every checked value x adds x·0 to ``probe``: 0 when all are finite, else NaN (branch-free)
+    probe = phi * 0.0 + target * 0.0
+    for k in range(3):
+        wrench_out[k] = wrench[k]
+        probe += wrench[k] * 0.0
+    if rows_on:
+        for i in range(4):
+            probe += q[i] * 0.0 + qd[i] * 0.0
     c, s = np.cos(phi), np.sin(phi)
     jacobian_into(coef, c, s, jac)
     null_vector_into(jac, n)
@@ -98,11 +250,13 @@ def fill_kernel(phi, wrench, target, q, qd, rows_on, coef, w, mass_c, cfg, u_pre
         for k in range(3):
             jw_w += jac[i, k] * w[k] * wrench[k]
         lin[i] = -2.0 * (jw_w + rho * target * n[i] + eps * u_prev[i])
+        probe += lin[i] * 0.0
         for j in range(4):
             acc = 0.0
             for k in range(3):
                 acc += jac[i, k] * w[k] * jac[j, k]
             value = 2.0 * (acc + rho * n[i] * n[j] + (eps if i == j else 0.0))
+            probe += value * 0.0
             if abs(value - H[i, j]) > H_TOL:
                 changed |= CHANGED_H
                 H[i, j] = value
@@ -114,7 +268,9 @@ def fill_kernel(phi, wrench, target, q, qd, rows_on, coef, w, mass_c, cfg, u_pre
                     G[i, j] = 0.0
             bl[4 + i] = -BIG
             bu[4 + i] = BIG
-        return changed
+        if probe != 0.0:  # NaN
+            return changed | REJECT_NONFINITE
+        return changed | rows_verdict(G, bl, bu)
     # task inertia M = diag(m_p, m_p, I_p) + Jᵀ diag(m_c) J, A = J M⁻¹ Jᵀ
     mass = scratch[4:, :3]
     task_inertia_into(jac, cfg[CFG_PLATFORM_MASS], cfg[CFG_PLATFORM_INERTIA], mass_c, mass)
@@ -142,6 +298,7 @@ def fill_kernel(phi, wrench, target, q, qd, rows_on, coef, w, mass_c, cfg, u_pre
         norm = np.sqrt(norm)
         for j in range(4):
             value = minv_jt[3, j] / norm
+            probe += value * 0.0
             if abs(value - G[i, j]) > G_TOL:
                 changed |= CHANGED_G
                 G[i, j] = value
@@ -150,15 +307,26 @@ def fill_kernel(phi, wrench, target, q, qd, rows_on, coef, w, mass_c, cfg, u_pre
         v_lo = -min(np.sqrt(2.0 * brake * max(down, 0.0)), rate * down, vlim)
         bu[4 + i] = (v_hi - qd[i]) / (dt * norm)
         bl[4 + i] = (v_lo - qd[i]) / (dt * norm)
-    return changed
+    if probe != 0.0:  # NaN
+        return changed | REJECT_NONFINITE
+    return changed | rows_verdict(G, bl, bu)
 
 
-@njit(cache=True)
+_POST_SIGNATURE = ("Tuple((float64, boolean, int64))(float64[:], float64[:, ::1], float64[::1], "
+                   "float64[::1], float64[:, ::1], float64[::1], float64[::1], float64[::1], "
+                   "boolean[::1])")
+
+
+@njit(_POST_SIGNATURE, cache=True)
 def post_kernel(u, jac, n, wrench, G, bl, bu, residual, active):  # pragma: no cover
-    """Clip u to its bounds, fill the wrench residual and the active flags.
+    """Verify u against its bounds and rows, clip it onto the force bounds, fill the evidence.
+
+    The check (tolerances in the module docstring): u finite, of shape (4,), within the force
+    bounds; then, for the clipped u that is applied, every row within its bounds.
 
     Args:
-        u: the solver's answer [N], shape (4,); clipped in place.
+        u: the solver's answer [N], shape (4,); clipped in place unless it failed the force
+            check.
         jac: J, shape (4, 3).
         n: the unit internal mode, shape (4,).
         wrench: desired wrench w* [N, N, N·m], shape (3,).
@@ -169,11 +337,18 @@ def post_kernel(u, jac, n, wrench, G, bl, bu, residual, active):  # pragma: no c
         active: output, which of the 8 constraints are within ACTIVE_TOL of a bound.
 
     Returns:
-        (nᵀu [N], any constraint active); nᵀu is NaN when u is not finite.
+        (nᵀu [N], any constraint active, violated): ``violated`` is VERIFIED (-1), the index
+        of the first violated constraint (0..3 force bounds, 4..7 rows), VIOLATION_NONFINITE
+        or VIOLATION_SHAPE; nᵀu is NaN when u failed the force check.
     """
+    if u.shape[0] != 4:
+        return np.nan, False, VIOLATION_SHAPE
     for i in range(4):
-        if not np.isfinite(u[i]):
-            return np.nan, False
+        if not _finite(u[i]):
+            return np.nan, False, VIOLATION_NONFINITE
+    for i in range(4):
+        if bl[i] - u[i] > _tol(u[i], bl[i]) or u[i] - bu[i] > _tol(u[i], bu[i]):
+            return np.nan, False, i
     for i in range(4):
         u[i] = min(max(u[i], bl[i]), bu[i])
     internal = 0.0
@@ -184,18 +359,173 @@ def post_kernel(u, jac, n, wrench, G, bl, bu, residual, active):  # pragma: no c
         for i in range(4):
             acc += jac[i, k] * u[i]
         residual[k] = acc - wrench[k]
+    violated = VERIFIED
     for i in range(4):
         active[i] = (u[i] - bl[i] < ACTIVE_TOL) or (bu[i] - u[i] < ACTIVE_TOL)
         row = 0.0
         for j in range(4):
             row += G[i, j] * u[j]
-        active[4 + i] = (row - bl[4 + i] < ACTIVE_TOL) or (bu[4 + i] - row < ACTIVE_TOL)
+        lo, hi = bl[4 + i], bu[4 + i]
+        active[4 + i] = (row - lo < ACTIVE_TOL) or (hi - row < ACTIVE_TOL)
+        if violated == VERIFIED and ((lo > -ABSENT and lo - row > _tol(row, lo))
+                                     or (hi < ABSENT and row - hi > _tol(row, hi))
+                                     or not _finite(row)):
+            violated = 4 + i
     limited = False
     for i in range(8):  # a fixed bound (failed actuator, lb = ub) does not count
         limited = limited or (active[i] and bl[i] != bu[i])
-    return internal, limited
+    return internal, limited, violated
 
 
-__all__ = ["ACTIVE_TOL", "CFG_BRAKE", "CFG_DT", "CFG_EPS", "CFG_PLATFORM_INERTIA",
+@njit(cache=True)
+def _spd_inverse(H, out):  # pragma: no cover - compiled
+    """H⁻¹ of a symmetric positive definite (4, 4) H by Cholesky; False if H is not SPD."""
+    L = np.zeros((4, 4))
+    for i in range(4):
+        for j in range(i + 1):
+            acc = H[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            if i == j:
+                if not (acc > 1e-12 * (1.0 + abs(H[i, i]))) or not _finite(acc):
+                    return False
+                L[i, i] = np.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    for col in range(4):  # solve L Lᵀ x = e_col
+        y = np.zeros(4)
+        for i in range(4):
+            acc = 1.0 if i == col else 0.0
+            for k in range(i):
+                acc -= L[i, k] * y[k]
+            y[i] = acc / L[i, i]
+        for i in range(3, -1, -1):
+            acc = y[i]
+            for k in range(i + 1, 4):
+                acc -= L[k, i] * out[k, col]
+            out[i, col] = acc / L[i, i]
+    return True
+
+
+@njit(cache=True)
+def _within(x, G, sl, su):  # pragma: no cover - compiled
+    """True when x (4,) meets sl ≤ (x, G x) ≤ su to the check tolerance."""
+    for k in range(8):
+        if k < 4:
+            v = x[k]
+        else:
+            v = 0.0
+            for j in range(4):
+                v += G[k - 4, j] * x[j]
+        if not _finite(v):
+            return False
+        if sl[k] > -ABSENT and sl[k] - v > _tol(v, sl[k]):
+            return False
+        if su[k] < ABSENT and v - su[k] > _tol(v, su[k]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def safe_kernel(H, c, G, bl, bu, first, x, sl, su):  # pragma: no cover - compiled
+    """The command applied when there is no verified solution (DESIGN §6c).
+
+    Stages, tried in order from ``first``; the first whose answer passes the same check as
+    a solver's (tolerances in the module docstring) is applied:
+
+    0. the full QP solved by the compiled Goldfarb–Idnani method (exact, bounded): used
+       after the backend failed or gave an answer that failed the check;
+    1. braking: the force bounds, and each row widened just enough to admit zero force,
+       [min(lo, 0), max(hi, 0)] — so a joint whose row demands braking (hi < 0: at or past
+       its upper stop, or approaching it faster than its braking curve allows; lo > 0 the
+       same towards the lower stop) is never accelerated towards that stop, and no other
+       joint beyond what its row allows. Objective: each braking row G_i u as close as
+       possible to its bound clipped to the row's reach over the force box (so the joint
+       brakes as hard as the bounds allow), then the original objective with weight 1e-6
+       (the wrench is tracked with what is left). Always feasible (u = 0 meets it when the
+       force bounds contain 0);
+    2. zero force, clipped to the force bounds (the answer for non-finite data, where the
+       state and the request are unknown, and when stage 1 fails numerically).
+
+    Args:
+        H: Hessian, shape (4, 4).
+        c: linear term, shape (4,).
+        G: rows, shape (4, 4).
+        bl: lower bounds of (u, G u) [N], shape (8,), not crossing (or ``first`` = 2).
+        bu: upper bounds of (u, G u) [N], shape (8,).
+        first: the first stage to try, 0, 1 or 2.
+        x: output, the command [N], shape (4,).
+        sl: work, a stage's lower bounds, shape (8,).
+        su: work, a stage's upper bounds, shape (8,).
+
+    Returns:
+        SAFE_STAGE_EXACT, SAFE_STAGE_BRAKING or SAFE_STAGE_ZERO, plus (when stage 0 was
+        tried) the bit SAFE_PROVEN_FEASIBLE or SAFE_PROVEN_INFEASIBLE: whether the bounds and
+        rows admit any u (the point of the set nearest to 0, found by the same method).
+    """
+    hinv = np.empty((4, 4))
+    proven = 0
+    if first <= SAFE_STAGE_EXACT:
+        if _spd_inverse(H, hinv) and gi_kernel(hinv, c, G, bl, bu, x,
+                                               SAFE_TOL) == GI_OPTIMAL and _within(x, G, bl, bu):
+            for k in range(4):
+                x[k] = min(max(x[k], bl[k]), bu[k])
+            return SAFE_STAGE_EXACT | SAFE_PROVEN_FEASIBLE
+        # is the constraint set itself empty? (the nearest point to 0: benign numerics)
+        for i in range(4):
+            for j in range(4):
+                hinv[i, j] = 1.0 if i == j else 0.0
+        flag = gi_kernel(hinv, np.zeros(4), G, bl, bu, x, SAFE_TOL)
+        if flag == GI_INFEASIBLE:
+            proven = SAFE_PROVEN_INFEASIBLE
+        elif flag == GI_OPTIMAL and _within(x, G, bl, bu):
+            proven = SAFE_PROVEN_FEASIBLE
+    if first <= SAFE_STAGE_BRAKING:
+        h1 = np.empty((4, 4))
+        c1 = np.empty(4)
+        for i in range(4):
+            c1[i] = SAFE_TRACKING_WEIGHT * c[i]
+            for j in range(4):
+                h1[i, j] = SAFE_TRACKING_WEIGHT * H[i, j]
+        for k in range(4):
+            sl[k], su[k] = bl[k], bu[k]
+        for i in range(4):
+            lo, hi = bl[4 + i], bu[4 + i]
+            new_lo, new_hi = min(lo, 0.0), max(hi, 0.0)
+            if hi < 0.0 or lo > 0.0:  # a braking row: hard no-push side, soft target
+                reach_lo = reach_hi = 0.0
+                for j in range(4):
+                    a, b = G[i, j] * bl[j], G[i, j] * bu[j]
+                    reach_lo += min(a, b)
+                    reach_hi += max(a, b)
+                if hi < 0.0:
+                    new_hi = 0.0
+                    target = max(hi, reach_lo)
+                else:
+                    target = min(lo, reach_hi)
+                if lo > 0.0:
+                    new_lo = 0.0
+                for j in range(4):
+                    c1[j] -= 2.0 * target * G[i, j]
+                    for k in range(4):
+                        h1[j, k] += 2.0 * G[i, j] * G[i, k]
+            sl[4 + i], su[4 + i] = new_lo, new_hi
+        if _spd_inverse(h1, hinv) and gi_kernel(hinv, c1, G, sl, su, x,
+                                                SAFE_TOL) == GI_OPTIMAL and _within(x, G, sl,
+                                                                                    su):
+            for k in range(4):
+                x[k] = min(max(x[k], bl[k]), bu[k])
+            return SAFE_STAGE_BRAKING | proven
+    for k in range(4):
+        x[k] = min(max(0.0, bl[k]), bu[k]) if bl[k] <= bu[k] else 0.0
+    return SAFE_STAGE_ZERO | proven
+
+
+__all__ = ["ABSENT", "ACTIVE_TOL", "CFG_BRAKE", "CFG_DT", "CFG_EPS", "CFG_PLATFORM_INERTIA",
            "CFG_PLATFORM_MASS", "CFG_RATE", "CFG_RHO", "CFG_ROOM", "CFG_VLIM", "G_TOL", "H_TOL",
-           "N_CFG", "SCRATCH_SHAPE", "fill_kernel", "pack_config", "post_kernel"]
+           "N_CFG", "REJECTED", "REJECT_CONTRADICTORY", "REJECT_NONFINITE", "REJECT_SHAPE",
+           "REJECT_UNREACHABLE", "SAFE_PROVEN_FEASIBLE", "SAFE_PROVEN_INFEASIBLE",
+           "SAFE_STAGE_BRAKING", "SAFE_STAGE_EXACT", "SAFE_STAGE_MASK", "SAFE_STAGE_ZERO",
+           "SAFE_TOL", "SAFE_TRACKING_WEIGHT", "SCRATCH_SHAPE", "VERIFIED", "VERIFY_ATOL",
+           "VERIFY_RTOL", "VIOLATION_NONFINITE", "VIOLATION_SHAPE", "check_problem",
+           "fill_kernel", "pack_config", "post_kernel", "rows_verdict", "safe_kernel"]

@@ -192,17 +192,20 @@ class ActiveSetBackend:
     """The compiled Goldfarb–Idnani solver as a backend (exact; see the module docstring).
 
     Nothing persists but H⁻¹, recomputed only when H changed; no warm start is needed
-    (the method starts from the unconstrained minimum and adds violated constraints).
+    (the method starts from the unconstrained minimum and adds violated constraints). Every
+    call is bounded by the kernel's fixed loop limits (64 additions, 16 drops each).
 
     Args:
         n: number of variables (must be 4).
         m: number of two-sided rows (must be 4).
+        time_limit: accepted for a uniform interface and ignored (no clock is needed).
         **settings: ``tol``, the accepted constraint violation [N] (default 1e-9).
     """
 
     exact = True
 
-    def __init__(self, n: int, m: int, **settings: Any) -> None:
+    def __init__(self, n: int, m: int, *, time_limit: float | None = None,
+                 **settings: Any) -> None:
         if n != 4 or m != 4:
             raise ParameterError("the active-set backend is specialised to 4 variables and "
                                  "4 rows", name="backend", value="active-set")
@@ -213,12 +216,24 @@ class ActiveSetBackend:
         self._tol = float(settings.get("tol", 1e-9))
         self._hinv = np.eye(4)
         self._x = np.zeros(4)
+        self.last_status = "solved"
+
+    def reset(self) -> None:
+        """Nothing to forget (no warm start; H⁻¹ follows the ``changed`` hint)."""
 
     def solve(self, H, c, G, bl, bu, changed=CHANGED_ALL):  # noqa: D102 - see QPBackend
         if changed & CHANGED_H:
-            self._hinv = np.linalg.inv(H)
+            try:
+                self._hinv = np.linalg.inv(H)
+            except np.linalg.LinAlgError:  # a singular H: no solve possible
+                self.last_status = "failed"
+                return None
         flag = gi_kernel(self._hinv, c, G, bl, bu, self._x, self._tol)
-        return self._x.copy() if flag == GI_OPTIMAL else None
+        if flag == GI_OPTIMAL:
+            self.last_status = "solved"
+            return self._x.copy()
+        self.last_status = "infeasible" if flag == GI_INFEASIBLE else "failed"
+        return None
 
 
 __all__ = ["GI_INFEASIBLE", "GI_NO_PROGRESS", "GI_OPTIMAL", "ActiveSetBackend", "gi_kernel"]

@@ -2,8 +2,13 @@
 
 See the package docstring for the QP. :class:`RedundantAllocator` preallocates the QP data,
 compiles its fill kernel and builds a persistent backend in ``__init__``; per step
-:meth:`~RedundantAllocator.allocate_fast` overwrites the data in place, hands the backend a
-hint of what changed and checks the answer. :func:`allocate` is the one-off convenience.
+:meth:`~RedundantAllocator.allocate_fast` overwrites the data in place, checks it (finite,
+bounds not crossing, rows within reach of the force bounds), hands the backend a hint of what
+changed and verifies the answer against the bounds and rows (DESIGN §6c). A problem that
+fails the data check never reaches the solver; an answer that fails the verification is not
+used: the step then applies the safe command of :func:`~._kernels.safe_kernel` with
+``found=False`` (strict mode: :class:`~visalign_opt.exceptions.AllocationInfeasible`).
+:func:`allocate` is the one-off convenience.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 
@@ -20,13 +26,41 @@ from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
 from ...stage.kinematics import signed_minors
-from ._kernels import SCRATCH_SHAPE, fill_kernel, pack_config, post_kernel
-from .backends import Backend, backend_name, make_backend
+from ._kernels import (
+    ABSENT,
+    REJECT_CONTRADICTORY,
+    REJECT_NONFINITE,
+    REJECT_SHAPE,
+    REJECTED,
+    SAFE_PROVEN_FEASIBLE,
+    SAFE_PROVEN_INFEASIBLE,
+    SAFE_STAGE_BRAKING,
+    SAFE_STAGE_EXACT,
+    SAFE_STAGE_MASK,
+    SAFE_STAGE_ZERO,
+    SCRATCH_SHAPE,
+    VIOLATION_NONFINITE,
+    VIOLATION_SHAPE,
+    check_problem,
+    fill_kernel,
+    pack_config,
+    post_kernel,
+    safe_kernel,
+)
+from .backends import INFEASIBLE, Backend, BackendError, backend_name, make_backend
 from .problem import (
     BIG,
     CHANGED_ALL,
     CHANGED_G,
     CHANGED_H,
+    SAFE_BRAKING,
+    SAFE_EXACT,
+    SAFE_ZERO,
+    STATUS_CONTRADICTORY,
+    STATUS_INFEASIBLE,
+    STATUS_NONFINITE,
+    STATUS_SOLVER_FAILED,
+    STATUS_UNVERIFIED,
     AllocationProblem,
     AllocationResult,
     Constraint,
@@ -37,6 +71,9 @@ from .problem import (
 # copy of a recorded problem (solve_problem), not the live data
 _SAW_RECORDED = 4
 _clock = time.perf_counter
+_SAFE_NAMES = {SAFE_STAGE_EXACT: SAFE_EXACT, SAFE_STAGE_BRAKING: SAFE_BRAKING,
+               SAFE_STAGE_ZERO: SAFE_ZERO}
+_F64 = np.dtype(np.float64)
 
 
 class _QPData:
@@ -107,14 +144,25 @@ class RedundantAllocator:
         cbf_rate: discrete control-barrier rate γ in (0, 1]: per step the free distance to
             the limit may shrink by at most this fraction.
         velocity_limit: optional joint-speed limit [m/s].
-        strict: raise :class:`AllocationInfeasible` instead of falling back.
+        strict: raise :class:`AllocationInfeasible` instead of applying the safe command.
+        time_limit: wall-time limit of one solver call [s] (default 0.1: a guard against
+            hangs, not a deadline; set the control period for one), passed to the backends
+            that take one; every backend also has an iteration limit (see :mod:`.backends`).
+        solver_settings: settings passed to the backend's solver (names as the solver's).
+
+    A result has ``found=True`` only when the backend's answer passed the check documented
+    on :class:`~visalign_opt.control.allocation.AllocationResult`. Otherwise lenient mode
+    applies (and anchors the smoothness term on) the safe command, and strict mode raises
+    :class:`AllocationInfeasible` carrying the problem and that result.
     """
 
     def __init__(self, stage: Stage, params: PlantParams | None = None, dt: float = 1e-3, *,
                  backend: str | Backend = "daqp", failed: Iterable[int | str] = (),
                  reserve: float = 0.0, internal_weight: float = 1e-2, smoothness: float = 1e-4,
                  stroke_margin: float = 20e-6, brake_accel: float = 5.0, cbf_rate: float = 0.2,
-                 velocity_limit: float | None = None, strict: bool = False) -> None:
+                 velocity_limit: float | None = None, strict: bool = False,
+                 time_limit: float | None = None,
+                 solver_settings: dict[str, Any] | None = None) -> None:
         if not isinstance(stage, Stage) or stage.n_limbs != 4:
             raise ParameterError("the allocator needs a 4-limb Stage", name="stage")
         params = PlantParams() if params is None else params
@@ -157,7 +205,8 @@ class RedundantAllocator:
                                 brake_accel=positive(brake_accel, "brake_accel"),
                                 rate=gamma / self.dt, dt=self.dt, velocity_limit=vlim)
         self.backend_name = backend_name(backend)
-        self._backend = make_backend(backend, 4, 4)
+        self._backend = make_backend(backend, 4, 4, time_limit=time_limit,
+                                     **(solver_settings or {}))
         lb, ub = np.full(4, -umax), np.full(4, umax)
         for i in self.failed:
             lb[i] = ub[i] = 0.0
@@ -170,11 +219,18 @@ class RedundantAllocator:
         self._recorded_changed = CHANGED_ALL
         self._zeros4 = np.zeros(4)
         self._work = np.zeros(SCRATCH_SHAPE)  # the fill kernel's work array
+        self._safe_lo, self._safe_hi = np.zeros(8), np.zeros(8)  # the safe command's rows
         self.u_prev = np.zeros(4)
         live = self._live
-        fill_kernel(0.0, live.wrench, 0.0, self._zeros4, self._zeros4, True, self._coef,
+        fill_kernel(0.0, np.zeros(3), 0.0, self._zeros4, self._zeros4, True, self._coef,
                     self._w, self._mass_c, self._cfg, self.u_prev, live.jac, live.n, live.H,
-                    live.c, live.G, live.bl.copy(), live.bu.copy(), self._work)  # compile
+                    live.c, live.G, live.bl.copy(), live.bu.copy(), self._work,
+                    live.wrench)  # warm the kernel
+        # compile (or load) the rarely used kernels now, not at the first failed step
+        check_problem(live.H, live.c, live.G, live.bl.copy(), live.bu.copy(), live.jac, live.n,
+                      live.wrench, 0.0)
+        safe_kernel(live.H, live.c, live.G, live.bl, live.bu, SAFE_STAGE_EXACT, np.zeros(4),
+                    self._safe_lo, self._safe_hi)
 
     @property
     def force_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -205,28 +261,55 @@ class RedundantAllocator:
         """Solve one step's allocation (see :meth:`build` for the arguments).
 
         Returns:
-            The result; in lenient mode always finite forces within the bounds.
+            The result; ``found`` only when verified, and in lenient mode always finite
+            forces within the bounds.
 
         Raises:
-            AllocationInfeasible: in strict mode, when the QP has no solution (the problem
-                and the lenient mode's result are attached).
+            InputError: an argument of the wrong type or shape, or not finite.
+            AllocationInfeasible: in strict mode, when no verified solution exists (the
+                problem and the lenient mode's result are attached).
         """
         return self.allocate_fast(*self._checked(pose, wrench, internal_target, q, qd))
 
     def allocate_fast(self, phi: float, wrench: np.ndarray, internal_target: float,
                       q: np.ndarray | None, qd: np.ndarray | None) -> AllocationResult:
-        """:meth:`allocate` without input validation, for the control loop's hot path.
+        """:meth:`allocate` for the control loop's hot path: no argument conversion.
+
+        Values that are not finite reals (NaN, inf, complex) are not an error here: they
+        come from sensors and estimators, and give ``found=False``, status
+        ``"nonfinite_input"`` and zero force (strict mode: :class:`AllocationInfeasible`).
+        Other types (integer, read-only or non-contiguous arrays, Python ints) are converted
+        on a slower path; a wrong shape raises.
 
         Args:
             phi: estimated platform rotation [rad].
-            wrench: desired wrench [N, N, N·m], shape (3,), finite.
+            wrench: desired wrench [N, N, N·m], shape (3,), contiguous float64.
             internal_target: commanded internal force [N].
-            q: joint positions [m], shape (4,), or None (no stroke rows).
-            qd: joint velocities [m/s], shape (4,), or None.
+            q: joint positions [m], shape (4,), contiguous float64, or None (no stroke rows).
+            qd: joint velocities [m/s], shape (4,), contiguous float64, or None.
+
+        Raises:
+            InputError: an argument of the wrong shape or not numeric.
+            AllocationInfeasible: in strict mode, when no verified solution exists.
         """
-        self._fill(phi, wrench, internal_target, q, qd)
-        changed, self._changed = self._changed, 0  # backends ignore the _SAW_RECORDED bit
-        return self._solve(self._live, changed)
+        d = self._live
+        rows_on = q is not None
+        try:
+            code = fill_kernel(phi, wrench, internal_target, q if rows_on else self._zeros4,
+                               qd if rows_on else self._zeros4, rows_on, self._coef, self._w,
+                               self._mass_c, self._cfg, self.u_prev, d.jac, d.n, d.H, d.c,
+                               d.G, d.bl, d.bu, self._work, d.wrench)
+            d.target = internal_target
+        except TypeError:  # not the compiled types: convert (complex values become NaN)
+            self.u_prev = np.array(self.u_prev, dtype=_F64)  # contiguous, as compiled
+            code = self._fill(*self._coerced(phi, wrench, internal_target, q, qd))
+        if code & REJECTED:
+            if code & REJECT_SHAPE:  # raises the InputError naming the argument
+                self._fill(*self._coerced(phi, wrench, internal_target, q, qd))
+            self._changed |= code & CHANGED_ALL  # the backend has not seen these yet
+            return self._rejected(d, code, True, None)
+        changed, self._changed = self._changed | code, 0  # the backend ignores _SAW_RECORDED
+        return self._solve(d, changed)
 
     def last_problem(self) -> AllocationProblem:
         """A copy of the QP data of the most recent :meth:`allocate` / :meth:`build`."""
@@ -237,24 +320,49 @@ class RedundantAllocator:
 
         The force bounds are the problem's. The problem is copied into scratch buffers of its
         own: the live per-step data, :meth:`last_problem` and the smoothness anchor are left
-        as they were.
+        as they were. The copy is checked like a live step's data (non-finite entries,
+        crossing bounds, unreachable rows) before the solver sees it.
+
+        Raises:
+            InputError: not an :class:`AllocationProblem`, or arrays of the wrong shape or
+                not real numbers (NaN and inf are the data check's business, not errors).
+            AllocationInfeasible: in strict mode, when no verified solution exists.
         """
+        if not isinstance(problem, AllocationProblem):
+            raise InputError(f"problem must be an AllocationProblem, got "
+                             f"{type(problem).__name__}", name="problem")
+        H, c = (as_array(problem.objective.H, "problem.objective.H", (4, 4), finite=False),
+                as_array(problem.objective.c, "problem.objective.c", (4,), finite=False))
+        G, lo, hi = (as_array(problem.rows.G, "problem.rows.G", (4, 4), finite=False),
+                     as_array(problem.rows.lo, "problem.rows.lo", (4,), finite=False),
+                     as_array(problem.rows.hi, "problem.rows.hi", (4,), finite=False))
+        lb, ub = (as_array(problem.lb, "problem.lb", (4,), finite=False),
+                  as_array(problem.ub, "problem.ub", (4,), finite=False))
+        jac = as_array(problem.jacobian, "problem.jacobian", (4, 3), finite=False)
+        n = as_array(problem.internal_mode, "problem.internal_mode", (4,), finite=False)
+        wrench = as_array(problem.wrench, "problem.wrench", (3,), finite=False)
+        target = float(as_array(problem.internal_target, "problem.internal_target", (),
+                                finite=False))
         d = self._recorded
         if self._changed & _SAW_RECORDED:  # the backend holds the previous recorded problem
             changed = self._recorded_changed | _differ(d, problem)
         else:
             changed = (self._changed & CHANGED_ALL) | _differ(self._live, problem)
-        np.copyto(d.H, problem.objective.H)
-        np.copyto(d.c, problem.objective.c)
-        np.copyto(d.G, problem.rows.G)
-        d.bl[:4], d.bl[4:] = problem.lb, problem.rows.lo
-        d.bu[:4], d.bu[4:] = problem.ub, problem.rows.hi
-        np.copyto(d.jac, problem.jacobian)
-        np.copyto(d.n, problem.internal_mode)
-        np.copyto(d.wrench, problem.wrench)
-        d.target = problem.internal_target
+        np.copyto(d.H, H)
+        np.copyto(d.c, c)
+        np.copyto(d.G, G)
+        d.bl[:4], d.bl[4:] = lb, lo
+        d.bu[:4], d.bu[4:] = ub, hi
+        np.copyto(d.jac, jac)
+        np.copyto(d.n, n)
+        np.copyto(d.wrench, wrench)
+        d.target = target
         self._changed = 0  # _solve sets CHANGED_ALL when the backend failed
         try:
+            code = check_problem(d.H, d.c, d.G, d.bl, d.bu, d.jac, d.n, d.wrench, d.target)
+            if code & REJECTED:
+                self._changed = CHANGED_ALL  # the backend did not see this problem
+                return self._rejected(d, code, False, problem)
             return self._solve(d, changed, False, problem)
         finally:
             failed = self._changed != 0
@@ -265,6 +373,13 @@ class RedundantAllocator:
     def _checked(self, pose, wrench, internal_target, q, qd):
         if not isinstance(pose, Pose2D):
             raise InputError(f"pose must be a Pose2D, got {type(pose).__name__}", name="pose")
+        for value, name in ((wrench, "wrench"), (q, "q"), (qd, "qd"),
+                            (internal_target, "internal_target"), (pose.phi, "pose.phi")):
+            if np.iscomplexobj(value):  # numpy would drop the imaginary part
+                raise InputError(f"{name} must be real numbers, got complex {value!r}",
+                                 name=name)
+        if not math.isfinite(pose.phi):
+            raise InputError(f"pose.phi must be finite, got {pose.phi!r}", name="pose")
         w = as_array(wrench, "wrench", (3,))
         f = finite(internal_target, "internal_target")  # [N]
         if (q is None) != (qd is None):
@@ -276,27 +391,94 @@ class RedundantAllocator:
         return pose.phi, w, f, q, qd
 
     def _fill(self, phi: float, wrench: np.ndarray, target: float,
-              q: np.ndarray | None, qd: np.ndarray | None) -> None:
-        """Overwrite the preallocated QP data for this step.
+              q: np.ndarray | None, qd: np.ndarray | None) -> int:
+        """Overwrite the preallocated QP data for this step; the fill kernel's code.
 
         ½uᵀHu + cᵀu = ‖Jᵀu − w‖²_W + ρ(nᵀu − f)² + ε‖u − u_prev‖² + const. Stroke rows
         bound the next joint velocity q̇⁺ = q̇ + dt·A u, A = J M⁻¹ Jᵀ (rigid; friction
         neglected: it opposes motion, so the prediction over-estimates the approach speed),
         by min(√(2 a d), γ d / dt, v_max) with d the room left before stroke − margin.
+
+        Returns:
+            CHANGED_* bits, plus REJECT_* bits when the data failed its check.
+
+        Raises:
+            InputError: an input of the wrong length.
         """
         d = self._live
-        d.wrench[:] = wrench
         d.target = target
         rows_on = q is not None
         zeros = self._zeros4
-        self._changed |= fill_kernel(phi, d.wrench, target, q if rows_on else zeros,
-                                     qd if rows_on else zeros, rows_on, self._coef, self._w,
-                                     self._mass_c, self._cfg, self.u_prev, d.jac, d.n, d.H,
-                                     d.c, d.G, d.bl, d.bu, self._work)
+        code = fill_kernel(phi, wrench, target, q if rows_on else zeros,
+                           qd if rows_on else zeros, rows_on, self._coef, self._w,
+                           self._mass_c, self._cfg, self.u_prev, d.jac, d.n, d.H, d.c, d.G,
+                           d.bl, d.bu, self._work, d.wrench)
+        if code & REJECT_SHAPE:
+            for value, name, shape in ((wrench, "wrench", (3,)), (q, "q", (4,)),
+                                       (qd, "qd", (4,)), (self.u_prev, "u_prev", (4,))):
+                if value is not None:
+                    as_array(value, name, shape, finite=False)
+        self._changed |= code & CHANGED_ALL
+        return code
+
+    @staticmethod
+    def _coerced(phi: Any, wrench: Any, target: Any, q: Any,
+                 qd: Any) -> tuple[float, np.ndarray, float, np.ndarray | None,
+                                   np.ndarray | None]:
+        """allocate_fast's inputs as the fill kernel's types (its slow path).
+
+        Complex values are replaced by NaN (then refused as not finite); anything that is not
+        numeric, or of the wrong shape, raises :class:`InputError`.
+        """
+        def scalar(value: Any, name: str) -> float:
+            if np.iscomplexobj(value):
+                return math.nan
+            return float(as_array(value, name, (), finite=False))
+
+        def array(value: Any, name: str, shape: tuple[int]) -> np.ndarray:
+            if np.iscomplexobj(value):
+                if np.shape(value) != shape:  # raise the shape error
+                    as_array(np.zeros(np.shape(value)), name, shape)
+                return np.full(shape, math.nan)
+            return np.array(as_array(value, name, shape, finite=False), dtype=_F64)
+
+        if (q is None) != (qd is None):
+            raise InputError("q and qd must be given together (stroke rows need both)",
+                             name="q")
+        return (scalar(phi, "phi"), array(wrench, "wrench", (3,)),
+                scalar(target, "internal_target"),
+                None if q is None else array(q, "q", (4,)),
+                None if qd is None else array(qd, "qd", (4,)))
+
+    def _rejected(self, d: _QPData, code: int, anchor: bool,
+                  problem: AllocationProblem | None) -> AllocationResult:
+        """A step whose data failed its check (the solver was not called)."""
+        t0 = _clock()
+        if code & REJECT_NONFINITE:
+            parts = [f"{name} {_fmt(value)}" for name, value in (
+                ("wrench", d.wrench), ("internal target", d.target),
+                ("Jacobian (pose)", d.jac), ("linear term", d.c), ("Hessian", d.H),
+                ("rows (q, qd)", d.G), ("lower bounds", d.bl), ("upper bounds", d.bu))
+                if not np.all(np.isfinite(value))]
+            return self._recover(d, t0, anchor, problem, STATUS_NONFINITE,
+                                 "not finite: " + ("; ".join(parts) or "the request"),
+                                 called=False)
+        if code & REJECT_CONTRADICTORY:
+            k = int(np.argmax(d.bl - d.bu))
+            return self._recover(d, t0, anchor, problem, STATUS_CONTRADICTORY,
+                                 f"{_constraint_name(self.stage, k)}: lower bound "
+                                 f"{d.bl[k]:.6g} N above upper bound {d.bu[k]:.6g} N (joint "
+                                 "beyond its stroke?)", called=False)
+        lo_gap, hi_gap = _reach_gaps(d)
+        k = int(np.argmax(np.maximum(lo_gap, hi_gap)))
+        return self._recover(d, t0, anchor, problem, STATUS_INFEASIBLE,
+                             f"{_constraint_name(self.stage, 4 + k)} beyond what the force "
+                             f"bounds can reach by {max(lo_gap[k], hi_gap[k]):.6g} N (stage "
+                             "too fast near a stop?)", called=False)
 
     def _solve(self, d: _QPData, changed: int, anchor: bool = True,
                problem: AllocationProblem | None = None) -> AllocationResult:
-        """Solve the QP in ``d`` and check the answer; fall back when that fails.
+        """Solve the checked QP in ``d`` and verify the answer; the safe command if not.
 
         Args:
             d: the QP data (live or scratch).
@@ -305,66 +487,112 @@ class RedundantAllocator:
             problem: the problem to attach to an error (default: a copy of ``d``).
         """
         t0 = _clock()
+        backend = self._backend
         try:
-            u = self._backend.solve(d.H, d.c, d.G, d.bl, d.bu, changed)
-        except Exception as err:  # a foreign solver error is a failed solve here
-            return self._recover(d, t0, anchor, problem, err)
+            u = backend.solve(d.H, d.c, d.G, d.bl, d.bu, changed)
+        except BackendError as err:
+            return self._recover(d, t0, anchor, problem, STATUS_SOLVER_FAILED, str(err), err)
         if u is None:
-            return self._recover(d, t0, anchor, problem, None)
+            reason = getattr(backend, "last_status", "failed")
+            status = STATUS_INFEASIBLE if reason == INFEASIBLE else STATUS_SOLVER_FAILED
+            return self._recover(d, t0, anchor, problem, status,
+                                 f"backend {self.backend_name!r} reported {reason!r}")
         residual = np.empty(3)
         active = np.empty(8, dtype=np.bool_)
-        internal, limited = post_kernel(u, d.jac, d.n, d.wrench, d.G, d.bl, d.bu, residual,
-                                        active)
-        if math.isnan(internal):  # u not finite
-            return self._recover(d, t0, anchor, problem, None)
-        solve_time = _clock() - t0
+        try:
+            internal, limited, violated = post_kernel(u, d.jac, d.n, d.wrench, d.G, d.bl,
+                                                      d.bu, residual, active)
+        except TypeError:  # not a float64 vector
+            violated = VIOLATION_NONFINITE
+        if violated >= 0:
+            return self._recover(d, t0, anchor, problem, STATUS_UNVERIFIED,
+                                 self._violation(d, u, violated))
         if anchor:
             self.u_prev = u
-        return AllocationResult(True, u, residual, internal, active, solve_time, "optimal",
+        return AllocationResult(True, u, residual, internal, active, _clock() - t0, "optimal",
                                 limited)
 
+    def _violation(self, d: _QPData, u: object, violated: int) -> str:
+        """What the backend's rejected answer violated, in words."""
+        head = f"backend {self.backend_name!r} reported a solution that "
+        if violated == VIOLATION_SHAPE or violated == VIOLATION_NONFINITE:
+            return head + f"is not a finite float vector of shape (4,): {u!r}"
+        x = np.asarray(u, dtype=float)
+        value = x[violated] if violated < 4 else float(d.G[violated - 4] @ x)
+        lo, hi = d.bl[violated], d.bu[violated]
+        excess = max(lo - value if lo > -ABSENT else 0.0, value - hi if hi < ABSENT else 0.0)
+        return head + (f"violates {_constraint_name(self.stage, violated)} by {excess:.6g} N "
+                       f"({value:.6g} N, bounds {lo:.6g} .. {hi:.6g} N)")
+
     def _recover(self, d: _QPData, t0: float, anchor: bool, problem: AllocationProblem | None,
-                 error: Exception | None) -> AllocationResult:
-        """After a failed solve: the fallback command, or (strict) AllocationInfeasible."""
-        self._changed = CHANGED_ALL  # the backend's workspace is suspect: resend everything
-        u, status = self._fallback(d)
+                 status: str, detail: str, error: Exception | None = None, *,
+                 called: bool = True) -> AllocationResult:
+        """No verified solution: the safe command, or (strict) AllocationInfeasible.
+
+        Args:
+            d: the QP data.
+            t0: when the step's solve started [s, perf_counter].
+            anchor: make the safe command the next smoothness anchor (lenient mode).
+            problem: the problem to attach to an error (default: a copy of ``d``).
+            status: the result status (why there is no solution).
+            detail: one line explaining it.
+            error: the backend's exception, if it raised.
+            called: the backend was called (its workspace is then suspect).
+        """
+        if called:
+            self._changed = CHANGED_ALL  # resend everything at the next call
+            reset = getattr(self._backend, "reset", None)
+            if reset is not None:
+                reset()
+        u = np.zeros(4)
+        if status == STATUS_NONFINITE:
+            first = SAFE_STAGE_ZERO
+        elif called:  # the data passed its check: the exact solver may still solve it
+            first = SAFE_STAGE_EXACT
+        else:  # known infeasible
+            first = SAFE_STAGE_BRAKING
+        stage = safe_kernel(d.H, d.c, d.G, d.bl, d.bu, first, u, self._safe_lo, self._safe_hi)
+        # the status names the problem, whatever the backend said about it
+        if stage & SAFE_PROVEN_INFEASIBLE:
+            status = STATUS_INFEASIBLE
+            detail += "; the rows admit no u within the force bounds (active-set check)"
+        elif stage & SAFE_PROVEN_FEASIBLE and status == STATUS_INFEASIBLE:
+            status = STATUS_SOLVER_FAILED
+            detail += ", but the rows do admit a u within the force bounds (active-set check)"
         residual = np.empty(3)
         active = np.empty(8, dtype=np.bool_)
-        internal, limited = post_kernel(u, d.jac, d.n, d.wrench, d.G, d.bl, d.bu, residual,
-                                        active)
+        internal, limited, _ = post_kernel(u, d.jac, d.n, d.wrench, d.G, d.bl, d.bu, residual,
+                                           active)
         result = AllocationResult(False, u, residual, internal, active, _clock() - t0, status,
-                                  limited)
+                                  limited, _SAFE_NAMES[stage & SAFE_STAGE_MASK], detail)
         if self.strict:
-            problem = d.problem() if problem is None else problem
-            if error is not None:
-                raise AllocationInfeasible(f"backend {self.backend_name!r} failed: {error}",
-                                           problem=problem, result=result) from error
             raise AllocationInfeasible(
-                "allocation QP infeasible: the stroke/velocity rows cannot be met within the "
-                "force bounds (stage too fast near a stop?); use strict=False to get the best "
-                "force-feasible command (attached here as .result)", problem=problem,
-                result=result)
+                f"allocation not found ({status}): {detail}; use strict=False to apply the safe "
+                f"command ({result.safe_command}, attached here as .result)",
+                problem=d.problem() if problem is None else problem, result=result) from error
         if anchor:
             self.u_prev = u
         return result
 
-    def _fallback(self, d: _QPData) -> tuple[np.ndarray, str]:
-        """Best force-feasible command: rows relaxed to what the box allows, else dropped."""
-        G, lb, ub = d.G, d.bl[:4], d.bu[:4]
-        reach_lo = np.minimum(G * lb, G * ub).sum(axis=1)
-        reach_hi = np.maximum(G * lb, G * ub).sum(axis=1)
-        relaxed = (np.concatenate([lb, np.minimum(d.bl[4:], reach_hi)]),
-                   np.concatenate([ub, np.maximum(d.bu[4:], reach_lo)]))
-        dropped = (np.concatenate([lb, np.full(4, -BIG)]), np.concatenate([ub, np.full(4, BIG)]))
-        for (bl, bu), status in ((relaxed, "relaxed_rows"), (dropped, "bounds_only")):
-            try:
-                u = self._backend.solve(d.H, d.c, G, bl, bu, CHANGED_ALL)
-            except Exception:  # noqa: BLE001 - try the next, weaker problem
-                u = None
-            if u is not None and np.all(np.isfinite(u)):
-                return u, status
-        # last resort, always defined: the previous command clipped to the bounds
-        return np.clip(np.nan_to_num(self.u_prev), lb, ub), "bounds_only"
+
+def _fmt(values: object) -> str:
+    """A one-line text of an array for a message."""
+    return np.array2string(np.asarray(values), precision=4, separator=", ",
+                           max_line_width=10**6).replace("\n", "")
+
+
+def _constraint_name(stage: Stage, k: int) -> str:
+    """The name of constraint k: 0..3 the force bound of a joint, 4..7 its stroke row."""
+    names = stage.names
+    return f"force bound of {names[k]}" if k < 4 else f"stroke row of {names[k - 4]}"
+
+
+def _reach_gaps(d: _QPData) -> tuple[np.ndarray, np.ndarray]:
+    """How far each row's bounds are beyond what the force box can reach [N], each (4,)."""
+    lb, ub = d.bl[:4], d.bu[:4]
+    reach_lo = np.minimum(d.G * lb, d.G * ub).sum(axis=1)
+    reach_hi = np.maximum(d.G * lb, d.G * ub).sum(axis=1)
+    return d.bl[4:] - reach_hi, reach_lo - d.bu[4:]
 
 
 def _failed_indices(failed: Iterable[int | str], names: tuple[str, ...]) -> tuple[int, ...]:

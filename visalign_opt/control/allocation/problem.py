@@ -77,20 +77,59 @@ class AllocationProblem:
     internal_target: float
 
 
+#: the result statuses: why an allocation was or was not found (see :class:`AllocationResult`)
+STATUS_OPTIMAL = "optimal"
+STATUS_NONFINITE = "nonfinite_input"
+STATUS_CONTRADICTORY = "contradictory_rows"
+STATUS_INFEASIBLE = "infeasible_rows"
+STATUS_SOLVER_FAILED = "solver_failed"
+STATUS_UNVERIFIED = "unverified"
+STATUSES = (STATUS_OPTIMAL, STATUS_NONFINITE, STATUS_CONTRADICTORY, STATUS_INFEASIBLE,
+            STATUS_SOLVER_FAILED, STATUS_UNVERIFIED)
+
+#: the safe commands applied when no verified solution exists (see :class:`AllocationResult`)
+SAFE_EXACT = "active_set_qp"
+SAFE_BRAKING = "braking"
+SAFE_ZERO = "zero_force"
+
+
 @dataclass(slots=True)
 class AllocationResult:
     """The allocator's answer for one step, with its evidence.
 
+    ``found`` is True only for a *verified* solution: the backend reported success and the
+    returned u was checked (finite; within the force bounds to 1 mN + 1e-6 relative, then
+    clipped onto them; every stroke / velocity row within 1 mN + 1e-6 of max(|G u|, |bound|)).
+    Otherwise ``u`` is the safe command named by ``safe_command`` and ``status`` says why.
+
     Attributes:
-        found: the full QP (all constraints) was solved to optimality.
+        found: a verified solution of the full QP (all constraints).
         u: motor forces [N], shape (4,); always finite and within the force bounds.
-        wrench_residual: Jᵀu − w* [N, N, N·m], shape (3,).
-        internal_force: nᵀu, the internal component of the commanded forces [N].
+        wrench_residual: Jᵀu − w* [N, N, N·m], shape (3,) (NaN where the request was not
+            finite).
+        internal_force: nᵀu, the internal component of the commanded forces [N] (NaN where
+            the pose was not finite).
         active: which constraints are at a bound, shape (4 + m,): force bounds, then rows.
-        solve_time: wall time of the solver call(s) [s].
-        status: ``"optimal"``, ``"relaxed_rows"`` (stroke rows relaxed to what the force
-            bounds allow) or ``"bounds_only"`` (stroke rows dropped).
+        solve_time: wall time of the solver call(s) and checks [s].
+        status: ``"optimal"`` (found), or why not: ``"nonfinite_input"`` (NaN, inf or complex
+            values in the request or in the QP data made from it; the solver is not called),
+            ``"contradictory_rows"`` (a lower bound above its upper bound; not called),
+            ``"infeasible_rows"`` (a row the force bounds cannot meet, found before the call,
+            or the solver's own infeasibility verdict), ``"solver_failed"`` (the solver
+            stopped without a solution: iteration or time limit, numerical failure, or its
+            error) or ``"unverified"`` (the solver claimed a solution that failed the check).
         limited: any constraint is active, not counting fixed bounds (a failed actuator).
+        safe_command: ``""`` when found; else the command applied (the first that passes
+            the same check), see :func:`~visalign_opt.control.allocation._kernels.safe_kernel`:
+            ``"active_set_qp"`` (after a backend failure or a rejected answer: the full QP
+            solved by the compiled active-set method), ``"braking"`` (force bounds; each
+            stroke row widened just enough to admit zero force, so no joint is accelerated
+            towards a stop its row is braking it from; those rows pushed as far towards
+            their bounds as the force bounds allow; then the wrench tracked with what is
+            left) or ``"zero_force"`` (zero, clipped to the force bounds: for non-finite
+            data, or if the braking problem fails numerically).
+        detail: a one-line explanation (the solver's status, the violated constraint), or
+            ``""``.
     """
 
     found: bool
@@ -101,7 +140,11 @@ class AllocationResult:
     solve_time: float
     status: str
     limited: bool = False
+    safe_command: str = ""
+    detail: str = ""
 
 
-__all__ = ["BIG", "CHANGED_ALL", "CHANGED_G", "CHANGED_H", "AllocationProblem",
-           "AllocationResult", "Constraint", "Objective"]
+__all__ = ["BIG", "CHANGED_ALL", "CHANGED_G", "CHANGED_H", "SAFE_BRAKING", "SAFE_EXACT",
+           "SAFE_ZERO", "STATUSES", "STATUS_CONTRADICTORY", "STATUS_INFEASIBLE",
+           "STATUS_NONFINITE", "STATUS_OPTIMAL", "STATUS_SOLVER_FAILED", "STATUS_UNVERIFIED",
+           "AllocationProblem", "AllocationResult", "Constraint", "Objective"]

@@ -27,6 +27,8 @@ from .limits import STILL, KinematicLimits, check_dynamics, usable_force
 from .trajectory import Trajectory, pose_terms, require_paper, stroke_interval, z_of_pose
 
 _OBJECTIVES = ("min_time", "min_jerk")
+_OSQP_MAX_ITER = 100000  # OSQP iterations per QP solve (CasADi's OSQP has no time limit)
+_QRQP_MAX_ITER = 1000  # qrqp iterations per QP solve
 
 
 @dataclass(frozen=True)
@@ -108,19 +110,29 @@ class TrajectoryPlanner:
         duration: the fixed move time for ``"min_jerk"`` [s] (``plan`` may override it).
         n_intervals: grid segments N (accuracy ~0.1 % of the bound at 40).
         solver: CasADi conic plugin for the LP/QP; default ``"highs"`` for the minimum-time LP
-            and ``"osqp"`` (tolerance 1e-6, polished) for the minimum-jerk QP, on which
-            HiGHS and qrqp stop early here.
-        solver_options: extra options for that plugin.
+            and ``"osqp"`` for the minimum-jerk QP, on which HiGHS and qrqp stop early here
+            (OSQP runs at tolerance 1e-6, polished, whenever it is chosen).
+        solver_options: extra options for that plugin, merged into the defaults here (a
+            plugin's own option dict, e.g. ``{"highs": {...}}``, key by key).
         tol: accepted relative loss of optimality from the tangents of T², T³ (stops the
             Newton iteration on T).
         max_iterations: most LP/QP solves per plan.
+        time_limit: wall-time budget of one :meth:`plan` [s]. It is checked after every
+            LP/QP solve, and each solve is bounded too: HiGHS gets it as its
+            ``time_limit``; the CasADi OSQP interface has no clock, so OSQP is bounded by
+            ``max_iter`` (100000, ~1 s on the minimum-jerk QP); qrqp by ``max_iter`` 1000;
+            another plugin by whatever limit ``solver_options`` gives it. A plan therefore
+            returns or raises within about ``time_limit`` plus one solve.
+
+    Every plan is bounded: at most ``max_iterations`` solves, each with the limits above, and
+    the ``time_limit`` budget; hitting any of them raises :class:`TrajectoryInfeasible`.
     """
 
     def __init__(self, stage: Stage, limits: KinematicLimits,
                  dynamics: PlantParams | None = None, *, objective: str = "min_time",
                  duration: float | None = None, n_intervals: int = 40, solver: str | None = None,
                  solver_options: dict[str, Any] | None = None, tol: float = 1e-6,
-                 max_iterations: int = 30) -> None:
+                 max_iterations: int = 30, time_limit: float = 10.0) -> None:
         self.h = require_paper(stage)
         if not isinstance(limits, KinematicLimits):
             raise ParameterError("limits must be a KinematicLimits", name="limits")
@@ -135,6 +147,10 @@ class TrajectoryPlanner:
         self.objective, self.n = objective, n_intervals
         self.duration = None if duration is None else positive(duration, "duration")
         self.tol, self.max_iterations = positive(tol, "tol"), int(max_iterations)
+        if self.max_iterations < 1:
+            raise ParameterError(f"max_iterations must be >= 1, got {max_iterations!r}",
+                                 name="max_iterations", value=max_iterations)
+        self.time_limit = positive(time_limit, "time_limit")
         if dynamics is not None:  # fail early if friction leaves no force at all
             usable_force(dynamics, stage, limits.velocity)
         self._scale = (1.0, 1.0, 1.0) if objective == "min_time" else (
@@ -206,14 +222,19 @@ class TrajectoryPlanner:
         opts: dict[str, Any] = {"error_on_fail": False}
         if solver is None:
             solver = "highs" if self.objective == "min_time" else "osqp"
-            if solver == "osqp":
-                opts["osqp"] = {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
-                                "max_iter": 100000, "polish": True}
-        if solver == "qrqp":
-            opts.update(print_iter=False, print_header=False, print_info=False)
+        if solver == "osqp":  # the CasADi OSQP interface takes no time limit
+            opts["osqp"] = {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
+                            "max_iter": _OSQP_MAX_ITER, "polish": True}
+        elif solver == "qrqp":
+            opts.update(print_iter=False, print_header=False, print_info=False,
+                        max_iter=_QRQP_MAX_ITER)
         elif solver == "highs":
-            opts["highs"] = {"output_flag": False}
-        opts.update(solver_options)
+            opts["highs"] = {"output_flag": False, "time_limit": self.time_limit}
+        for key, value in solver_options.items():  # merge the plugin's own option dict
+            if isinstance(value, dict) and isinstance(opts.get(key), dict):
+                opts[key] = {**opts[key], **value}
+            else:
+                opts[key] = value
         try:
             self._solver = ca.qpsol("trajectory_lp", solver, {"x": x, "p": p, "f": f, "g": g},
                                     opts)
@@ -277,7 +298,11 @@ class TrajectoryPlanner:
 
         Raises:
             TrajectoryInfeasible: the ends are beyond the stroke, the limits cannot be met in
-                the fixed duration, or the solver failed (``diagnostics`` has its stats).
+                the fixed duration, the solver failed, or the plan hit ``max_iterations`` or
+                ``time_limit``; ``diagnostics`` has ``reason`` (``"solver_failed"``,
+                ``"iteration_limit"`` (of one solve), ``"time_limit"`` or
+                ``"not_converged"`` (``max_iterations`` solves)), the solver's statuses, the
+                iteration count, the elapsed time and the last T_k.
         """
         t_start = time.perf_counter()
         q0, q1 = move_ends(self.stage, p0, p1)
@@ -318,12 +343,19 @@ class TrajectoryPlanner:
             sol = self._solver(p=p, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg, **start)
             stats = self._solver.stats()
             status.append(str(stats.get("return_status", "")))
-            if not stats.get("success", False):
+            elapsed = time.perf_counter() - t_start
+            out_of_time = elapsed > self.time_limit or "time limit" in status[-1].lower()
+            if not stats.get("success", False) or out_of_time:
+                reason = ("time_limit" if out_of_time else "iteration_limit"
+                          if "iter" in status[-1].lower() else "solver_failed")
+                what = (f"exceeded its time limit of {self.time_limit:.6g} s"
+                        if out_of_time else "failed")
                 raise TrajectoryInfeasible(
-                    f"{self.objective} plan failed: solver {self.solver_name} returned "
-                    f"{status[-1]!r} (iteration {it}, T_k = {Tk:.6g} s)",
-                    diagnostics={"stats": stats, "iterations": it, "T_k": Tk,
-                                 "statuses": status})
+                    f"{self.objective} plan {what}: solver {self.solver_name} returned "
+                    f"{status[-1]!r} (iteration {it}, {elapsed:.3g} s, T_k = {Tk:.6g} s)",
+                    diagnostics={"reason": reason, "stats": stats, "iterations": it,
+                                 "T_k": Tk, "statuses": status, "elapsed_s": elapsed,
+                                 "time_limit_s": self.time_limit})
             x = np.asarray(sol["x"]).ravel()
             start = {"x0": x, "lam_x0": np.asarray(sol["lam_x"]).ravel(),
                      "lam_g0": np.asarray(sol["lam_g"]).ravel()}
@@ -339,7 +371,10 @@ class TrajectoryPlanner:
         else:
             raise TrajectoryInfeasible(
                 f"{self.objective} plan did not converge in {self.max_iterations} iterations",
-                diagnostics={"statuses": status, "T_k": Tk})
+                diagnostics={"reason": "not_converged", "statuses": status, "T_k": Tk,
+                             "iterations": self.max_iterations,
+                             "elapsed_s": time.perf_counter() - t_start,
+                             "time_limit_s": self.time_limit})
         _, s_nodes, s1_nodes, s2_nodes, jerk, _ = self._unpack(x)
         law = JerkLaw(Tk if T_fixed is None else T_fixed,
                       np.column_stack([s_nodes, s1_nodes, s2_nodes]), jerk)

@@ -32,6 +32,12 @@ from ..result import DetectionStop, RawMarks, Status, Timer
 from .base import DetectionMethod
 
 MIN_SCORE = 0.6  # normalised correlation below this is "not found" (wrong matches score ~0.5)
+#: the same for the point correlation: its few points let noise and the other mark score up to
+#: ~0.66 where no mark is, while true marks score >= 0.97 (nominal and harsh frames)
+MIN_SCORE_PC = 0.8
+#: a found mark's window must vary by at least this share of the frame's grey-level range
+#: (standard deviation; a real mark's window has about 0.45 of the mark contrast)
+MIN_TEXTURE = 0.1
 
 
 def _template(spec: MarkSpec, kind: str, angle: float = 0.0) -> tuple[np.ndarray, int]:
@@ -52,14 +58,14 @@ def _no_nan(score: np.ndarray) -> np.ndarray:
 
 
 def _scored(ring: tuple[float, float], s_ring: float, cross: tuple[float, float],
-            angle: float, s_cross: float) -> RawMarks:
-    """The marks, or stop with the status of the mark(s) that correlate below MIN_SCORE."""
-    if s_ring < MIN_SCORE and s_cross < MIN_SCORE:
+            angle: float, s_cross: float, min_score: float = MIN_SCORE) -> RawMarks:
+    """The marks, or stop with the status of the mark(s) that correlate below ``min_score``."""
+    if s_ring < min_score and s_cross < min_score:
         raise DetectionStop(Status.NO_MARKS, f"correlation too low (ring {s_ring:.2f}, cross "
                                              f"{s_cross:.2f})")
-    if s_ring < MIN_SCORE:
+    if s_ring < min_score:
         raise DetectionStop(Status.CIRCLE_MISSING, f"ring correlation too low ({s_ring:.2f})")
-    if s_cross < MIN_SCORE:
+    if s_cross < min_score:
         raise DetectionStop(Status.CROSS_MISSING, f"cross correlation too low ({s_cross:.2f})")
     return RawMarks(ring, cross, angle, None)
 
@@ -76,18 +82,73 @@ class _Baseline(DetectionMethod):
     def __init__(self, spec: MarkSpec, *, factor: int, n_rays: int) -> None:
         super().__init__(spec, factor=factor, n_rays=n_rays)
         self.ring_t, self.ring_half = _template(spec, "ring")
+        #: the smallest frame side the search can be run on [px] (subclasses widen it)
+        self.min_side = self.ring_t.shape[0]
 
     def detect(self, image: np.ndarray, frame: np.ndarray, timer: Timer,
                branch: list[str]) -> RawMarks:
         """Find the marks (see :meth:`DetectionMethod.detect`); ``branch`` stays empty."""
         img = frame
         h, w = img.shape
-        if h < self.ring_t.shape[0] or w < self.ring_t.shape[1]:
-            raise DetectionStop(Status.NO_MARKS,
-                                f"image {img.shape} is smaller than the ring template")
+        if min(h, w) < self.min_side:
+            raise DetectionStop(Status.NO_MARKS, f"image {img.shape} is smaller than the "
+                                                 f"{self.min_side} px the {self.name} search "
+                                                 "needs to hold the marks")
         if float(img.max()) == float(img.min()):
             raise DetectionStop(Status.NO_MARKS, "constant image")
-        return self._find(img, timer)
+        raw = self._find(img, timer)
+        self._require_in_view(raw, img.shape)
+        self._require_visible(raw, img)
+        return raw
+
+    def _require_visible(self, raw: RawMarks, img: np.ndarray) -> None:
+        """Stop when a found mark's window is nearly flat: a correlation peak on no structure.
+
+        Normalised correlation divides by the window's own spread, so on a (nearly) flat part
+        of the frame it can score high on nothing. A real mark covers about a third of its
+        window, so the window's standard deviation is about 0.45 of the mark contrast; a
+        window below :data:`MIN_TEXTURE` of the frame's grey-level range holds no mark.
+        """
+        span = float(img.max()) - float(img.min())
+        h, w = img.shape
+        missing = []
+        for centre, reach, what in ((raw.circle, self.spec.ring_outer_radius, "ring"),
+                                    (raw.cross, self.spec.cross_extent, "cross")):
+            if centre is None:
+                continue
+            x, y = centre
+            x0, x1 = max(int(x - reach), 0), min(int(x + reach) + 1, w)
+            y0, y1 = max(int(y - reach), 0), min(int(y + reach) + 1, h)
+            window = img[y0:y1, x0:x1]
+            if window.size == 0 or float(window.std()) < MIN_TEXTURE * span:
+                missing.append(what)
+        if len(missing) == 2 or (missing == ["ring"] and self.ring_only):
+            raise DetectionStop(Status.NO_MARKS, "correlation peaks on flat parts of the frame")
+        if missing == ["ring"]:
+            raise DetectionStop(Status.CIRCLE_MISSING, "the ring's peak is on a flat window")
+        if missing == ["cross"]:
+            raise DetectionStop(Status.CROSS_MISSING, "the cross's peak is on a flat window")
+
+    def _require_in_view(self, raw: RawMarks, shape: tuple[int, ...]) -> None:
+        """Stop with ``out_of_fov`` when a found mark would reach beyond the image border.
+
+        A correlation peak (or a Hough circle) near the border is a mark cut by it, whose
+        centre cannot be trusted.
+        """
+        h, w = shape[:2]
+        # the search keeps a template (the mark plus a margin) inside the frame, so a peak at
+        # the edge of the search range is a mark cut by the border, found where it fits
+        margin = 1.5
+        for centre, reach, what in ((raw.circle, self.spec.ring_outer_radius, "ring"),
+                                    (raw.cross, self.spec.cross_extent, "cross")):
+            if centre is None:
+                continue
+            x, y = centre
+            half = math.ceil(reach) + 6 if self.name in ("ncc", "ncc_rot") else reach
+            if x - half < margin or y - half < margin or x + half > w - 1 - margin or \
+                    y + half > h - 1 - margin:
+                raise DetectionStop(Status.OUT_OF_FOV, f"the {what} at ({x:.1f}, {y:.1f}) px "
+                                                       "is cut by the image border")
 
     @abc.abstractmethod
     def _find(self, img: np.ndarray, timer: Timer) -> RawMarks:
@@ -104,6 +165,7 @@ class NCC(_Baseline):
         self.angles = self._angles()
         self.cross_t = [_template(spec, "cross", a)[0] for a in self.angles]
         self.cross_half = _template(spec, "cross")[1]
+        self.min_side = max(self.min_side, 2 * self.cross_half + 1)
 
     @staticmethod
     def _angles() -> np.ndarray:
@@ -159,12 +221,15 @@ class PointCorrelation(_Baseline):
         super().__init__(spec, factor=factor, n_rays=n_rays)
         self.angles = np.deg2rad(np.arange(0.0, 90.0, 3.0))
         self._points()
+        # the search grid keeps each mark's points 7 px inside the frame (see _grid)
+        reach = max(spec.ring_outer_radius, spec.cross_extent) + 7
+        self.min_side = max(self.min_side, 2 * math.ceil(reach) + 2)
 
     def _find(self, img: np.ndarray, timer: Timer) -> RawMarks:
         ring, s_ring = self._ring(img)
         cross, angle, s_cross = self._cross(img)
         timer.lap("pc")
-        return _scored(ring, s_ring, cross, angle, s_cross)
+        return _scored(ring, s_ring, cross, angle, s_cross, MIN_SCORE_PC)
 
     def _points(self) -> None:
         """Template point sets.
