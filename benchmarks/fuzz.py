@@ -1137,10 +1137,20 @@ def cli_cases(tmp: Path) -> Iterator[Case]:
 
 def subprocess_cases(tmp: Path) -> Iterator[Case]:
     """A few real processes: the console entry point and scripts started by Python."""
+    from visalign_opt.vision.imageio import write_image
+
     env = {**os.environ, "VISALIGN_FAST": "1", "MPLBACKEND": "Agg"}
     blocker = tmp / "a_file"
     blocker.write_text("x")
+    # corrupt files through a real process: codecs print to the native stderr, which an
+    # in-process run does not see
+    write_image(tmp / "proc_good.png", np.full((64, 64), 128, np.uint8))
+    png = (tmp / "proc_good.png").read_bytes()
+    (tmp / "proc_trunc.png").write_bytes(png[: len(png) // 2])
+    (tmp / "proc_bad.tiff").write_bytes(b"II*\0" + bytes(range(256)) * 2)
     runs = [
+        ([sys.executable, "-m", "visalign_opt.cli", "detect", str(tmp / "proc_trunc.png")], (2,)),
+        ([sys.executable, "-m", "visalign_opt.cli", "detect", str(tmp / "proc_bad.tiff")], (2,)),
         ([sys.executable, "-m", "visalign_opt.cli", "detect", str(tmp / "none.png")], (2,)),
         ([sys.executable, "-m", "visalign_opt.cli", "align", "--json", str(blocker / "m.json")],
          (2,)),
@@ -1177,8 +1187,15 @@ def all_cases(tmp: Path, rng: np.random.Generator, fast: bool) -> list[Case]:
     return cases + (pending[::4] if fast else pending)
 
 
-def summarise_runs(runs: list[tuple[Case, str, str, float]]) -> dict[str, Any]:
-    """Counts per category (target and pending apart), per area, and the failures."""
+def summarise_runs(runs: list[tuple[Case, str, str, float]], tmp: str = "") -> dict[str, Any]:
+    """Counts per category (target and pending apart), per area, and the failures.
+
+    ``tmp``, the scratch folder of the run, is written as ``TMP`` in the labels.
+    """
+
+    def clean(text: str) -> str:
+        return text.replace(tmp, "TMP") if tmp else text
+
     def counts(selected: list[tuple[Case, str, str, float]]) -> dict[str, int]:
         out = dict.fromkeys(CATEGORIES, 0)
         for _, cat, _, _ in selected:
@@ -1189,12 +1206,13 @@ def summarise_runs(runs: list[tuple[Case, str, str, float]]) -> dict[str, Any]:
     pending = [r for r in runs if r[0].pending]
     areas = sorted({r[0].area for r in target})
     by_area = {a: counts([r for r in target if r[0].area == a]) for a in areas}
-    failures = [{"area": c.area, "label": c.label, "category": cat, "detail": detail,
+    failures = [{"area": c.area, "label": clean(c.label), "category": cat,
+                 "detail": clean(detail),
                  "pending": c.pending, "seconds": round(t, 3)}
                 for c, cat, detail, t in runs if cat != HANDLED]
     return {"counts": counts(target), "by_area": by_area, "pending_counts": counts(pending),
             "n_target": len(target), "n_pending": len(pending), "failures": failures,
-            "slowest": sorted(({"label": c.label, "seconds": round(t, 3)}
+            "slowest": sorted(({"label": clean(c.label), "seconds": round(t, 3)}
                                for c, _, _, t in runs), key=lambda d: -d["seconds"])[:5]}
 
 
@@ -1220,7 +1238,7 @@ def main(argv: list[str] | None = None) -> int:
             cat, detail, seconds = run_case(case)
             runs.append((case, cat, detail, seconds))
     elapsed = time.perf_counter() - t0
-    result = summarise_runs(runs)
+    result = summarise_runs(runs, str(tmp))
     rows = [{"area": a, **c} for a, c in result["by_area"].items()]
     rows.append({"area": "**all (target)**", **result["counts"]})
     rows.append({"area": "pending: control/, loop.track & co", **result["pending_counts"]})
@@ -1232,10 +1250,18 @@ def main(argv: list[str] | None = None) -> int:
         print("\n## Failures in the target\n")
         print(markdown_table(bad, ["area", "label", "category", "detail"]))
     pend = [f for f in result["failures"] if f["pending"]]
-    if pend:
-        print(f"\n## Pending failures ({len(pend)}; control/ and loop/align.py, fixed "
+    if pend:  # one row per entry point, argument and category (the JSON lists every call)
+        groups: dict[tuple[str, str], dict[str, Any]] = {}
+        for f in pend:
+            entry = f["label"].split("=")[0] + (")" if "=" in f["label"] else "")
+            row = groups.setdefault((entry, f["category"]), {
+                "entry": entry, "category": f["category"], "calls": 0, "example": f["label"],
+                "detail": f["detail"][:90]})
+            row["calls"] += 1
+        print(f"\n## Pending failures ({len(pend)} calls; control/ and loop/align.py, fixed "
               "elsewhere)\n")
-        print(markdown_table(pend, ["area", "label", "category", "detail"]))
+        print(markdown_table(list(groups.values()),
+                             ["entry", "category", "calls", "example", "detail"]))
     met = all(result["counts"][c] == 0 for c in CATEGORIES if c != HANDLED)
     write_json(args.json or (FAST_JSON if args.fast else DEFAULT_JSON),
                {"benchmark": "fuzz", "seed": known.seed, "fast": args.fast,

@@ -138,8 +138,9 @@ def test_protocol_errors_are_library_errors():
     ctrl.reset(HoldReference(STAGE), np.zeros(4))
     with pytest.raises(InputError):
         ctrl.step(0.0, np.zeros(3))
-    with pytest.raises(InputError):
-        ctrl.step(0.0, [0.0, np.nan, 0.0, 0.0])
+    assert ctrl.fault is None  # a NaN reading is a fault (safe stop), not a caller's error
+    assert np.array_equal(ctrl.step(0.0, [0.0, np.nan, 0.0, 0.0]), np.zeros(4))
+    assert ctrl.fault is not None and "non-finite" in ctrl.fault
     with pytest.raises(InputError):
         ctrl.reset("not a reference", np.zeros(4))
     with pytest.raises(ParameterError):
@@ -156,3 +157,45 @@ def test_general_geometry_uses_least_squares_fk_and_reaches_the_target():
         general, Pose2D(), TARGET, 0.6), 1.5)
     err = out.error * 1e6  # [µm, µm, µrad]
     assert abs(err[0]) < 3.0 and abs(err[1]) < 3.0 and abs(err[2]) < 40.0  # µm, µrad
+
+
+@pytest.mark.parametrize("make", [
+    lambda: RedundantQPController(STAGE, PARAMS), lambda: FourAxisPID(STAGE, PARAMS),
+    lambda: ThreeAxisPID(STAGE, PARAMS)])
+@pytest.mark.parametrize("encoders", [[0.1, 0.0, 0.0, 0.0], [np.nan, 0.0, 0.0, 0.0],
+                                      [0.0, 0.0, -3.01e-3, 0.0]])
+def test_bad_readings_give_the_safe_stop_or_a_control_error(make, encoders):
+    """Readings beyond the stroke and its stops, or NaN: zero force and a fault; strict raises."""
+    from visalign_opt import ControlError
+
+    ctrl = make()
+    ctrl.reset(PoseQuintic(STAGE, Pose2D(), TARGET, 0.3), np.zeros(4), 0.0)
+    ctrl.step(0.0, np.zeros(4))  # a normal step first
+    u = ctrl.step(1e-3, np.array(encoders))
+    assert np.array_equal(u, np.zeros(4)) and ctrl.fault is not None
+    assert np.array_equal(ctrl.step(2e-3, np.zeros(4)), np.zeros(4))  # latched until reset
+    ctrl = make()
+    ctrl.raise_on_fault = True
+    ctrl.reset(PoseQuintic(STAGE, Pose2D(), TARGET, 0.3), np.zeros(4), 0.0)
+    with pytest.raises(ControlError, match="fault"):
+        ctrl.step(0.0, np.array(encoders))
+
+
+def test_align_reports_a_controller_fault():
+    """A stage whose encoders jump beyond the stroke mid-move ends the alignment as a fault."""
+    from visalign_opt.loop import align
+    from visalign_opt.scenarios import Scenario, build_setup
+
+    setup = build_setup(Scenario(), "qp4")
+    plant = setup.plant
+    real_step = plant.step
+
+    def broken_step(u, dt):
+        state = real_step(u, dt)
+        if state.t > 0.01:
+            state.encoders[0] = 0.1  # a broken encoder reads 100 mm
+        return state
+
+    plant.step = broken_step
+    result = align(plant, setup.scene, setup.controller, setup.plan)
+    assert not result.success and result.reason == "fault" and "U" in result.message

@@ -211,9 +211,12 @@ def test_no_command_and_unknown_flags_are_one_line():
 @pytest.mark.parametrize("argv", [
     [sys.executable, str(ROOT / "experiments" / "monte_carlo.py"), "--n", "-5"],
     [sys.executable, "-m", "visalign_opt.cli", "align", "--seed", "-1"],
-], ids=["monte_carlo --n -5", "visalign align --seed -1"])
-def test_real_processes_exit_2_with_one_line(tmp_path, argv):
-    """As a real process too: exit status 2, one line on stderr, nothing on stdout."""
+    [sys.executable, "-m", "visalign_opt.cli", "detect", "TRUNCATED.png"],
+], ids=["monte_carlo --n -5", "visalign align --seed -1", "visalign detect truncated.png"])
+def test_real_processes_exit_2_with_one_line(tmp_path, frame, argv):
+    """As a real process too: exit status 2, one line on stderr (no codec noise), no stdout."""
+    png = frame.read_bytes()
+    (tmp_path / "TRUNCATED.png").write_bytes(png[: len(png) // 2])
     proc = subprocess.run(argv, capture_output=True, text=True, env=ENV, cwd=tmp_path,
                           timeout=120)
     assert_one_line_error(proc.returncode, proc.stderr)

@@ -26,10 +26,12 @@ Scripts use it as::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
+import os
 import sys
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
 from . import _validate
@@ -255,6 +257,31 @@ def output_image(text: str) -> str:
     return text
 
 
+@contextlib.contextmanager
+def native_stderr_silenced() -> Iterator[None]:
+    """Send what native libraries print to file descriptor 2 to the null device meanwhile.
+
+    Image codecs (libpng: "libpng error: Read Error") write their complaints about a corrupt
+    file straight to the process's stderr, beside the one-line error this module prints.
+    For the command line only (it redirects the whole process's descriptor 2); Python's own
+    ``sys.stderr`` object is not touched.
+    """
+    try:
+        saved = os.dup(2)
+        null = os.open(os.devnull, os.O_WRONLY)
+    except OSError:  # no descriptor 2 (embedded interpreters): nothing to silence
+        yield
+        return
+    try:
+        sys.stderr.flush()
+        os.dup2(null, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
+
+
 def check_output(path: object, option: str, *, kind: str = "file") -> None:
     """Check an output path chosen after parsing (a script's default), naming ``option``.
 
@@ -266,6 +293,7 @@ def check_output(path: object, option: str, *, kind: str = "file") -> None:
 
 __all__ = ["EXIT_ERROR", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "ArgumentParser",
            "check_output", "cli_main", "finite_float", "guarded", "int_in", "joblib_backend",
-           "n_jobs_int", "nonnegative_float", "nonnegative_int", "one_line", "output_dir",
+           "n_jobs_int", "native_stderr_silenced", "nonnegative_float", "nonnegative_int",
+           "one_line", "output_dir",
            "output_file", "output_image", "positive_float", "positive_int", "report", "seed_int",
            "wants_debug"]

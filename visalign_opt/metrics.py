@@ -33,7 +33,9 @@ def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
     final = result.final_true
     out: dict[str, Any] = {
         "success": bool(result.success), "reason": str(result.reason), "cycles": result.n_moves,
+        # the true residual the user is left with: after the hold, measured by a final look
         "true_within_tolerance": bool(result.success and result.tolerance.contains(final)),
+        "held": bool(result.held),
         "tact_s": result.tact["total"], **{f"tact_{k}_s": v for k, v in result.tact.items()
                                            if k != "total"},
         "residual_x_um": final.x * 1e6, "residual_y_um": final.y * 1e6,

@@ -27,11 +27,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Detect, print px and µm, optionally write the overlay; exit 0 only when found."""
+    from .._cli_errors import native_stderr_silenced
     from ..vision import Camera, MarkSpec, detect_marks
     from ..vision.imageio import overlay, read_image, write_image
 
     spec = MarkSpec(polarity=args.polarity, pixel_pitch=args.pitch_um * 1e-6)
-    image = read_image(args.image)
+    with native_stderr_silenced():  # a corrupt file is reported once, in one line
+        image = read_image(args.image)
     det = detect_marks(image, spec, method=args.method)
     cam = Camera(pixel_pitch=spec.pixel_pitch, shape=image.shape)
     result = det.to_dict()

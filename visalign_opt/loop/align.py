@@ -35,6 +35,11 @@ from ..stage import Stage, misalignment
 from .protocols import CameraRig, Controller, Plant
 from .results import AlignmentResult, Cycle, Reason, RunSummary, Tolerance, Traces, TrackResult
 
+#: longest control period a simulation loop accepts [s]
+MAX_PERIOD = 1e-2
+#: longest simulated wait (timeout, hold, run) a loop accepts [s]
+MAX_WAIT = 3600.0
+
 #: builds the reference for one move: (stage, p0, p1) -> Reference
 PlanFn = Callable[[Stage, Pose2D, Pose2D], Reference]
 #: a mark detector: image (H, W) -> MarkDetection
@@ -233,16 +238,39 @@ def align(
         cycle.timing["motion"] = run.motion
         cycle.timing["settling"] = run.settling
         cycle.settled = run.settled  # if not, the next look measures where the stage is anyway
-    hold = None
+        if controller.fault is not None:
+            reason, message = Reason.FAULT, f"controller fault: {controller.fault}"
+            break
+    hold, final_look = None, None
     if reason == Reason.ALIGNED and final_hold > 0 and cycles[-1].pose_estimate is not None:
         hold = hold_pose(plant, controller, cycles[-1].pose_estimate, dt=dt,
                          duration=final_hold)
+        final_look = _final_look(plant, scene, detectors, estimate, len(cycles), keep_images)
     result = AlignmentResult(reason == Reason.ALIGNED, reason, message, cycles, tolerance,
-                             type(controller).__name__, hold)
+                             type(controller).__name__, hold, final_look)
     if strict and not result.success:
         raise AlignmentFailed(f"alignment failed: {reason}. {message}".strip(), result=result,
                               reason=str(reason))
     return result
+
+
+def _final_look(plant: Plant, scene: CameraRig, detectors: Sequence[Detector],
+                estimate: Callable[[np.ndarray], Pose2D], index: int,
+                keep_images: bool) -> Cycle:
+    """One more look after the hold: what the user gets is measured, not assumed."""
+    state = plant.state
+    pose_est = estimate(state.encoders)
+    capture = scene.capture(state.pose)
+    images = tuple(capture.images)
+    t0 = time.perf_counter()
+    timing = {"capture": float(capture.t_frame)}
+    try:
+        measured, detections = measure_misalignment(scene, images, detectors, pose_est)
+    except (MarkNotFound, MisalignmentError):
+        measured, detections = None, ()
+    timing["vision"] = time.perf_counter() - t0
+    return Cycle(index, images if keep_images else (), detections, measured,
+                 scene.true_misalignment(state.pose), pose_est, timing=timing)
 
 
 def track(plant: Plant, controller: Controller, reference: Reference, *, dt: float,
@@ -266,7 +294,12 @@ def track(plant: Plant, controller: Controller, reference: Reference, *, dt: flo
     Returns:
         :class:`TrackResult`: settled, the traces (with the wall time of every controller
         step), motion and settling time [s], and when the controller first reported finished.
+
+    Raises:
+        ParameterError: ``dt`` not in (0, 10 ms] or ``timeout`` not in [0, 3600] s.
     """
+    dt = in_range(dt, "dt", 0.0, MAX_PERIOD, lo_open=True)
+    timeout = in_range(timeout, "timeout", 0.0, MAX_WAIT)
     state = plant.state
     t_start = state.t
     controller.reset(reference, state.encoders, t=t_start, settle_tolerance=settle_tolerance,
@@ -298,6 +331,8 @@ def track(plant: Plant, controller: Controller, reference: Reference, *, dt: flo
         rec["internal_force"].append(state.internal_force)
         allocation = controller.last_allocation
         rec["qp_time"].append(np.nan if allocation is None else allocation.solve_time)
+        if controller.fault is not None:  # the controller has put the stage in its safe stop
+            break
     traces = Traces(**{k: np.asarray(v, dtype=float) for k, v in rec.items()})
     elapsed = plant.state.t - t_start
     motion = min(reference.duration, elapsed)
@@ -322,6 +357,7 @@ def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_en
     Returns:
         :class:`RunSummary` of the run, with the full :class:`TrackResult`.
     """
+    t_end = in_range(t_end, "t_end", 0.0, MAX_WAIT)
     plant.reset()
     run = track(plant, controller, reference, dt=dt,
                 timeout=max(t_end - reference.duration, 0.0), stop_when_done=False,
@@ -339,6 +375,9 @@ def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_en
 def hold_pose(plant: Plant, controller: Controller, pose: Pose2D, *, dt: float,
               duration: float) -> Traces:
     """Hold ``pose`` for ``duration`` [s], with the controller's internal-force relief."""
+    if not isinstance(pose, Pose2D):
+        raise ParameterError(f"pose must be a Pose2D, got {pose!r}", name="pose")
+    duration = in_range(duration, "duration", 0.0, MAX_WAIT)
     reference = HoldReference(controller.stage, pose)
     return track(plant, controller, reference, dt=dt, timeout=duration, stop_when_done=False,
                  relief=True).traces

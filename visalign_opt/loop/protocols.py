@@ -125,6 +125,11 @@ class Controller(Protocol):
         ...
 
     @property
+    def fault(self) -> str | None:
+        """Why the controller entered its safe stop, or None."""
+        ...
+
+    @property
     def last_allocation(self) -> AllocationResult | None:
         """The allocation QP's result of the last step, or None (no QP)."""
         ...

@@ -30,6 +30,7 @@ class Reason(str, Enum):
     LOST_MARKS = "lost_marks"
     STROKE = "stroke"
     PLAN_INFEASIBLE = "plan_infeasible"
+    FAULT = "fault"
 
     def __str__(self) -> str:
         return self.value
@@ -180,13 +181,15 @@ class AlignmentResult:
 
     Attributes:
         success: the measured misalignment met the tolerance.
-        reason: ``"aligned"``, ``"max_cycles"``, ``"lost_marks"``, ``"stroke"`` or
-            ``"plan_infeasible"``.
+        reason: ``"aligned"``, ``"max_cycles"``, ``"lost_marks"``, ``"stroke"``,
+            ``"plan_infeasible"`` or ``"fault"`` (the controller's safe stop).
         message: human-readable detail for a failure.
         cycles: every look, in order.
         tolerance: the tolerance used.
         controller: the controller's class name.
         hold: traces of the post-alignment hold (``final_hold``), or None.
+        final_look: the look taken after the hold (not part of the tact time), or None;
+            ``final_true`` and ``final_measured`` report it when present.
     """
 
     success: bool
@@ -196,6 +199,7 @@ class AlignmentResult:
     tolerance: Tolerance
     controller: str
     hold: Traces | None = None
+    final_look: Cycle | None = None
 
     @property
     def n_moves(self) -> int:
@@ -204,13 +208,21 @@ class AlignmentResult:
 
     @property
     def final_true(self) -> Pose2D:
-        """True misalignment at the last look."""
-        return self.cycles[-1].true
+        """True misalignment the user is left with: after the hold, if there was one."""
+        return (self.final_look if self.final_look is not None else self.cycles[-1]).true
 
     @property
     def final_measured(self) -> Pose2D | None:
-        """Measured misalignment at the last look."""
-        return self.cycles[-1].measured
+        """Measured misalignment at the last look (the one after the hold, if any)."""
+        return (self.final_look if self.final_look is not None else self.cycles[-1]).measured
+
+    @property
+    def held(self) -> bool:
+        """The look after the hold still meets the tolerance (True without a hold look)."""
+        if self.final_look is None:
+            return self.success
+        m = self.final_look.measured
+        return self.success and m is not None and self.tolerance.met(m)
 
     @property
     def tact(self) -> dict[str, float]:

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
@@ -16,6 +18,25 @@ from .preprocess import as_float_image
 from .result import MarkDetection
 
 SUFFIXES = (".png", ".tif", ".tiff", ".bmp")
+
+
+@contextlib.contextmanager
+def _quiet_codecs() -> Iterator[None]:
+    """Silence OpenCV's own log while a file is decoded or encoded.
+
+    The codecs (libtiff above all) print their complaints about a corrupt file to the process's
+    stderr; the failure is reported once, as this module's exception, instead.
+    """
+    log = getattr(getattr(cv2, "utils", None), "logging", None)
+    if log is None:  # pragma: no cover - OpenCV builds without the logging module
+        yield
+        return
+    old = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_SILENT)
+    try:
+        yield
+    finally:
+        log.setLogLevel(old)
 
 
 def read_image(path: str | os.PathLike[str]) -> np.ndarray:
@@ -35,7 +56,8 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
     if not p.is_file():
         raise InputError(f"no such image file: {p}", name="path")
     try:
-        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        with _quiet_codecs():
+            img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
     except cv2.error as err:  # a corrupt file some decoders raise on
         raise InputError(f"cannot decode image {p}: {err}", name="path") from err
     if img is None or img.size == 0:
@@ -149,7 +171,8 @@ def write_image(path: str | os.PathLike[str], image: np.ndarray) -> None:
         raise InputError("image contains NaN or inf", name="image")
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
-        ok = cv2.imwrite(str(p), np.ascontiguousarray(image))
+        with _quiet_codecs():
+            ok = cv2.imwrite(str(p), np.ascontiguousarray(image))
     except OSError as err:
         raise InputError(f"cannot write {p}: {err.strerror or err}", name="path") from err
     except cv2.error as err:

@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from ..._validate import as_array, positive
-from ...exceptions import InputError, ParameterError
+from ..._validate import as_array, positive, real
+from ...exceptions import ControlError, InputError, ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
@@ -82,9 +82,19 @@ class ControllerBase:
 
     Subclasses set ``settle_tolerance`` [m] (their own finest settle tolerance) and
     implement ``reset``, ``step``, ``finished`` and ``settle_budget``.
+
+    Fault state: encoder readings that are not finite, or beyond the stroke by more than the
+    end stops' compliance (the force limit over the stop stiffness, plus ten counts), or a
+    non-finite time, put the controller into a fault. Its documented safe stop is zero force on
+    every motor from then on (the stage coasts to rest on its friction; no axis is driven
+    further into a stop); ``fault`` names the cause and :func:`~visalign_opt.loop.align`
+    reports it. With ``raise_on_fault`` set, ``step`` raises :class:`ControlError` instead.
+    ``reset`` clears the fault.
     """
 
     settle_tolerance: float
+    #: raise :class:`ControlError` on a fault instead of commanding the safe stop
+    raise_on_fault: bool = False
 
     def __init__(self, stage: Stage, params: PlantParams | None, dt: float, *,
                  bandwidth: float, velocity_cutoff: float, settle_max: float) -> None:
@@ -102,6 +112,10 @@ class ControllerBase:
         self._t0 = 0.0
         self._at_rest = False
         self._u = np.zeros(4)
+        self.fault: str | None = None
+        p = self.params
+        self._reading_limit = (stage.stroke + p.force_limit / p.hard_stop_stiffness
+                               + 10.0 * p.encoder_resolution)  # [m]
 
     def _begin(self, reference: Reference, encoders: object, t: float) -> np.ndarray:
         if not isinstance(reference, Reference):
@@ -113,15 +127,42 @@ class ControllerBase:
         self._duration = float(reference.duration)
         self._at_rest = False
         self._u = np.zeros(4)
+        self.fault = None
         return enc
 
-    def _check_encoders(self, encoders: object) -> np.ndarray:
+    def _check_encoders(self, encoders: object, t: object = 0.0) -> np.ndarray | None:
+        """The readings as a (4,) array, or None after entering the fault state."""
         if self.reference is None:
             raise InputError("call reset(reference, encoders) before step()", name="reference")
+        if self.fault is not None:
+            return None
         if (isinstance(encoders, np.ndarray) and encoders.shape == (4,)
-                and encoders.dtype == np.float64 and math.isfinite(encoders.sum())):
-            return encoders
-        return as_array(encoders, "encoders", (4,))
+                and encoders.dtype == np.float64 and isinstance(t, float | int)
+                and not isinstance(t, bool) and math.isfinite(t)):
+            peak = float(np.max(np.abs(encoders)))
+            if peak <= self._reading_limit:  # also False for NaN
+                return encoders
+        enc = as_array(encoders, "encoders", (4,), finite=False)
+        real(t, "t")
+        if not np.all(np.isfinite(enc)):
+            return self._enter_fault(f"non-finite encoder readings {enc}")
+        if not math.isfinite(float(t)):  # type: ignore[arg-type]
+            return self._enter_fault(f"non-finite time t = {t}")
+        over = np.flatnonzero(np.abs(enc) > self._reading_limit)
+        if over.size:
+            names = ", ".join(self.stage.names[i] for i in over)
+            return self._enter_fault(
+                f"encoders {names} read {enc[over] * 1e3} mm, beyond the ±"
+                f"{self.stage.stroke * 1e3:g} mm stroke and its end stops")
+        return enc
+
+    def _enter_fault(self, why: str) -> None:
+        """Safe stop: zero force from now on; raise instead with ``raise_on_fault``."""
+        self.fault = why
+        self._u = np.zeros(4)
+        if self.raise_on_fault:
+            raise ControlError(f"controller fault: {why}; the safe stop is zero motor force")
+        return None
 
     def _move_tolerance(self, settle_tolerance: float | None) -> float:
         """The settle tolerance of one move [m]: never tighter than the controller's own."""

@@ -232,7 +232,9 @@ class RedundantQPController(ControllerBase):
 
     def step(self, t: float, encoders: object) -> np.ndarray:
         """Motor forces [N], shape (4,), for the readings ``encoders`` [m] at time ``t`` [s]."""
-        enc = self._check_encoders(encoders)
+        enc = self._check_encoders(encoders, t)
+        if enc is None:  # fault: the safe stop (see ControllerBase)
+            return self._u
         assert self.reference is not None  # _check_encoders raises before reset()
         ref = self.reference.sample(t - self._t0)
         self._estimate(enc)
