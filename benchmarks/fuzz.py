@@ -1,10 +1,12 @@
 """Fuzz run: bad and odd inputs across the public API and the CLI, each call's outcome counted.
 
-Every public entry point outside ``visalign_opt/control/`` and every command-line program
-(``visalign`` subcommands, ``experiments/*.py``, ``benchmarks/*.py``) is called with wrong
-shapes, dtypes (bool, complex, object, strings), NaN and inf, empty arrays, out-of-range and
-wrong-typed values, unwritable output paths, corrupt image files and random frames (noise,
-blank, saturated, tiny, 16-bit, float, 3/4-channel, one mark only, marks cut by the border).
+Every public entry point (``control/`` included: the allocator, the controllers, the
+trajectory planner and limits, and the loop functions of ``loop/align.py``) and every
+command-line program (``visalign`` subcommands, ``experiments/*.py``, ``benchmarks/*.py``) is
+called with wrong shapes, dtypes (bool, complex, object, strings), NaN and inf, empty arrays,
+out-of-range and wrong-typed values, unwritable output paths, corrupt image files and random
+frames (noise, blank, saturated, tiny, 16-bit, float, 3/4-channel, one mark only, marks cut by
+the border).
 Each call is put in one category:
 
 - ``handled``: a :class:`~visalign_opt.exceptions.VisalignError` for a bad input, or a valid
@@ -17,10 +19,9 @@ Each call is put in one category:
   or a detector saying "ok" on a frame without both marks (or with a centre far from truth);
 - ``over 10 s``: any call that took longer than 10 s.
 
-The target is 0 in all but the first. Entry points in ``visalign_opt/control/`` (allocator,
-controllers, trajectory planner and limits) and the loop functions of ``loop/align.py`` other
-than ``align`` itself are being rewritten elsewhere; they are fuzzed too but counted apart as
-"pending", outside the target, with their failures listed.
+The target is 0 in all but the first. A controller's ``step`` given a non-finite time or
+reading, or one beyond the stroke, is not a caller's error but a fault: its valid result is the
+safe stop (zero force, ``fault`` set; ``ControlError`` with ``raise_on_fault``).
 
 Run ``python benchmarks/fuzz.py [--json PATH] [--fast] [--seed N]`` or, from a source checkout,
 ``visalign bench fuzz``; writes ``results/fuzz.json`` by default (a smoke run, ``--fast`` or
@@ -77,7 +78,6 @@ class Case:
             detection that must not be ``ok``), ``"cli"`` (a command line: see ``codes``).
         check: for a returned result, a reason why it is not valid (None: valid).
         codes: accepted exit statuses of a command line.
-        pending: an entry point outside this fuzz target (counted apart).
         debug: the command line was given ``--debug`` (a traceback is then expected).
     """
 
@@ -87,7 +87,6 @@ class Case:
     expect: str = "error"
     check: Callable[[Any], str | None] | None = None
     codes: tuple[int, ...] = (2,)
-    pending: bool = False
     debug: bool = False
 
 
@@ -270,8 +269,7 @@ def bad_paths(tmp: Path, *, kind: str = "file") -> list[Any]:
 
 
 def slots(area: str, label: str, fn: Callable[..., Any], valid: dict[str, Any],
-          bad: dict[str, list[Any]], *, pending: bool = False,
-          optional: tuple[str, ...] = ()) -> Iterator[Case]:
+          bad: dict[str, list[Any]], *, optional: tuple[str, ...] = ()) -> Iterator[Case]:
     """One case per (argument, bad value): ``fn(**valid)`` with that argument replaced.
 
     ``optional`` names arguments for which None is a valid value (it is skipped).
@@ -281,7 +279,7 @@ def slots(area: str, label: str, fn: Callable[..., Any], valid: dict[str, Any],
             if v is None and slot in optional:
                 continue
             yield Case(area, f"{label}({slot}={_short(v)})",
-                       lambda slot=slot, v=v: fn(**{**valid, slot: v}), "error", pending=pending)
+                       lambda slot=slot, v=v: fn(**{**valid, slot: v}), "error")
 
 
 # -- the API ---------------------------------------------------------------------------------------
@@ -391,7 +389,8 @@ def api_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
         check=lambda p: None if type(p.platform_mass) is float else "not stored as float")
 
     for section in (sim_cases(tmp, rng), vision_api_cases(tmp, rng), loop_cases(tmp),
-                    reporting_cases(tmp)):
+                    reporting_cases(tmp), allocator_cases(), controller_cases(),
+                    trajectory_cases(), loop_function_cases()):
         yield from _guarded(section)
 
 
@@ -898,112 +897,164 @@ def reporting_cases(tmp: Path) -> Iterator[Case]:
                      {"out_dir": bad_paths(tmp, kind="dir"), "results": [{}, None, [result]]})
 
 
-# -- control/ and the loop functions of loop/align.py (pending: counted apart) --------------------
-# Outside the 0-target, counted honestly in their own row: these entry points are being
-# rewritten in other work and are not changed here.
+# -- control/ and the loop functions of loop/align.py --------------------------------------------
 #   control/allocation: RedundantAllocator(...), .allocate(wrench, internal_target, q, qd),
 #       allocate(...), and the contradictory-stroke-rows problem (must not be found=True);
-#   control/controllers: RedundantQPController / FourAxisPID constructors and .step(t, encoders);
+#   control/controllers: the three controllers' constructors and .step(t, encoders): a wrong
+#       type is a library error, a non-finite or out-of-range value a fault (zero force);
 #   control/trajectory: quintic_trajectory, KinematicLimits, TrajectoryPlanner.plan;
-#   loop/align.py (only align() itself is in the target): track, run_from_rest, hold_pose.
-def pending_cases() -> Iterator[Case]:
-    """Bad calls of the control layer and of track/run_from_rest/hold_pose (not the target)."""
+#   loop/align.py: track, run_from_rest, hold_pose (align() itself: see loop_cases).
+def allocator_cases() -> Iterator[Case]:
+    """The allocator with each backend, its constructor and the one-off ``allocate``."""
     from visalign_opt import Pose2D, paper_stage
+    from visalign_opt.control.allocation import RedundantAllocator, allocate
     from visalign_opt.params import PlantParams
 
     stage, params = paper_stage(), PlantParams()
-    builders: list[Callable[[], Iterator[Case]]] = []
-
-    def allocator() -> Iterator[Case]:
-        from visalign_opt.control.allocation import RedundantAllocator, allocate
-
-        for backend in ("daqp", "osqp", "active-set"):
-            alloc = RedundantAllocator(stage, params, backend=backend)
-            yield from slots("control", f"RedundantAllocator[{backend}].allocate",
-                             lambda a=alloc, **k: a.allocate(Pose2D(), **k),
-                             {"wrench": [1.0, 0.0, 0.0]},
-                             {"wrench": bad_array([1.0, 0.0, 0.0]),
-                              "internal_target": bad_real(),
-                              "q": bad_array([0.0] * 4)}, pending=True, optional=("q",))
-
-            def past_stroke(a: Any = alloc) -> Any:
-                q = np.full(4, stage.stroke + 0.1) * np.array([1, -1, 1, -1])
-                return a.allocate(Pose2D(), [50.0, 0.0, 0.0], q=q, qd=np.zeros(4))
-
-            yield Case("control", f"RedundantAllocator[{backend}] joints 0.1 m past stroke",
-                       past_stroke, "any", pending=True,
-                       check=lambda r: "found=True on contradictory rows" if r.found else None)
-        yield from slots("control", "allocate", lambda **k: allocate(stage, Pose2D(), **k),
+    for backend in ("daqp", "osqp", "active-set"):
+        alloc = RedundantAllocator(stage, params, backend=backend)
+        yield from slots("control", f"RedundantAllocator[{backend}].allocate",
+                         lambda a=alloc, **k: a.allocate(Pose2D(), **k),
                          {"wrench": [1.0, 0.0, 0.0]},
-                         {"wrench": [[1 + 1j, 0, 0], [nan, 0, 0]], "backend": ["nope", 5]},
-                         pending=True)
-        yield from slots("control", "RedundantAllocator", lambda **k: RedundantAllocator(
-            stage, params, **k), {}, {"dt": bad_positive(), "reserve": bad_positive(
-                allow_zero=True) + [1e9], "failed": [("Q",), (0, 1), "UV", 9]}, pending=True)
+                         {"wrench": bad_array([1.0, 0.0, 0.0]),
+                          "internal_target": bad_real(),
+                          "q": bad_array([0.0] * 4)}, optional=("q",))
 
-    def controllers() -> Iterator[Case]:
-        from visalign_opt.control.controllers import FourAxisPID, RedundantQPController
-        from visalign_opt.control.reference import HoldReference
+        def past_stroke(a: Any = alloc) -> Any:
+            q = np.full(4, stage.stroke + 0.1) * np.array([1, -1, 1, -1])
+            return a.allocate(Pose2D(), [50.0, 0.0, 0.0], q=q, qd=np.zeros(4))
 
-        for cls in (RedundantQPController, FourAxisPID):
-            ctrl = cls(stage, params, 1e-3)
-            ctrl.reset(HoldReference(stage, Pose2D()), np.zeros(4))
-            yield from slots("control", f"{cls.__name__}.step", lambda c=ctrl, **k: c.step(**k),
-                             {"t": 0.001, "encoders": np.zeros(4)},
-                             {"encoders": bad_array([0.0] * 4) + [np.full(4, 0.1)],
-                              "t": bad_real()}, pending=True)
-            yield from slots("control", cls.__name__, lambda c=cls, **k: c(stage, params, **k),
-                             {}, {"dt": bad_positive(), "bandwidth": bad_positive()},
-                             pending=True)
+        yield Case("control", f"RedundantAllocator[{backend}] joints 0.1 m past stroke",
+                   past_stroke, "any",
+                   check=lambda r: "found=True on contradictory rows" if r.found else None)
+    yield from slots("control", "allocate", lambda **k: allocate(stage, Pose2D(), **k),
+                     {"wrench": [1.0, 0.0, 0.0]},
+                     {"wrench": [[1 + 1j, 0, 0], [nan, 0, 0]], "backend": ["nope", 5]})
+    yield from slots("control", "RedundantAllocator", lambda **k: RedundantAllocator(
+        stage, params, **k), {}, {"dt": bad_positive(), "reserve": bad_positive(
+            allow_zero=True) + [1e9], "failed": [("Q",), (0, 1), "UV", 9, None, 1.5, b"X",
+                                                 {"X": 1}]})
 
-    def trajectory() -> Iterator[Case]:
-        from visalign_opt.control.trajectory import KinematicLimits, quintic_trajectory
 
-        yield from slots("control", "quintic_trajectory", lambda **k: quintic_trajectory(
-            stage, Pose2D(), **k), {"p1": Pose2D(1e-4, 0, 0), "duration": 0.5},
-            {"duration": bad_positive() + [1e12], "p1": [None, [1, 2, 3], "x"]}, pending=True)
-        yield from slots("control", "KinematicLimits", lambda **k: KinematicLimits(**k), {}, {
-            "velocity": bad_positive(), "acceleration": bad_positive(), "jerk": bad_positive()},
-            pending=True)
+def _nonfinite_real(v: Any) -> bool:
+    """A real number that is NaN or inf (a sensor value, not a wrong type)."""
+    return isinstance(v, float) and not math.isfinite(v)
 
-    def planner() -> Iterator[Case]:
-        from visalign_opt.control.trajectory import KinematicLimits, TrajectoryPlanner
 
-        plan = TrajectoryPlanner(stage, KinematicLimits()).plan
-        yield from slots("control", "TrajectoryPlanner.plan", lambda **k: plan(Pose2D(), **k),
-                         {"p1": Pose2D(1e-4, 0.0, 0.0)},
-                         {"p1": [None, [1e-4, 0, 0], "x", Pose2D(1.0, 0.0, 0.0)],
-                          "duration": bad_positive() + [1e12]}, pending=True,
-                         optional=("duration",))
+def controller_cases() -> Iterator[Case]:
+    """``step(t, encoders)`` of each controller, fresh from ``reset``, and the constructors.
 
-    def loop_functions() -> Iterator[Case]:
-        from visalign_opt.control.controllers import FourAxisPID
-        from visalign_opt.control.reference import HoldReference
-        from visalign_opt.loop import hold_pose, run_from_rest, track
-        from visalign_opt.sim.plant import StagePlant
+    A wrong type (strings, bools, complex, lists for ``t``; non-numeric or misshapen
+    encoders) must raise; a non-finite time or reading, or one beyond the stroke, is a fault:
+    the result must be zero force with ``fault`` set (strict: :class:`ControlError`).
+    """
+    from visalign_opt import Pose2D, paper_stage
+    from visalign_opt.control.controllers import FourAxisPID, RedundantQPController, ThreeAxisPID
+    from visalign_opt.control.reference import HoldReference
+    from visalign_opt.exceptions import ControlError
+    from visalign_opt.params import PlantParams
 
-        plant, ctrl = StagePlant(), FourAxisPID(stage, params, 1e-3)
-        ref = HoldReference(stage, Pose2D())
-        yield from slots("loop", "track", lambda **k: track(plant, ctrl, **k),
-                         {"reference": ref, "dt": 1e-3, "timeout": 0.01},
-                         {"dt": bad_positive(), "timeout": bad_real() + [-1.0],
-                          "reference": [None, 5]}, pending=True)
-        yield from slots("loop", "run_from_rest", lambda **k: run_from_rest(plant, ctrl, ref,
-                                                                            **k),
-                         {"t_end": 0.01}, {"t_end": bad_real() + [-1.0], "dt": bad_positive()},
-                         pending=True)
-        yield from slots("loop", "hold_pose", lambda **k: hold_pose(plant, ctrl, **k),
-                         {"pose": Pose2D(), "dt": 1e-3, "duration": 0.01},
-                         {"duration": bad_real() + [-1.0], "pose": [None, (0, 0, 0)]},
-                         pending=True)
+    stage, params = paper_stage(), PlantParams()
+    ref = HoldReference(stage, Pose2D())
+    bad_t = [v for v in bad_real() if not _nonfinite_real(v)]
+    fault_t = [v for v in bad_real() if _nonfinite_real(v)]
+    bad_enc = bad_array([0.0] * 4) + [np.full(4, 0.1)]
+    fault_enc = [v for v in bad_enc if isinstance(v, np.ndarray) and v.dtype == np.float64
+                 and v.shape == (4,)]
+    wrong_enc = [v for v in bad_enc if not any(v is f for f in fault_enc)]
+    for cls in (RedundantQPController, FourAxisPID, ThreeAxisPID):
+        ctrl = cls(stage, params, 1e-3)
 
-    builders += [allocator, controllers, trajectory, planner, loop_functions]
-    for build in builders:
-        try:
-            yield from build()
-        except Exception as err:  # noqa: BLE001 - an API being rewritten: report, do not stop
-            print(f"fuzz: pending section {build.__name__} not built: {type(err).__name__}: "
-                  f"{_clip(err)}", file=sys.stderr)
+        def step(c: Any = ctrl, **k: Any) -> Any:
+            c.reset(ref, np.zeros(4))
+            return c.step(**k)
+
+        def safe_stop(u: Any, c: Any = ctrl) -> str | None:
+            if c.fault is None:
+                return "no fault"
+            return None if np.array_equal(u, np.zeros(4)) else f"fault but force {u}"
+
+        name = f"{cls.__name__}.step"
+        valid = {"t": 0.001, "encoders": np.zeros(4)}
+        yield from slots("control", name, step, valid, {"encoders": wrong_enc, "t": bad_t})
+        for slot, values in (("encoders", fault_enc), ("t", fault_t)):
+            for v in values:
+                yield Case("control", f"{name}({slot}={_short(v)}) fault",
+                           lambda s=slot, v=v, f=step, ok=valid: f(**{**ok, s: v}), "any",
+                           check=safe_stop)
+        strict = cls(stage, params, 1e-3)
+        strict.raise_on_fault = True
+
+        def strict_step(c: Any = strict) -> Any:
+            c.reset(ref, np.zeros(4))
+            return c.step(0.001, np.full(4, nan))
+
+        def raises_control_error(c: Any = strict) -> Any:
+            try:
+                return strict_step(c)
+            except ControlError:
+                return None
+
+        yield Case("control", f"{name}(NaN encoders, raise_on_fault) raises ControlError",
+                   raises_control_error, "any",
+                   check=lambda r: "no ControlError" if r is not None else None)
+        yield Case("control", f"{name} before reset", lambda c=cls: c(stage, params, 1e-3).step(
+            0.001, np.zeros(4)))
+        yield from slots("control", cls.__name__, lambda c=cls, **k: c(stage, params, **k),
+                         {}, {"dt": bad_positive(), "bandwidth": bad_positive()})
+
+
+def trajectory_cases() -> Iterator[Case]:
+    """The paper's quintic, the kinematic limits and the planner's ``plan``."""
+    from visalign_opt import Pose2D, paper_stage
+    from visalign_opt.control.trajectory import (
+        KinematicLimits,
+        TrajectoryPlanner,
+        quintic_trajectory,
+    )
+
+    stage = paper_stage()
+    yield from slots("control", "quintic_trajectory", lambda **k: quintic_trajectory(
+        stage, Pose2D(), **k), {"p1": Pose2D(1e-4, 0, 0), "duration": 0.5},
+        {"duration": bad_positive() + [1e12, 3601.0], "p1": [None, [1, 2, 3], "x"]})
+    yield from slots("control", "KinematicLimits", lambda **k: KinematicLimits(**k), {}, {
+        "velocity": bad_positive() + [[0.05] * 3, [0.05, 0.05, 0.05, -1.0]],
+        "acceleration": bad_positive(), "jerk": bad_positive()})
+    plan = TrajectoryPlanner(stage, KinematicLimits()).plan
+    yield from slots("control", "TrajectoryPlanner.plan", lambda **k: plan(Pose2D(), **k),
+                     {"p1": Pose2D(1e-4, 0.0, 0.0)},
+                     {"p1": [None, [1e-4, 0, 0], "x", Pose2D(1.0, 0.0, 0.0)],
+                      "duration": bad_positive() + [1e12]}, optional=("duration",))
+    yield from slots("control", "TrajectoryPlanner.plan[no move]",
+                     lambda **k: plan(Pose2D(), Pose2D(), **k), {},
+                     {"duration": bad_positive()}, optional=("duration",))
+    yield from slots("control", "TrajectoryPlanner", lambda **k: TrajectoryPlanner(
+        stage, KinematicLimits(), **k), {}, {"duration": [nan, -1.0, "1", 1e12],
+                                             "max_iterations": [0, 1.5, "3", True]},
+        optional=("duration",))
+
+
+def loop_function_cases() -> Iterator[Case]:
+    """``track``, ``run_from_rest`` and ``hold_pose`` of ``loop/align.py``."""
+    from visalign_opt import Pose2D, paper_stage
+    from visalign_opt.control.controllers import FourAxisPID
+    from visalign_opt.control.reference import HoldReference
+    from visalign_opt.loop import hold_pose, run_from_rest, track
+    from visalign_opt.params import PlantParams
+    from visalign_opt.sim.plant import StagePlant
+
+    stage = paper_stage()
+    plant, ctrl = StagePlant(), FourAxisPID(stage, PlantParams(), 1e-3)
+    ref = HoldReference(stage, Pose2D())
+    yield from slots("loop", "track", lambda **k: track(plant, ctrl, **k),
+                     {"reference": ref, "dt": 1e-3, "timeout": 0.01},
+                     {"dt": bad_positive(), "timeout": bad_real() + [-1.0],
+                      "reference": [None, 5]})
+    yield from slots("loop", "run_from_rest", lambda **k: run_from_rest(plant, ctrl, ref, **k),
+                     {"t_end": 0.01}, {"t_end": bad_real() + [-1.0], "dt": bad_positive()})
+    yield from slots("loop", "hold_pose", lambda **k: hold_pose(plant, ctrl, **k),
+                     {"pose": Pose2D(), "dt": 1e-3, "duration": 0.01},
+                     {"duration": bad_real() + [-1.0], "pose": [None, (0, 0, 0)]})
 
 
 # -- the command line ------------------------------------------------------------------------------
@@ -1183,12 +1234,11 @@ def all_cases(tmp: Path, rng: np.random.Generator, fast: bool) -> list[Case]:
         cases = cases[::4]
     else:
         cases += list(subprocess_cases(tmp))
-    pending = list(pending_cases())
-    return cases + (pending[::4] if fast else pending)
+    return cases
 
 
 def summarise_runs(runs: list[tuple[Case, str, str, float]], tmp: str = "") -> dict[str, Any]:
-    """Counts per category (target and pending apart), per area, and the failures.
+    """Counts per category (all and per area) and the failures.
 
     ``tmp``, the scratch folder of the run, is written as ``TMP`` in the labels.
     """
@@ -1202,16 +1252,13 @@ def summarise_runs(runs: list[tuple[Case, str, str, float]], tmp: str = "") -> d
             out[cat] += 1
         return out
 
-    target = [r for r in runs if not r[0].pending]
-    pending = [r for r in runs if r[0].pending]
-    areas = sorted({r[0].area for r in target})
-    by_area = {a: counts([r for r in target if r[0].area == a]) for a in areas}
+    areas = sorted({r[0].area for r in runs})
+    by_area = {a: counts([r for r in runs if r[0].area == a]) for a in areas}
     failures = [{"area": c.area, "label": clean(c.label), "category": cat,
-                 "detail": clean(detail),
-                 "pending": c.pending, "seconds": round(t, 3)}
+                 "detail": clean(detail), "seconds": round(t, 3)}
                 for c, cat, detail, t in runs if cat != HANDLED]
-    return {"counts": counts(target), "by_area": by_area, "pending_counts": counts(pending),
-            "n_target": len(target), "n_pending": len(pending), "failures": failures,
+    return {"counts": counts(runs), "by_area": by_area, "n_target": len(runs),
+            "failures": failures,
             "slowest": sorted(({"label": clean(c.label), "seconds": round(t, 3)}
                                for c, _, _, t in runs), key=lambda d: -d["seconds"])[:5]}
 
@@ -1240,28 +1287,13 @@ def main(argv: list[str] | None = None) -> int:
     elapsed = time.perf_counter() - t0
     result = summarise_runs(runs, str(tmp))
     rows = [{"area": a, **c} for a, c in result["by_area"].items()]
-    rows.append({"area": "**all (target)**", **result["counts"]})
-    rows.append({"area": "pending: control/, loop.track & co", **result["pending_counts"]})
-    print(f"## Fuzz run: {result['n_target']} inputs in the target, {result['n_pending']} "
-          f"pending (seed {known.seed}{', fast' if args.fast else ''}, {elapsed:.0f} s)\n")
+    rows.append({"area": "**all**", **result["counts"]})
+    print(f"## Fuzz run: {result['n_target']} inputs (seed {known.seed}"
+          f"{', fast' if args.fast else ''}, {elapsed:.0f} s)\n")
     print(markdown_table(rows, ["area", *CATEGORIES]))
-    bad = [f for f in result["failures"] if not f["pending"]]
-    if bad:
-        print("\n## Failures in the target\n")
-        print(markdown_table(bad, ["area", "label", "category", "detail"]))
-    pend = [f for f in result["failures"] if f["pending"]]
-    if pend:  # one row per entry point, argument and category (the JSON lists every call)
-        groups: dict[tuple[str, str], dict[str, Any]] = {}
-        for f in pend:
-            entry = f["label"].split("=")[0] + (")" if "=" in f["label"] else "")
-            row = groups.setdefault((entry, f["category"]), {
-                "entry": entry, "category": f["category"], "calls": 0, "example": f["label"],
-                "detail": f["detail"][:90]})
-            row["calls"] += 1
-        print(f"\n## Pending failures ({len(pend)} calls; control/ and loop/align.py, fixed "
-              "elsewhere)\n")
-        print(markdown_table(list(groups.values()),
-                             ["entry", "category", "calls", "example", "detail"]))
+    if result["failures"]:
+        print("\n## Failures\n")
+        print(markdown_table(result["failures"], ["area", "label", "category", "detail"]))
     met = all(result["counts"][c] == 0 for c in CATEGORIES if c != HANDLED)
     write_json(args.json or (FAST_JSON if args.fast else DEFAULT_JSON),
                {"benchmark": "fuzz", "seed": known.seed, "fast": args.fast,

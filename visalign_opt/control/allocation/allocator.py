@@ -371,16 +371,25 @@ class RedundantAllocator:
 
     # -- internals ---------------------------------------------------------------------------
     def _checked(self, pose, wrench, internal_target, q, qd):
+        """The arguments of :meth:`allocate` / :meth:`build`, validated before any conversion.
+
+        Raises:
+            InputError: a pose that is not a :class:`Pose2D` with a finite rotation, arrays
+                that are not finite real numbers of the right shape (complex, bool, strings,
+                ragged nesting), a complex internal target, q without qd.
+            ParameterError: an internal target that is not a finite real number.
+        """
         if not isinstance(pose, Pose2D):
             raise InputError(f"pose must be a Pose2D, got {type(pose).__name__}", name="pose")
-        for value, name in ((wrench, "wrench"), (q, "q"), (qd, "qd"),
-                            (internal_target, "internal_target"), (pose.phi, "pose.phi")):
-            if np.iscomplexobj(value):  # numpy would drop the imaginary part
-                raise InputError(f"{name} must be real numbers, got complex {value!r}",
-                                 name=name)
-        if not math.isfinite(pose.phi):
-            raise InputError(f"pose.phi must be finite, got {pose.phi!r}", name="pose")
-        w = as_array(wrench, "wrench", (3,))
+        for value, name in ((internal_target, "internal_target"), (pose.phi, "pose.phi")):
+            if isinstance(value, complex | np.complexfloating) or (
+                    isinstance(value, np.ndarray) and value.dtype.kind == "c"):
+                raise InputError(f"{name} must be a real number, got complex {value!r}",
+                                 name=name)  # numpy would drop the imaginary part
+        if not isinstance(pose.phi, float | int) or not math.isfinite(pose.phi):
+            raise InputError(f"pose.phi must be a finite real number, got {pose.phi!r}",
+                             name="pose")
+        w = as_array(wrench, "wrench", (3,))  # refuses complex, bool, strings, ragged lists
         f = finite(internal_target, "internal_target")  # [N]
         if (q is None) != (qd is None):
             raise InputError("q and qd must be given together (stroke rows need both)",
@@ -596,7 +605,17 @@ def _reach_gaps(d: _QPData) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _failed_indices(failed: Iterable[int | str], names: tuple[str, ...]) -> tuple[int, ...]:
-    """Indices of the failed actuators, from indices or joint names; at most one."""
+    """Indices of the failed actuators, from indices or joint names; at most one.
+
+    Raises:
+        ParameterError: not a sequence of indices or names (e.g. a bare integer), an unknown
+            name or index, or more than one failed actuator.
+    """
+    if failed is None or isinstance(failed, bytes | dict) or not isinstance(failed, Iterable):
+        raise ParameterError(f"failed must be a sequence of actuator indices 0..{len(names) - 1}"
+                             f" or names {names} (e.g. ('X',)), got {failed!r:.60}",
+                             name="failed", value=failed)
+    failed = tuple(failed)
     out = []
     for item in failed:
         if isinstance(item, str):

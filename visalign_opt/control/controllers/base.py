@@ -131,22 +131,27 @@ class ControllerBase:
         return enc
 
     def _check_encoders(self, encoders: object, t: object = 0.0) -> np.ndarray | None:
-        """The readings as a (4,) array, or None after entering the fault state."""
+        """The readings as a (4,) array, or None in the fault state (after entering it).
+
+        A wrong type is the caller's error and raised even in the fault state: encoders that
+        are not a (4,) array of real numbers give :class:`InputError`, a time that is not a
+        real number :class:`ParameterError`. A non-finite or out-of-range value is a fault.
+        """
         if self.reference is None:
             raise InputError("call reset(reference, encoders) before step()", name="reference")
-        if self.fault is not None:
-            return None
-        if (isinstance(encoders, np.ndarray) and encoders.shape == (4,)
-                and encoders.dtype == np.float64 and isinstance(t, float | int)
-                and not isinstance(t, bool) and math.isfinite(t)):
+        if (self.fault is None and isinstance(encoders, np.ndarray) and encoders.shape == (4,)
+                and encoders.dtype == np.float64 and isinstance(t, float)
+                and math.isfinite(t)):  # an int time takes the checked path below
             peak = float(np.max(np.abs(encoders)))
             if peak <= self._reading_limit:  # also False for NaN
                 return encoders
         enc = as_array(encoders, "encoders", (4,), finite=False)
-        real(t, "t")
+        now = real(t, "t")
+        if self.fault is not None:
+            return None
         if not np.all(np.isfinite(enc)):
             return self._enter_fault(f"non-finite encoder readings {enc}")
-        if not math.isfinite(float(t)):  # type: ignore[arg-type]
+        if not math.isfinite(now):
             return self._enter_fault(f"non-finite time t = {t}")
         over = np.flatnonzero(np.abs(enc) > self._reading_limit)
         if over.size:

@@ -18,14 +18,13 @@ import math
 
 import numpy as np
 
-from ..._validate import positive
 from ...exceptions import ParameterError, StrokeError, TrajectoryInfeasible
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
 from .laws import QUINTIC_PEAKS, QuinticLaw
 from .limits import STILL, KinematicLimits, check_dynamics, usable_force
-from .trajectory import Trajectory, require_paper, z_of_pose
+from .trajectory import Trajectory, check_duration, require_paper, z_of_pose
 
 
 def move_ends(stage: Stage, p0: Pose2D, p1: Pose2D) -> tuple[np.ndarray, np.ndarray]:
@@ -48,10 +47,16 @@ def quintic_trajectory(stage: Stage, p0: Pose2D, p1: Pose2D, duration: float = 0
     The quintic is applied in joint space with one common profile,
     q(t) = q0 + σ(t/T)(q1 − q0), which keeps U + W = V + X (per-joint profiles of different
     durations would not).
+
+    Raises:
+        ParameterError: ``duration`` not a finite number in (0, 3600] s (see
+            :data:`~.trajectory.MAX_DURATION`), an end that is not a :class:`Pose2D`, or
+            ``dynamics`` not a :class:`~visalign_opt.params.PlantParams`.
+        TrajectoryInfeasible: an end beyond the stroke.
     """
+    T = check_duration(duration)
     q0, q1 = move_ends(stage, p0, p1)
-    return Trajectory(stage, p0, p1, q0, q1, QuinticLaw(positive(duration, "duration")),
-                      check_dynamics(dynamics), "quintic")
+    return Trajectory(stage, p0, p1, q0, q1, QuinticLaw(T), check_dynamics(dynamics), "quintic")
 
 
 def force_capacity(stage: Stage, dyn: PlantParams, usable: np.ndarray, q0: np.ndarray,

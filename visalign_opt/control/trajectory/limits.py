@@ -27,11 +27,19 @@ STILL = 1e-9
 
 
 def _per_joint(value: Any, name: str) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (4,)) if np.ndim(value) == 0 else (
-        as_array(value, name, (4,)))
-    for v in arr:
-        positive(v, name)
-    return np.array(arr, dtype=float)
+    """A limit as a (4,) float array: one finite number > 0, or four of them.
+
+    Raises:
+        ParameterError: a scalar that is not a finite real number > 0 (strings, bools,
+            complex numbers, bytes, None and other objects included), or such an entry.
+        InputError: a sequence or array that is not four real numbers.
+    """
+    if isinstance(value, list | tuple) or (isinstance(value, np.ndarray) and value.ndim > 0):
+        arr = as_array(value, name, (4,))
+        for v in arr:
+            positive(v, name)
+        return np.array(arr, dtype=float)
+    return np.full(4, positive(value, name))
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..._validate import positive
+from ..._validate import integer, positive
 from ...exceptions import ParameterError, TrajectoryInfeasible
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -24,7 +24,14 @@ from ...stage import Stage
 from .baselines import force_capacity, force_coefficients, min_time_1d, move_ends
 from .laws import JerkLaw, QuinticLaw
 from .limits import STILL, KinematicLimits, check_dynamics, usable_force
-from .trajectory import Trajectory, pose_terms, require_paper, stroke_interval, z_of_pose
+from .trajectory import (
+    Trajectory,
+    check_duration,
+    pose_terms,
+    require_paper,
+    stroke_interval,
+    z_of_pose,
+)
 
 _OBJECTIVES = ("min_time", "min_jerk")
 _OSQP_MAX_ITER = 100000  # OSQP iterations per QP solve (CasADi's OSQP has no time limit)
@@ -145,11 +152,9 @@ class TrajectoryPlanner:
         dynamics = check_dynamics(dynamics)
         self.stage, self.limits, self.dynamics = stage, limits, dynamics
         self.objective, self.n = objective, n_intervals
-        self.duration = None if duration is None else positive(duration, "duration")
-        self.tol, self.max_iterations = positive(tol, "tol"), int(max_iterations)
-        if self.max_iterations < 1:
-            raise ParameterError(f"max_iterations must be >= 1, got {max_iterations!r}",
-                                 name="max_iterations", value=max_iterations)
+        self.duration = None if duration is None else check_duration(duration)
+        self.tol = positive(tol, "tol")
+        self.max_iterations = integer(max_iterations, "max_iterations", minimum=1)
         self.time_limit = positive(time_limit, "time_limit")
         if dynamics is not None:  # fail early if friction leaves no force at all
             usable_force(dynamics, stage, limits.velocity)
@@ -294,9 +299,12 @@ class TrajectoryPlanner:
         Args:
             p0: start pose (x, y [m], phi [rad]).
             p1: goal pose (x, y [m], phi [rad]).
-            duration: fixed duration for ``"min_jerk"`` [s] (default: the constructor's).
+            duration: fixed duration for ``"min_jerk"`` [s] (default: the constructor's);
+                checked for every objective, ignored by ``"min_time"``.
 
         Raises:
+            ParameterError: ``duration`` given and not a finite number in (0, 3600] s, or
+                missing for ``"min_jerk"``; an end that is not a :class:`Pose2D`.
             TrajectoryInfeasible: the ends are beyond the stroke, the limits cannot be met in
                 the fixed duration, the solver failed, or the plan hit ``max_iterations`` or
                 ``time_limit``; ``diagnostics`` has ``reason`` (``"solver_failed"``,
@@ -305,6 +313,8 @@ class TrajectoryPlanner:
                 iteration count, the elapsed time and the last T_k.
         """
         t_start = time.perf_counter()
+        if duration is not None:
+            duration = check_duration(duration)
         q0, q1 = move_ends(self.stage, p0, p1)
         dq = q1 - q0
         if not np.any(np.abs(dq) > 0):
@@ -315,7 +325,7 @@ class TrajectoryPlanner:
             T_fixed = duration if duration is not None else self.duration
             if T_fixed is None:
                 raise ParameterError("min_jerk needs a duration", name="duration")
-            T_fixed = positive(T_fixed, "duration")
+            T_fixed = check_duration(T_fixed)
         d = np.abs(dq)
         with np.errstate(divide="ignore"):
             kappa = [float(np.min(row / d)) for row in self.limits.as_matrix()]

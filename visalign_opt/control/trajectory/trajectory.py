@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..._validate import as_array
+from ..._validate import as_array, in_range
 from ...exceptions import ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -28,6 +28,18 @@ from .limits import check_dynamics, nominal_friction
 
 #: q = M z with z = (x, y, c), the paper stage's joints in generalised coordinates.
 JOINT_MAP = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [-1.0, 0.0, 1.0], [0.0, -1.0, 1.0]])
+#: the longest move duration a caller may ask for [s] (one hour; a stage move takes seconds)
+MAX_DURATION = 3600.0
+
+
+def check_duration(value: object, name: str = "duration") -> float:
+    """A requested move duration [s]: a finite real number in (0, :data:`MAX_DURATION`].
+
+    Raises:
+        ParameterError: not a real number (strings, bools, complex, None, arrays), not
+            finite, not > 0 or longer than :data:`MAX_DURATION`.
+    """
+    return in_range(value, name, 0.0, MAX_DURATION, lo_open=True)
 
 
 # -- geometry of the straight joint-space line --------------------------------------------------
@@ -217,5 +229,5 @@ def _feedforward(stage: Stage, dyn: PlantParams, pose: np.ndarray, acc: np.ndarr
     return out
 
 
-__all__ = ["JOINT_MAP", "Trajectory", "TrajectoryArrays", "pose_terms", "require_paper",
-           "stroke_interval", "z_of_pose"]
+__all__ = ["JOINT_MAP", "MAX_DURATION", "Trajectory", "TrajectoryArrays", "check_duration",
+           "pose_terms", "require_paper", "stroke_interval", "z_of_pose"]
