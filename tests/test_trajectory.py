@@ -408,3 +408,15 @@ def test_baselines_do_not_import_casadi():
             "fastest_quintic, KinematicLimits; import visalign_opt.control.allocation; "
             "assert 'casadi' not in sys.modules, 'casadi imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_plan_time_budget_is_per_plan_not_per_planner():
+    """Hundreds of plans on one planner, each far inside its budget, never hit the limit.
+
+    HiGHS's own time limit counts over the solver's life; passed through, it stopped every
+    plan after about a second of cumulative planning.
+    """
+    planner = TrajectoryPlanner(STAGE, KinematicLimits(velocity=0.05, acceleration=8.0,
+                                                       jerk=2000.0), time_limit=0.3)
+    for i in range(200):
+        planner.plan(Pose2D(), Pose2D(1e-4 * (1 + i % 5), 2e-5, 1e-4))

@@ -125,8 +125,9 @@ class TrajectoryPlanner:
             Newton iteration on T).
         max_iterations: most LP/QP solves per plan.
         time_limit: wall-time budget of one :meth:`plan` [s]. It is checked after every
-            LP/QP solve, and each solve is bounded too: HiGHS gets it as its
-            ``time_limit``; the CasADi OSQP interface has no clock, so OSQP is bounded by
+            LP/QP solve, and each solve is bounded too: HiGHS's simplex terminates on its own
+            (its ``time_limit`` counts over the solver's whole life, across plans, so it is
+            not used); the CasADi OSQP interface has no clock, so OSQP is bounded by
             ``max_iter`` (100000, ~1 s on the minimum-jerk QP); qrqp by ``max_iter`` 1000;
             another plugin by whatever limit ``solver_options`` gives it. A plan therefore
             returns or raises within about ``time_limit`` plus one solve.
@@ -234,7 +235,11 @@ class TrajectoryPlanner:
             opts.update(print_iter=False, print_header=False, print_info=False,
                         max_iter=_QRQP_MAX_ITER)
         elif solver == "highs":
-            opts["highs"] = {"output_flag": False, "time_limit": self.time_limit}
+            # no HiGHS ``time_limit``: its clock runs over the life of the solver object, so
+            # after enough plans every solve would stop at once ("Time limit reached"); the
+            # per-plan budget is checked here after every solve, and HiGHS's simplex on these
+            # small LPs terminates by itself
+            opts["highs"] = {"output_flag": False}
         for key, value in solver_options.items():  # merge the plugin's own option dict
             if isinstance(value, dict) and isinstance(opts.get(key), dict):
                 opts[key] = {**opts[key], **value}
