@@ -13,7 +13,8 @@ import runpy
 import sys
 from pathlib import Path
 
-BENCHMARKS = ("kinematics", "vision", "plant", "qp", "trajectory", "loop_margin", "fuzz")
+BENCHMARKS = ("kinematics", "vision", "plant", "qp", "trajectory", "loop_margin", "servo_margins",
+              "fuzz")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
