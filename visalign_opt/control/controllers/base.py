@@ -150,15 +150,18 @@ class ControllerBase:
         if self.fault is not None:
             return None
         if not np.all(np.isfinite(enc)):
-            return self._enter_fault(f"non-finite encoder readings {enc}")
+            self._enter_fault(f"non-finite encoder readings {enc}")
+            return None
         if not math.isfinite(now):
-            return self._enter_fault(f"non-finite time t = {t}")
+            self._enter_fault(f"non-finite time t = {t}")
+            return None
         over = np.flatnonzero(np.abs(enc) > self._reading_limit)
         if over.size:
             names = ", ".join(self.stage.names[i] for i in over)
-            return self._enter_fault(
+            self._enter_fault(
                 f"encoders {names} read {enc[over] * 1e3} mm, beyond the ±"
                 f"{self.stage.stroke * 1e3:g} mm stroke and its end stops")
+            return None
         return enc
 
     def _enter_fault(self, why: str) -> None:
@@ -167,7 +170,6 @@ class ControllerBase:
         self._u = np.zeros(4)
         if self.raise_on_fault:
             raise ControlError(f"controller fault: {why}; the safe stop is zero motor force")
-        return None
 
     def _move_tolerance(self, settle_tolerance: float | None) -> float:
         """The settle tolerance of one move [m]: never tighter than the controller's own."""
