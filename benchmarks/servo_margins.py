@@ -22,7 +22,8 @@ except section 5):
 6. The control period: the best worst-case decay the same offline search reached at 1, 0.5
    and 0.25 ms (stored tunings, re-evaluated here), and the cost of the compiled law.
 7. The limb damping assumption (ζ = 0.05 nominal; the family above keeps it): the family's
-   worst case again with the limb damping ratio at 0.025 and 0.01.
+   worst decay again with the limb damping ratio at 0.025, 0.02 and 0.01, for the default
+   tuning and for the alternative tuned for low damping (``LOW_DAMPING_TUNING``).
 
 Run ``python benchmarks/servo_margins.py [--json PATH] [--fast]``; writes
 ``results/servo_margins.json`` by default. ``--fast`` (or VISALIGN_FAST=1) uses a coarser
@@ -50,11 +51,13 @@ from visalign_opt.control.servo import (
     design_joint_servo,
     design_servo,
     servo_step,
+    task_axis_plants,
 )
-from visalign_opt.control.servo.design import PERIOD_STUDY
+from visalign_opt.control.servo.design import LOW_DAMPING_TUNING, PERIOD_STUDY
 from visalign_opt.control.servo.harness import plant_step_decay
 from visalign_opt.control.servo.margins import (
     PlantVariant,
+    decay,
     evaluate_family,
     margins,
     noise_force_per_count,
@@ -181,6 +184,27 @@ def period_rows(stage: Any, params: PlantParams, fast: bool, n_grid: int) -> lis
     return rows
 
 
+def damping_rows(stage: Any, params: PlantParams, dt: float) -> list[dict]:
+    """Section 7: worst decay over the family at lower limb damping, per tuning and delay."""
+    rows = []
+    for name, tuning in (("default", DEFAULT_TUNING), ("low-damping", LOW_DAMPING_TUNING)):
+        designs = {d: design_servo(stage, params, dt, delay=d, tuning=tuning) for d in (0, 1)}
+        for zeta in (0.05, 0.025, 0.02, 0.01):
+            row: dict[str, Any] = {"tuning": name, "limb_damping_ratio": zeta}
+            for var in plant_family(damping_ratio=zeta):
+                true = var.params(params)
+                design = designs[var.delay]
+                for ax, plant in zip(design.axes, task_axis_plants(stage, true, nominal=params)
+                                     .axes, strict=True):
+                    rho_ms = decay(ax.coef, plant.sampled(dt, var.delay))[1]
+                    key = f"worst_decay_per_ms_delay{var.delay}"
+                    row[key] = max(row.get(key, 0.0), rho_ms)
+            row["all_stable"] = max(row["worst_decay_per_ms_delay0"],
+                                    row["worst_decay_per_ms_delay1"]) < 1.0
+            rows.append(row)
+    return rows
+
+
 def law_timing(stage: Any, params: PlantParams, repeats: int) -> dict[str, float]:
     """Section 6: wall time of one compiled law step on 3 axes [µs]."""
     design = design_servo(stage, params)
@@ -210,12 +234,6 @@ def run(fast: bool = False) -> dict[str, Any]:
         swapped += evaluate_family(stage, params, dt, variants=variants,
                                    design_delay=d_design, n_grid=n_grid)
     joint = evaluate_family(stage, params, dt, kind="joint", n_grid=n_grid)
-    damping = []
-    for zeta in (0.025, 0.01):
-        rows = worst_rows(evaluate_family(stage, params, dt,
-                                          variants=plant_family(damping_ratio=zeta),
-                                          n_grid=n_grid))
-        damping += [{"limb_damping_ratio": zeta, **r} for r in rows]
     return {
         "dt_s": dt, "tuning": {k: getattr(DEFAULT_TUNING, k)
                                for k in DEFAULT_TUNING.__dataclass_fields__},
@@ -227,7 +245,7 @@ def run(fast: bool = False) -> dict[str, Any]:
         "simulator": simulator_rows(stage, params, dt, fast),
         "control_period": period_rows(stage, params, fast, n_grid),
         "law_timing": law_timing(stage, params, 20 if fast else 200),
-        "limb_damping": damping,
+        "limb_damping": damping_rows(stage, params, dt),
         "joint_design_mass_kg": float(design_joint_servo(stage, params).nominal_mass[0]),
         "fast": fast,
     }
@@ -277,9 +295,11 @@ def _print(results: dict[str, Any]) -> None:
                          ["dt [ms]", "dominant poles [Hz]", "nominal PM [°]",
                           "nominal GM [dB]", "worst decay / ms over the family",
                           "all stable"]))
-    print("\n### 7. Limb damping assumption (family worst case at a lower limb damping)\n")
-    print(markdown_table(results["limb_damping"], ["limb_damping_ratio", *cols],
-                         ["limb ζ", *heads]))
+    print("\n### 7. Limb damping assumption (family worst decay per ms, all axes)\n")
+    print(markdown_table(results["limb_damping"],
+                         ["tuning", "limb_damping_ratio", "worst_decay_per_ms_delay1",
+                          "worst_decay_per_ms_delay0", "all_stable"],
+                         ["tuning", "limb ζ", "delay 1", "delay 0", "all stable"]))
     lt = results["law_timing"]
     print(f"\ncompiled law, 3 axes: {lt['median_us']:.3f} µs per step (median over "
           f"{lt['batches_of_1000']} batches of 1000; p90 {lt['p90_us']:.3f} µs)")

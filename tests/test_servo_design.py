@@ -176,11 +176,19 @@ def test_quantisation_noise_gain_is_bounded(design1, stage):
     assert force[0] == pytest.approx(0.25 * 14.0 * 1e-7 * high_frequency_gain(ax.coef))
 
 
-def test_joint_design_has_margins(stage):
-    design = design_joint_servo(stage, PlantParams(), DEFAULT_DT, delay=1)
-    assert design.coef.shape == (4, N_COEF)
-    m = margins(design.axes[0].coef, design.axes[0].model)
+def test_joint_design_has_margins_and_decays_on_the_family(stage):
+    from visalign_opt.control.servo import joint_axis_plant
+
+    designs = {d: design_joint_servo(stage, PlantParams(), DEFAULT_DT, delay=d) for d in (0, 1)}
+    assert designs[1].coef.shape == (4, N_COEF)
+    assert designs[1].names == ("U", "V", "W", "X")
+    m = margins(designs[1].axes[0].coef, designs[1].axes[0].model)
     assert m.phase_margin_deg >= 40.0 and m.gain_margin_db >= 6.0 and m.decay_per_ms <= 0.9
+    nom = PlantParams()
+    worst = max(decay(designs[v.delay].axes[0].coef,
+                      joint_axis_plant(stage, v.params(nom), 0, nominal=nom)
+                      .sampled(DEFAULT_DT, v.delay))[1] for v in plant_family())
+    assert worst <= 0.9
 
 
 # -- the runtime law --------------------------------------------------------------------------
@@ -286,3 +294,19 @@ def test_envelope_decay_recovers_a_known_rate():
              (0.99**k * (1 + 0.3 * np.cos(0.3 * k)), 0.99))
     for signal, rate in cases:
         assert envelope_decay(signal) == pytest.approx(rate, abs=2e-4)
+
+
+def test_reporting_the_applied_command_keeps_the_observer_honest(design0, design1):
+    for design in (design0, design1):
+        coef = design.coef[:1].copy()
+        zero, out = np.zeros(1), np.zeros(1)
+        real = design.initial_state(np.zeros(3))[:1]
+        servo_step(coef, real, zero, np.array([1e-6]), zero, zero, True, out)
+        other = real.copy()
+        L.servo_applied(coef, real, np.array([0.25 * out[0]]))
+        L.servo_applied_py(coef, other, np.array([0.25 * out[0]]))
+        np.testing.assert_allclose(real, other, rtol=1e-14)
+        assert real[0, L.ST_CMD] == pytest.approx(0.25 * out[0])
+        if design.delay == 0:  # the prediction now uses the realised command
+            dt = design.dt
+            assert real[0, L.ST_VEL] == pytest.approx(dt * 0.25 * out[0], rel=1e-9, abs=1e-18)

@@ -19,6 +19,7 @@ from __future__ import annotations
 from .design import (
     DEFAULT_DT,
     DEFAULT_TUNING,
+    JOINT_TUNING,
     AxisDesign,
     ServoDesign,
     ServoTuning,
@@ -26,12 +27,13 @@ from .design import (
     design_joint_servo,
     design_servo,
 )
-from .law import N_COEF, N_STATE, initial_state, servo_step, servo_step_py
+from .law import N_COEF, N_STATE, initial_state, servo_applied, servo_step, servo_step_py
 from .model import AxisPlant, SampledModel, joint_axis_plant, task_axis_plants
 
 __all__ = [
     "DEFAULT_DT",
     "DEFAULT_TUNING",
+    "JOINT_TUNING",
     "N_COEF",
     "N_STATE",
     "AxisDesign",
@@ -44,6 +46,7 @@ __all__ = [
     "design_servo",
     "initial_state",
     "joint_axis_plant",
+    "servo_applied",
     "servo_step",
     "servo_step_py",
     "task_axis_plants",

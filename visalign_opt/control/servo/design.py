@@ -131,12 +131,27 @@ DEFAULT_TUNING = ServoTuning(bandwidth=31.68, damping=0.9715, real_pole=1.308, o
                              filter_pole_damping=0.9481, filter_zero=10.39,
                              filter_zero_damping=0.2122)
 
-#: the best plain low-pass tuning the same search found at 0.25 ms (``zeros=False``): a
-#: gain-stabilised loop, more tolerant of low limb damping (stable down to ζ ≈ 0.01) but
-#: slower: worst decay 0.910 per ms over the family, which misses the 0.9 target.
-LOWPASS_TUNING = ServoTuning(bandwidth=26.55, damping=0.8523, real_pole=0.9100, observer=11.76,
-                             observer_damping=0.8154, filter_pole=8.990,
-                             filter_pole_damping=0.3015)
+#: the default tuning of a SISO joint axis (the joint-PID baselines), found by the same
+#: search on the joint's two-mass family (``kind="joint"``, ``zeros=True``, seed 0): the
+#: same structure — dominant poles at 25.4 Hz, observer at 205 Hz, a phase-lead filter with
+#: a sharp zero pair at 342 Hz (ζ 0.068) and poles at 848 Hz. Worst decay over the joint
+#: family 0.889 per ms. The joint's own model differs from a task axis's (the carriage is
+#: 39 % of the rigid joint mass, against 43 % on x and 69 % on φ), hence its own tuning.
+JOINT_TUNING = ServoTuning(bandwidth=25.37, damping=0.9727, real_pole=3.153, observer=8.093,
+                           observer_damping=0.1483, filter_pole=33.42,
+                           filter_pole_damping=0.9393, filter_zero=13.48,
+                           filter_zero_damping=0.06769)
+
+
+#: an alternative for limbs that may be less damped than assumed: the same search with the
+#: robustness check at a limb damping ratio of 0.01 instead of 0.025 (``low_damping=0.01``).
+#: Its filter is a low-pass (poles at 270 Hz, ζ 0.34) with a shallow notch near 880 Hz: the
+#: limb mode is gain-stabilised. It still decays at ζ = 0.01 (≤ 0.99 per ms) but reaches
+#: only 0.913 per ms over the nominal-damping family, which misses the 0.9 target.
+LOW_DAMPING_TUNING = ServoTuning(bandwidth=22.71, damping=0.8748, real_pole=1.546,
+                                 observer=8.572, observer_damping=0.4948, filter_pole=11.90,
+                                 filter_pole_damping=0.3438, filter_zero=38.60,
+                                 filter_zero_damping=0.1771)
 
 
 #: the control-period study: the tuning the same search (``zeros=True``, seed 0, same
@@ -486,14 +501,14 @@ def design_joint_servo(stage: Stage, params: PlantParams | None = None,
         params: nominal plant parameters; default :class:`PlantParams`.
         dt: control period [s].
         delay: computation delay [periods], 0 or 1.
-        tuning: the knobs; default :data:`DEFAULT_TUNING`.
+        tuning: the knobs; default :data:`JOINT_TUNING`.
         joints: which joints, in the law's axis order.
 
     Returns:
         The :class:`ServoDesign` (kind ``"joint"``).
     """
     p = PlantParams() if params is None else params
-    tun = DEFAULT_TUNING if tuning is None else tuning
+    tun = JOINT_TUNING if tuning is None else tuning
     axes = []
     for j in joints:
         plant = joint_axis_plant(stage, p, j)
@@ -502,7 +517,7 @@ def design_joint_servo(stage: Stage, params: PlantParams | None = None,
     return _pack(axes, dt, delay, tun, "joint", 0.0)
 
 
-__all__ = ["DEFAULT_DT", "DEFAULT_TUNING", "LOWPASS_TUNING", "PERIOD_STUDY", "AxisDesign",
-           "ServoDesign", "ServoTuning", "closed_loop_matrix", "controller_matrices",
-           "design_axis", "design_joint_servo", "design_servo", "filter_coefficients",
-           "observer_gains", "place_gains", "rigid_model"]
+__all__ = ["DEFAULT_DT", "DEFAULT_TUNING", "JOINT_TUNING", "LOW_DAMPING_TUNING", "PERIOD_STUDY",
+           "AxisDesign", "ServoDesign", "ServoTuning", "closed_loop_matrix",
+           "controller_matrices", "design_axis", "design_joint_servo", "design_servo",
+           "filter_coefficients", "observer_gains", "place_gains", "rigid_model"]

@@ -8,9 +8,12 @@ w = diag(M_nom) a and the motor forces are the plain pseudo-inverse u = J (JᵀJ
 and the computation delay is applied here: the forces computed from the encoders read at
 step k are applied from step k + delay.
 
-The error decay is measured as the allocation benchmarks do (an envelope fit of the error,
-:func:`envelope_decay`) and compared with the spectral radius of the model's closed loop and
-with the same fit on the model's own trajectory from the same start.
+The error decay is measured as the loop-margin benchmark does (an envelope fit of the error,
+:func:`envelope_decay`) and compared with the same fit on the sampled model's own trajectory
+from the same start (and the trajectories themselves), and with the spectral radius of the
+model's closed loop. A task step excites the limb mode only weakly (×10⁻³ of the rigid-body
+modes), so where the limb mode is the slowest pole (10 N/µm) a step's envelope decays
+faster than ρ; the simulator still follows the model's trajectory to ~10⁻⁵ of the step.
 """
 
 from __future__ import annotations

@@ -23,8 +23,8 @@ estimate), so that friction or a model error leaves no steady-state offset, and 
 explicit state: a stiction treatment may freeze it (``integrate=False``), give it a dead
 band (``COEF_I_DEADBAND``) or set it (``state[:, ST_INT]``). Anti-windup: the clamp
 ``COEF_I_LIMIT`` and freezing while the allocation saturates. If the drive could not realise
-a command (saturation), write the acceleration actually applied into ``state[:, ST_CMD]``
-before the next step so the observer stays honest.
+a command (saturation, allocation limits), report the acceleration it will actually apply
+with :func:`servo_applied` before the next step, so the observer stays honest.
 
 The caller multiplies a by the nominal mass (task: w = M_nom a plus friction feed-forward,
 then the allocation QP; joint: u = m_j a). The coefficients come from
@@ -157,6 +157,40 @@ def servo_step(coef, state, y, r, rd, rdd, integrate, out):  # pragma: no cover 
         out[i] = a
 
 
+def servo_applied_py(coef: np.ndarray, state: np.ndarray, applied: np.ndarray) -> None:
+    """Plain-Python reference of :func:`servo_applied` (same arguments, same results)."""
+    for i in range(coef.shape[0]):
+        dt = coef[i, COEF_DT]
+        delta = applied[i] - state[i, ST_CMD]
+        if coef[i, COEF_DELAY] < 0.5:  # the prediction already used the command
+            state[i, ST_POS] += 0.5 * dt * dt * delta
+            state[i, ST_VEL] += dt * delta
+        state[i, ST_CMD] = applied[i]
+
+
+@njit(cache=True)
+def servo_applied(coef, state, applied):  # pragma: no cover - compiled
+    """Tell the law which acceleration the drive will really apply for its last command.
+
+    Call after :func:`servo_step` when the command could not be realised (saturation):
+    with delay 1 it replaces the command the observer will propagate next step; with
+    delay 0 it also corrects the prediction already made with it.
+
+    Args:
+        coef: design coefficients, float64 (n, N_COEF).
+        state: law state, float64 (n, N_STATE); updated in place.
+        applied: the realised accelerations (e.g. M_nom⁻¹ Jᵀ u), float64 (n,)
+            [m/s²] or [rad/s²].
+    """
+    for i in range(coef.shape[0]):
+        dt = coef[i, COEF_DT]
+        delta = applied[i] - state[i, ST_CMD]
+        if coef[i, COEF_DELAY] < 0.5:
+            state[i, ST_POS] += 0.5 * dt * dt * delta
+            state[i, ST_VEL] += dt * delta
+        state[i, ST_CMD] = applied[i]
+
+
 def initial_state(y: np.ndarray, *, velocity: np.ndarray | None = None,
                   previous: np.ndarray | None = None) -> np.ndarray:
     """A law state that starts at rest at the measured ``y`` (bumpless), shape (n, N_STATE).
@@ -179,4 +213,5 @@ def initial_state(y: np.ndarray, *, velocity: np.ndarray | None = None,
 __all__ = ["COEF_A1", "COEF_A2", "COEF_B0", "COEF_B1", "COEF_B2", "COEF_DELAY", "COEF_DT",
            "COEF_I_DEADBAND", "COEF_I_LIMIT", "COEF_KD", "COEF_KI", "COEF_KP", "COEF_L_POS",
            "COEF_L_VEL", "N_COEF", "N_STATE", "ST_CMD", "ST_F1", "ST_F2", "ST_INT", "ST_POS",
-           "ST_VEL", "initial_state", "servo_step", "servo_step_py"]
+           "ST_VEL", "initial_state", "servo_applied", "servo_applied_py", "servo_step",
+           "servo_step_py"]

@@ -13,7 +13,7 @@ at ``low_damping`` (half of it) must still decay, ρ per ms ≤ ``low_damping_de
 Method: :func:`scipy.optimize.differential_evolution` (seeded, so reproducible) over the
 :class:`~.design.ServoTuning` knobs, then a Nelder–Mead polish. It takes minutes; the result
 is stored as :data:`~.design.DEFAULT_TUNING`. Re-run with
-``python -m visalign_opt.control.servo.tune [--dt 2.5e-4] [--zeros]``.
+``python -m visalign_opt.control.servo.tune [--dt 2.5e-4] [--zeros] [--low-damping 0.025]``.
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ import numpy as np
 from ...params import PlantParams
 from ...stage import Stage, paper_stage
 from .design import DEFAULT_DT, ServoTuning, closed_loop_matrix, design_axis
-from .margins import high_frequency_gain, margins
-from .model import AxisPlant, SampledModel, task_axis_plants
+from .margins import PlantVariant, high_frequency_gain, margins
+from .model import AxisPlant, SampledModel, joint_axis_plant, task_axis_plants
 
 #: the knobs searched and their bounds (low-pass filter)
 BOUNDS_LOWPASS = {"bandwidth": (8.0, 60.0), "damping": (0.3, 0.98), "real_pole": (0.3, 4.0),
@@ -58,32 +58,45 @@ class SearchResult:
 
 
 class _Family:
-    """The search family's sampled plants, per delay (built once)."""
+    """The search family's sampled plants, per delay (built once).
+
+    ``kind`` ``"task"``: axes x and φ (y is x's twin); ``"joint"``: joint U (the paper
+    stage's four joints are alike). Each member is built from its own ``PlantParams``
+    (the simulator's damping rule included); M_nom stays the nominal one.
+    """
 
     def __init__(self, stage: Stage, params: PlantParams, dt: float,
                  stiffness: Sequence[float], factors: Sequence[float],
-                 low_damping: float | None) -> None:
+                 low_damping: float | None, kind: str = "task") -> None:
         self.dt = dt
-        self.nominal = task_axis_plants(stage, params)
+        self.kind = kind
+        self.indices = (0, 2) if kind == "task" else (0,)
+        self.nominal = self._axes(stage, params, params)
         self.plants: dict[int, list[tuple[int, SampledModel]]] = {0: [], 1: []}
         self.weak: dict[int, list[tuple[int, SampledModel]]] = {0: [], 1: []}
-        ratio = (None if low_damping is None or params.limb_damping_ratio == 0.0
-                 else low_damping / params.limb_damping_ratio)
-        for delay in (0, 1):
-            for k in stiffness:
-                for fp in factors:
-                    for fc in factors:
-                        for i in (0, 2):  # x and φ (y is x's twin)
-                            ax = self.nominal.axes[i]
-                            var = ax.scaled(stiffness=k / params.limb_stiffness,
-                                            drive_mass=fc, load_mass=fp)
-                            self.plants[delay].append((i, var.sampled(dt, delay)))
-                            if ratio is not None:
-                                weak = replace(var, damping=var.damping * ratio)
-                                self.weak[delay].append((i, weak.sampled(dt, delay)))
+        for k in stiffness:
+            for fp in factors:
+                for fc in factors:
+                    var = PlantVariant(k, fp, fc).params(params)
+                    axes = self._axes(stage, var, params)
+                    weak = (None if low_damping is None else
+                            self._axes(stage, replace(var, limb_damping_ratio=low_damping),
+                                       params))
+                    for delay in (0, 1):
+                        for i in self.indices:
+                            self.plants[delay].append((i, axes[i].sampled(dt, delay)))
+                            if weak is not None:
+                                self.weak[delay].append((i, weak[i].sampled(dt, delay)))
+
+    def _axes(self, stage: Stage, true: PlantParams, nominal: PlantParams
+              ) -> dict[int, AxisPlant]:
+        if self.kind == "task":
+            axes = task_axis_plants(stage, true, nominal=nominal).axes
+            return {i: axes[i] for i in self.indices}
+        return {0: joint_axis_plant(stage, true, 0, nominal=nominal)}
 
     def axis(self, i: int) -> AxisPlant:
-        return self.nominal.axes[i]
+        return self.nominal[i]
 
 
 def evaluate_tuning(tuning: ServoTuning, family: _Family, *, pm_min: float = 42.0,
@@ -95,14 +108,14 @@ def evaluate_tuning(tuning: ServoTuning, family: _Family, *, pm_min: float = 42.
     worst, weak, penalty = 0.0, 0.0, 0.0
     for delay in (0, 1):
         coefs = {i: design_axis(family.axis(i), dt, delay=delay, tuning=tuning).coef
-                 for i in (0, 2)}
+                 for i in family.indices}
         for i, model in family.plants[delay]:
             eig = np.linalg.eigvals(closed_loop_matrix(model, coefs[i]))
             worst = max(worst, float(np.abs(eig).max()))
         for i, model in family.weak[delay]:
             eig = np.linalg.eigvals(closed_loop_matrix(model, coefs[i]))
             weak = max(weak, float(np.abs(eig).max()))
-        for i in (0, 2):
+        for i in family.indices:
             m = margins(coefs[i], family.axis(i).sampled(dt, delay), n_grid=600, refine=False)
             penalty += max(0.0, pm_min - m.phase_margin_deg) / 10.0
             penalty += max(0.0, gm_min - m.gain_margin_db) / 2.0
@@ -119,7 +132,7 @@ def search_tuning(stage: Stage | None = None, params: PlantParams | None = None,
                   factors: Sequence[float] = (0.7, 1.0, 1.3), pm_min: float = 42.0,
                   gm_min: float = 6.5, hf_max: float = 1.5e6,
                   low_damping: float | None = 0.025, low_damping_decay: float = 0.99,
-                  x0: ServoTuning | None = None) -> SearchResult:
+                  kind: str = "task", x0: ServoTuning | None = None) -> SearchResult:
     """Search the tuning that minimises the family's worst decay under the constraints.
 
     Args:
@@ -138,6 +151,7 @@ def search_tuning(stage: Stage | None = None, params: PlantParams | None = None,
         hf_max: largest controller gain above 50 Hz [1/s²].
         low_damping: limb damping ratio of the robustness check [-]; None: no check.
         low_damping_decay: largest decay per ms allowed at that damping [-].
+        kind: ``"task"`` (axes x and φ) or ``"joint"`` (a SISO joint axis).
         x0: a tuning to seed the population with (e.g. the current default).
 
     Returns:
@@ -147,7 +161,7 @@ def search_tuning(stage: Stage | None = None, params: PlantParams | None = None,
 
     st = paper_stage() if stage is None else stage
     p = PlantParams() if params is None else params
-    family = _Family(st, p, dt, stiffness, factors, low_damping)
+    family = _Family(st, p, dt, stiffness, factors, low_damping, kind)
     bounds = BOUNDS_ZEROS if zeros else BOUNDS_LOWPASS
     names = list(bounds)
     count = [0]
@@ -195,8 +209,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--zeros", action="store_true", help="search the filter zeros too")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--maxiter", type=int, default=70)
+    parser.add_argument("--low-damping", type=float, default=0.025,
+                        help="limb damping ratio of the robustness check (0: none)")
+    parser.add_argument("--joint", action="store_true", help="tune a SISO joint axis")
     args = parser.parse_args(argv)
-    res = search_tuning(dt=args.dt, zeros=args.zeros, seed=args.seed, maxiter=args.maxiter)
+    res = search_tuning(dt=args.dt, zeros=args.zeros, seed=args.seed, maxiter=args.maxiter,
+                        low_damping=args.low_damping or None,
+                        kind="joint" if args.joint else "task")
     print(res.tuning)
     print(f"worst decay per ms {res.worst_decay_per_ms:.4f}, penalty {res.penalty:.3g}, "
           f"{res.evaluations} evaluations")
