@@ -199,3 +199,14 @@ def test_align_reports_a_controller_fault():
     plant.step = broken_step
     result = align(plant, setup.scene, setup.controller, setup.plan)
     assert not result.success and result.reason == "fault" and "U" in result.message
+
+
+def test_inconsistent_readings_within_the_stroke_are_a_fault():
+    """One encoder slipped by 1 mm (inside the stroke): the closure residual gives it away."""
+    ctrl = RedundantQPController(STAGE, PARAMS)
+    ctrl.reset(PoseQuintic(STAGE, Pose2D(), TARGET, 0.3), np.zeros(4), 0.0)
+    q = STAGE.inverse(Pose2D(1e-3, -0.5e-3, 2e-3))
+    assert ctrl.step(0.0, q).any() and ctrl.fault is None  # consistent: normal step
+    q[1] += 1e-3
+    assert np.array_equal(ctrl.step(1e-3, q), np.zeros(4))
+    assert ctrl.fault is not None and "closure" in ctrl.fault

@@ -77,6 +77,10 @@ class RestDetector:
         return t - self._since >= self.window
 
 
+#: closure residual [m] that calibration (base-point, size) errors may add to the readings
+GEOMETRY_ALLOWANCE = 250e-6
+
+
 class ControllerBase:
     """Shared set-up: nominal model, period and reference bookkeeping.
 
@@ -84,8 +88,11 @@ class ControllerBase:
     implement ``reset``, ``step``, ``finished`` and ``settle_budget``.
 
     Fault state: encoder readings that are not finite, or beyond the stroke by more than the
-    end stops' compliance (the force limit over the stop stiffness, plus ten counts), or a
-    non-finite time, put the controller into a fault. Its documented safe stop is zero force on
+    end stops' compliance (the force limit over the stop stiffness, plus ten counts), or whose
+    closure residual |nᵀq| (U + W − V − X over 2 on the paper stage) is far beyond what the
+    limbs' compliance can explain (``closure_limit``: four times the force limit over the limb
+    stiffness, plus :data:`GEOMETRY_ALLOWANCE` for calibration errors), or a non-finite time,
+    put the controller into a fault. Its documented safe stop is zero force on
     every motor from then on (the stage coasts to rest on its friction; no axis is driven
     further into a stop); ``fault`` names the cause and :func:`~visalign_opt.loop.align`
     reports it. With ``raise_on_fault`` set, ``step`` raises :class:`ControlError` instead.
@@ -116,6 +123,9 @@ class ControllerBase:
         p = self.params
         self._reading_limit = (stage.stroke + p.force_limit / p.hard_stop_stiffness
                                + 10.0 * p.encoder_resolution)  # [m]
+        self._closure_mode = np.ascontiguousarray(stage.internal_mode(Pose2D()))
+        #: largest closure residual |nᵀq| the readings may show before a fault [m]
+        self.closure_limit = 4.0 * p.force_limit / p.limb_stiffness + GEOMETRY_ALLOWANCE
 
     def _begin(self, reference: Reference, encoders: object, t: float) -> np.ndarray:
         if not isinstance(reference, Reference):
@@ -143,7 +153,8 @@ class ControllerBase:
                 and encoders.dtype == np.float64 and isinstance(t, float)
                 and math.isfinite(t)):  # an int time takes the checked path below
             peak = float(np.max(np.abs(encoders)))
-            if peak <= self._reading_limit:  # also False for NaN
+            closure = abs(float(self._closure_mode @ encoders))
+            if peak <= self._reading_limit and closure <= self.closure_limit:  # False for NaN
                 return encoders
         enc = as_array(encoders, "encoders", (4,), finite=False)
         now = real(t, "t")
@@ -161,6 +172,13 @@ class ControllerBase:
             self._enter_fault(
                 f"encoders {names} read {enc[over] * 1e3} mm, beyond the ±"
                 f"{self.stage.stroke * 1e3:g} mm stroke and its end stops")
+            return None
+        closure = abs(float(self._closure_mode @ enc))
+        if closure > self.closure_limit:
+            self._enter_fault(
+                f"encoder readings {enc} are inconsistent: closure residual {closure * 1e6:.1f}"
+                f" µm, far beyond the {self.closure_limit * 1e6:.0f} µm the limbs' compliance "
+                "and calibration allow (a slipped or broken encoder?)")
             return None
         return enc
 
