@@ -15,6 +15,7 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -489,6 +490,42 @@ def run_scenario(scenario: Scenario, controller: str, *, tolerance: Tolerance | 
     return result, metrics(result, setup)
 
 
+def compare_controllers(*, fast: bool = False, plots: str | Path | None = None) -> dict[str, Any]:
+    """Every recipe of :data:`CONTROLLERS` on the standard scenarios, on identical hardware.
+
+    Args:
+        fast: the first two scenarios only (a smoke run).
+        plots: folder for the misalignment, internal-force and joint figures, or None.
+
+    Returns:
+        JSON-ready dict: ``rows`` (one metrics row per scenario and controller),
+        ``controllers`` (their descriptions), ``scenarios``, ``fast``.
+    """
+    scenarios = STANDARD_SCENARIOS[:2] if fast else STANDARD_SCENARIOS
+    rows: list[dict] = []
+    runs: dict[str, dict] = {}
+    for scenario in scenarios:
+        runs[scenario.name] = {}
+        for name in CONTROLLERS:
+            result, m = run_scenario(scenario, name)
+            rows.append({"scenario": scenario.name, "controller": name, **m})
+            runs[scenario.name][name] = result
+    if plots:
+        from .reporting.figures import plot_internal_force, plot_joints, plot_misalignment
+
+        out = Path(plots)
+        for sname, by_ctrl in runs.items():
+            slug = sname.replace(" ", "_")
+            plot_misalignment(by_ctrl, out / f"{slug}_misalignment.png")
+            plot_internal_force(by_ctrl, out / f"{slug}_internal_force.png")
+            for cname, res in by_ctrl.items():
+                plot_joints(res, out / f"{slug}_{cname}_joints.png", title=f"{sname}: {cname}")
+    # the one-line description of each controller (str of a recipe)
+    return {"rows": rows, "controllers": {k: str(c) for k, c in CONTROLLERS.items()},
+            "scenarios": [s.to_dict() for s in scenarios], "fast": fast}
+
+
 __all__ = ["CONTROLLERS", "FIG14_PHI", "STANDARD_SCENARIOS", "TUNING", "ControllerRecipe",
-           "LoopTuning", "Scenario", "Setup", "build_setup", "make_controller", "make_plan",
-           "marks_in_view", "plant_params", "random_scenarios", "recipe", "run_scenario"]
+           "LoopTuning", "Scenario", "Setup", "build_setup", "compare_controllers",
+           "make_controller", "make_plan", "marks_in_view", "plant_params", "random_scenarios",
+           "recipe", "run_scenario"]

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
-from pathlib import Path
 
 from .._cli_errors import ArgumentParser, cli_main
 from ..reporting.tables import is_fast, markdown_table, write_json
@@ -36,37 +35,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fast", action="store_true", help="two scenarios only (smoke run)")
 
 
-def compare(fast: bool = False, plots: str | Path | None = None) -> dict:
-    """Run the comparison; return rows and per-scenario results."""
-    from ..scenarios import CONTROLLERS, STANDARD_SCENARIOS, run_scenario
-
-    scenarios = STANDARD_SCENARIOS[:2] if fast else STANDARD_SCENARIOS
-    rows: list[dict] = []
-    runs: dict[str, dict] = {}
-    for scenario in scenarios:
-        runs[scenario.name] = {}
-        for name in CONTROLLERS:
-            result, m = run_scenario(scenario, name)
-            rows.append({"scenario": scenario.name, "controller": name, **m})
-            runs[scenario.name][name] = result
-    if plots:
-        from ..reporting.figures import plot_internal_force, plot_joints, plot_misalignment
-
-        out = Path(plots)
-        for sname, by_ctrl in runs.items():
-            slug = sname.replace(" ", "_")
-            plot_misalignment(by_ctrl, out / f"{slug}_misalignment.png")
-            plot_internal_force(by_ctrl, out / f"{slug}_internal_force.png")
-            for cname, res in by_ctrl.items():
-                plot_joints(res, out / f"{slug}_{cname}_joints.png", title=f"{sname}: {cname}")
-    # the one-line description of each controller (str of a recipe)
-    return {"rows": rows, "controllers": {k: str(c) for k, c in CONTROLLERS.items()},
-            "scenarios": [s.to_dict() for s in scenarios], "fast": fast}
-
-
 def run(args: argparse.Namespace) -> int:
     """Print the table, write JSON and figures."""
-    results = compare(is_fast(args.fast), args.plots)
+    from ..scenarios import compare_controllers
+
+    results = compare_controllers(fast=is_fast(args.fast), plots=args.plots)
     print(markdown_table(results["rows"], COLUMNS, HEADERS))
     write_json(args.json, results)
     return 0
