@@ -166,7 +166,7 @@ def align(
     # waits are simulated stage time: 60 s is far beyond any settle or hold, yet bounded
     settle_timeout = max(in_range(settle_timeout, "settle_timeout", 0.0, 60.0, lo_open=True),
                          float(controller.settle_budget))
-    dt = positive(getattr(controller, "dt", 1e-3) if dt is None else dt, "dt")
+    dt = positive(controller.dt if dt is None else dt, "dt")
     coarse_fraction = in_range(coarse_fraction, "coarse_fraction", 0.0, 1.0, lo_open=True)
     final_hold = in_range(final_hold, "final_hold", 0.0, 60.0)
     for name, flag in (("free_running", free_running), ("strict", strict),
@@ -191,24 +191,13 @@ def align(
     for index in range(int(max_cycles) + 1):
         if cycles:
             clock += sum(cycles[-1].timing.values())
-        state = plant.state
-        pose_est = estimate(state.encoders)
-        capture = scene.capture(state.pose, t=clock if free_running else None)
-        images = tuple(capture.images)
-        timing = {"capture": float(capture.t_frame)}
-        t0 = time.perf_counter()
-        try:
-            measured, detections = measure_misalignment(scene, images, detectors, pose_est)
-        except (MarkNotFound, MisalignmentError) as err:
-            timing["vision"] = time.perf_counter() - t0
-            cycles.append(Cycle(index, images if keep_images else (), (), None,
-                                scene.true_misalignment(state.pose), pose_est, timing=timing))
-            reason, message = Reason.LOST_MARKS, str(err)
-            break
-        timing["vision"] = time.perf_counter() - t0
-        cycle = Cycle(index, images if keep_images else (), detections, measured,
-                      scene.true_misalignment(state.pose), pose_est, timing=timing)
+        cycle, lost = _look(plant, scene, detectors, estimate, index, keep_images=keep_images,
+                            t=clock if free_running else None)
         cycles.append(cycle)
+        measured, pose_est = cycle.measured, cycle.pose_estimate
+        if lost is not None or measured is None:
+            reason, message = Reason.LOST_MARKS, lost or ""
+            break
         if tolerance.met(measured):
             reason = Reason.ALIGNED
             break
@@ -245,7 +234,8 @@ def align(
     if reason == Reason.ALIGNED and final_hold > 0 and cycles[-1].pose_estimate is not None:
         hold = hold_pose(plant, controller, cycles[-1].pose_estimate, dt=dt,
                          duration=final_hold)
-        final_look = _final_look(plant, scene, detectors, estimate, len(cycles), keep_images)
+        final_look, _ = _look(plant, scene, detectors, estimate, len(cycles),
+                              keep_images=keep_images, t=None)
     result = AlignmentResult(reason == Reason.ALIGNED, reason, message, cycles, tolerance,
                              type(controller).__name__, hold, final_look)
     if strict and not result.success:
@@ -254,23 +244,28 @@ def align(
     return result
 
 
-def _final_look(plant: Plant, scene: CameraRig, detectors: Sequence[Detector],
-                estimate: Callable[[np.ndarray], Pose2D], index: int,
-                keep_images: bool) -> Cycle:
-    """One more look after the hold: what the user gets is measured, not assumed."""
+def _look(plant: Plant, scene: CameraRig, detectors: Sequence[Detector],
+          estimate: Callable[[np.ndarray], Pose2D], index: int, *, keep_images: bool,
+          t: float | None) -> tuple[Cycle, str | None]:
+    """Capture, detect and measure once; the cycle, and why the marks were lost (or None).
+
+    ``t`` is the tact time of the capture request (free-running cameras), or None.
+    """
     state = plant.state
     pose_est = estimate(state.encoders)
-    capture = scene.capture(state.pose)
+    capture = scene.capture(state.pose, t=t)
     images = tuple(capture.images)
-    t0 = time.perf_counter()
     timing = {"capture": float(capture.t_frame)}
+    t0 = time.perf_counter()
+    measured: Pose2D | None
     try:
         measured, detections = measure_misalignment(scene, images, detectors, pose_est)
-    except (MarkNotFound, MisalignmentError):
-        measured, detections = None, ()
+        lost = None
+    except (MarkNotFound, MisalignmentError) as err:
+        measured, detections, lost = None, (), str(err)
     timing["vision"] = time.perf_counter() - t0
     return Cycle(index, images if keep_images else (), detections, measured,
-                 scene.true_misalignment(state.pose), pose_est, timing=timing)
+                 scene.true_misalignment(state.pose), pose_est, timing=timing), lost
 
 
 def track(plant: Plant, controller: Controller, reference: Reference, *, dt: float,

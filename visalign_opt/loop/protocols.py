@@ -120,6 +120,11 @@ class Controller(Protocol):
         ...
 
     @property
+    def dt(self) -> float:
+        """The control period the controller was built for [s]."""
+        ...
+
+    @property
     def settle_budget(self) -> float:
         """Longest time from the reference's end until :meth:`finished` can be True [s]."""
         ...
