@@ -247,7 +247,8 @@ class ControllerRecipe:
         name: the key in :data:`CONTROLLERS` (``"qp4"`` …), used in reports and JSON.
         description: one line for reports.
         axes: 3 (X unpowered, the paper's configuration) or 4.
-        controller: ``controller(stage, nominal_params, dt, preload) -> Controller``.
+        controller: ``controller(stage, nominal_params, dt, preload) -> Controller``; the
+            QP recipes also take keyword overrides of ``TUNING.qp_options``.
         paper_quintic: plan every move as the paper's quintic (rise time
             ``TUNING.paper_quintic``) instead of the minimum-time planner.
         three_axis_estimate: estimate the pose from U, V, W alone (``Stage.forward_3axis``,
@@ -257,7 +258,7 @@ class ControllerRecipe:
     name: str
     description: str
     axes: int
-    controller: Callable[[Stage, PlantParams, float, float], Any]
+    controller: Callable[..., Any]
     paper_quintic: bool = False
     three_axis_estimate: bool = False
 
@@ -265,18 +266,21 @@ class ControllerRecipe:
         return self.description
 
 
-def _qp4(stage: Stage, params: PlantParams, dt: float, preload: float) -> Any:
+def _qp4(stage: Stage, params: PlantParams, dt: float, preload: float,
+         **overrides: Any) -> Any:
     from .control.controllers import RedundantQPController
 
     # the relief runs once, in the hold after alignment (see align)
     return RedundantQPController(stage, params, dt, relief=False, preload=preload,
-                                 **TUNING.qp_options)
+                                 **{**TUNING.qp_options, **overrides})
 
 
-def _qp3(stage: Stage, params: PlantParams, dt: float, preload: float) -> Any:
+def _qp3(stage: Stage, params: PlantParams, dt: float, preload: float,
+         **overrides: Any) -> Any:
     from .control.controllers import RedundantQPController
 
-    return RedundantQPController(stage, params, dt, failed=("X",), **TUNING.qp_options)
+    return RedundantQPController(stage, params, dt, failed=("X",),
+                                 **{**TUNING.qp_options, **overrides})
 
 
 def _pid4(stage: Stage, params: PlantParams, dt: float, preload: float) -> Any:
@@ -368,16 +372,10 @@ def make_controller(name: str, stage: Stage, params: PlantParams, dt: float, *,
     preload = finite(preload, "preload")
     if not qp_options:
         return chosen.controller(stage, params, dt, preload)
-    from .control.controllers import RedundantQPController
-
     if name not in ("qp4", "qp3"):
         raise ParameterError(f"QP options apply to qp4 and qp3 only, not {name!r}",
                              name="qp_options")
-    options = {**TUNING.qp_options, **qp_options}
-    if name == "qp4":
-        return RedundantQPController(stage, params, dt, relief=False, preload=preload,
-                                     **options)
-    return RedundantQPController(stage, params, dt, failed=("X",), **options)
+    return chosen.controller(stage, params, dt, preload, **qp_options)
 
 
 def make_plan(name: str) -> Callable[[Stage, Pose2D, Pose2D], Any]:
