@@ -241,17 +241,20 @@ class AlignmentResult:
                         for f in Traces.__dataclass_fields__))
 
     def report(self) -> str:
-        """A per-cycle text report (µm, µrad, ms)."""
+        """A per-cycle text report (µm, µrad, ms); the look after the hold is the ``hold`` row."""
         lines = [f"{'cycle':>5} {'meas dx':>9} {'meas dy':>9} {'meas dφ':>9} "
                  f"{'true dx':>9} {'true dy':>9} {'true dφ':>9}   tact parts [ms]",
                  f"{'':>5} {'[µm]':>9} {'[µm]':>9} {'[µrad]':>9} {'[µm]':>9} {'[µm]':>9} "
                  f"{'[µrad]':>9}"]
-        for c in self.cycles:
+        looks = [(f"{c.index:5d}", c) for c in self.cycles]
+        if self.final_look is not None:  # after the hold: not part of the tact time
+            looks.append(("hold", self.final_look))
+        for label, c in looks:
             m = c.measured
             meas = (f"{m.x * 1e6:9.3f} {m.y * 1e6:9.3f} {m.phi * 1e6:9.2f}" if m is not None
                     else f"{'—':>9} {'—':>9} {'—':>9}")
             parts = " ".join(f"{k} {v * 1e3:.1f}" for k, v in c.timing.items())
-            lines.append(f"{c.index:5d} {meas} {c.true.x * 1e6:9.3f} {c.true.y * 1e6:9.3f} "
+            lines.append(f"{label:>5} {meas} {c.true.x * 1e6:9.3f} {c.true.y * 1e6:9.3f} "
                          f"{c.true.phi * 1e6:9.2f}   {parts}")
         tact = self.tact
         lines.append(f"{'ok' if self.success else 'FAILED'} ({self.reason}) after "
