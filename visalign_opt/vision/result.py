@@ -7,7 +7,6 @@ other vision module can depend on it without an import cycle, and
 
 from __future__ import annotations
 
-import math
 import numbers
 import time
 from dataclasses import asdict, dataclass, field
@@ -16,6 +15,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .._validate import finite
 from ..exceptions import ParameterError
 
 #: the detection methods, in the order the documentation and the CLI list them
@@ -135,8 +135,14 @@ class MarkDetection:
 
 
 def _is_finite_real(value: Any) -> bool:
-    return (isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
-            and math.isfinite(float(value)))
+    """A real scalar (no array, no bool) that the shared validator finds finite."""
+    if not isinstance(value, numbers.Real):
+        return False
+    try:
+        finite(value, "value")
+    except ParameterError:  # not a real number, beyond the float range, NaN or inf
+        return False
+    return True
 
 
 class Timer:
