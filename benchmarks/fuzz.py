@@ -818,7 +818,8 @@ def loop_cases(tmp: Path) -> Iterator[Case]:
                                                                    rows=True)},
                      optional=("marks",))
     yield from slots("scenarios", "LoopTuning", lambda **k: LoopTuning(**k), {}, {
-        "final_hold": bad_real() + [-1.0], "qp_bandwidth": bad_positive(),
+        "final_hold": bad_real() + [-1.0], "qp_rest_window": bad_positive(),
+        "delay": [2, -1, True, 0.5, "1"],
         "fast_limits": [(1, 2), "abc", (1, 2, nan), (1, 2, -3)], "tolerance": [None, 1.0]})
     yield Case("scenarios", "run_scenario(beyond the stroke)", lambda: run_scenario(
         Scenario("far", dx=2.5e-3, dphi=7e-3), "pid4", final_hold=0.0)[1], "any")
@@ -1001,7 +1002,7 @@ def controller_cases() -> Iterator[Case]:
         yield Case("control", f"{name} before reset", lambda c=cls: c(stage, params, 1e-3).step(
             0.001, np.zeros(4)))
         yield from slots("control", cls.__name__, lambda c=cls, **k: c(stage, params, **k),
-                         {}, {"dt": bad_positive(), "bandwidth": bad_positive()})
+                         {}, {"dt": bad_positive(), "rest_window": bad_positive()})
 
 
 def trajectory_cases() -> Iterator[Case]:

@@ -9,6 +9,7 @@ import pytest
 
 from visalign_opt import paper_stage
 from visalign_opt.params import PlantParams
+from visalign_opt.sim.delay import CommandDelay
 from visalign_opt.sim.plant import StagePlant
 from visalign_opt.stage import Stage
 
@@ -28,8 +29,11 @@ def stage():
 
 
 def make_plant(stage: Stage, params: PlantParams, *, friction: float = 1.0,
-               three_axis: bool = False, base_error: bool = True) -> StagePlant:
+               three_axis: bool = False, base_error: bool = True) -> CommandDelay:
     """The simulated stage: optional U base error, friction scaled, X optionally unpowered.
+
+    Its drives apply each command one period late (:class:`CommandDelay`), as the
+    controllers are designed for.
 
     Args:
         stage: nominal stage.
@@ -43,4 +47,4 @@ def make_plant(stage: Stage, params: PlantParams, *, friction: float = 1.0,
         friction_static=params.friction_static * friction,
         powered=(True, True, True, not three_axis))
     true_stage = stage.perturbed(base_offsets=BASE_ERROR) if base_error else stage
-    return StagePlant(stage, plant_params, true_stage=true_stage)
+    return CommandDelay(StagePlant(stage, plant_params, true_stage=true_stage), 1)

@@ -46,8 +46,8 @@ def test_gains_place_the_closed_loop_poles_at_the_bandwidth(integral):
 
 def test_qp_relief_leaves_below_1n_and_100x_below_four_axis_pid():
     """50 µm U base error: the QP ends within 1 N, 4-axis PID ≥ 100× more at the same time."""
-    qp = run_from_rest(make_plant(STAGE, PARAMS), RedundantQPController(STAGE, PARAMS),
-                         _move(), T_END)
+    qp = run_from_rest(make_plant(STAGE, PARAMS),
+                       RedundantQPController(STAGE, PARAMS, relief=True), _move(), T_END)
     pid = run_from_rest(make_plant(STAGE, PARAMS), FourAxisPID(STAGE, PARAMS, integral=True),
                           _move(), T_END)
     assert abs(qp.final_internal) <= 1.0
@@ -60,14 +60,15 @@ def test_qp_relief_leaves_below_1n_and_100x_below_four_axis_pid():
 def test_qp_relief_within_3n_when_friction_is_20_percent_off(friction):
     """With the plant's friction ±20 % off the nominal, the final internal force is ≤ 3 N."""
     plant = make_plant(STAGE, PARAMS, friction=friction)
-    out = run_from_rest(plant, RedundantQPController(STAGE, PARAMS), _move(), T_END)
+    out = run_from_rest(plant, RedundantQPController(STAGE, PARAMS, relief=True), _move(), T_END)
     assert abs(out.final_internal) <= 3.0
 
 
 def test_preload_setpoint_is_held_within_half_a_newton():
     """With preload 5 N the true internal force settles within ±0.5 N of 5 N."""
     out = run_from_rest(make_plant(STAGE, PARAMS),
-                          RedundantQPController(STAGE, PARAMS, preload=5.0), _move(), T_END)
+                          RedundantQPController(STAGE, PARAMS, preload=5.0, relief=True), _move(),
+                          T_END)
     assert abs(out.final_internal - 5.0) <= 0.5
 
 
@@ -120,7 +121,7 @@ def test_finished_only_after_the_move_and_at_rest():
     ctrl = RedundantQPController(STAGE, PARAMS)
     flags = []
     run_from_rest(plant, ctrl, _move(), T_END,
-                    on_step=lambda k: flags.append((k * 1e-3, ctrl.finished(k * 1e-3))))
+                    on_step=lambda k: flags.append((k * ctrl.dt, ctrl.finished(k * ctrl.dt))))
     assert not any(f for t, f in flags if t < 0.6)
     assert flags[-1][1]
     first = next(t for t, f in flags if f)
@@ -144,7 +145,7 @@ def test_protocol_errors_are_library_errors():
     with pytest.raises(InputError):
         ctrl.reset("not a reference", np.zeros(4))
     with pytest.raises(ParameterError):
-        RedundantQPController(STAGE, PARAMS, bandwidth=-1.0)
+        RedundantQPController(STAGE, PARAMS, delay=2)
     with pytest.raises(ParameterError):
         ThreeAxisPID(STAGE, PARAMS, dt=0.0)
 

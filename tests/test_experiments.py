@@ -15,7 +15,7 @@ SCRIPTS = sorted((ROOT / "experiments").glob("*.py"))
 BENCHMARKS = sorted(p for p in (ROOT / "benchmarks").glob("*.py") if not p.name.startswith("_"))
 ENV = {**os.environ, "VISALIGN_FAST": "1", "MPLBACKEND": "Agg"}
 #: benchmarks whose default result file is not results/NAME_benchmark.json
-DEFAULT_STEMS = {"fuzz": "fuzz", "servo_margins": "servo_margins"}
+DEFAULT_STEMS = {"fuzz": "fuzz", "servo_margins": "servo_margins", "servo_steps": "servo_steps"}
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=[s.stem for s in SCRIPTS])

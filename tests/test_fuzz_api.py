@@ -435,7 +435,7 @@ def _entries():
           "status": st.text(max_size=4)}),
         ("Tolerance", Tolerance, {}, {"xy": not_positive, "phi": not_positive}),
         ("LoopTuning", LoopTuning, {}, {"final_hold": not_finite_real,
-                                        "qp_bandwidth": not_positive, "tolerance": objects}),
+                                        "qp_rest_window": not_positive, "tolerance": objects}),
         ("Scenario.from_dict", Scenario.from_dict, {"data": {}},
          {"data": st.one_of(objects.filter(lambda v: not isinstance(v, dict) or v),
                             st.dictionaries(st.sampled_from(["dx", "seed", "name"]),

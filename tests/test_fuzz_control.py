@@ -147,11 +147,11 @@ def test_any_real_time_is_a_step(name, t):
 
 @FEW
 @given(cls=st.sampled_from([RedundantQPController, FourAxisPID, ThreeAxisPID]),
-       dt=not_positive, bandwidth=not_positive)
-def test_controller_constructors_refuse_bad_periods(cls, dt, bandwidth):
-    """The period dt and the bandwidth must be finite numbers > 0."""
+       dt=not_positive, window=not_positive)
+def test_controller_constructors_refuse_bad_periods(cls, dt, window):
+    """The period dt and the rest window must be finite numbers > 0."""
     refused(lambda: cls(STAGE, PARAMS, dt))
-    refused(lambda: cls(STAGE, PARAMS, 1e-3, bandwidth=bandwidth))
+    refused(lambda: cls(STAGE, PARAMS, 2.5e-4, rest_window=window))
 
 
 # -- trajectories ----------------------------------------------------------------------------------

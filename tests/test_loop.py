@@ -34,13 +34,14 @@ def test_default_scenario_aligns_with_the_4axis_qp():
 
 
 def test_every_control_step_is_traced():
-    """Traces hold one row per plant step (1 ms apart); forces finite and within ±200 N."""
+    """Traces hold one row per plant step (one control period apart); forces within ±200 N."""
     setup = build_setup(Scenario(), "qp4")
     result = align(setup.plant, setup.scene, setup.controller, setup.plan)
     tr = result.traces()
     assert tr is not None
-    assert tr.t.size == round(setup.plant.state.t / 1e-3)
-    assert np.allclose(np.diff(tr.t), 1e-3, rtol=0, atol=1e-12)
+    dt = setup.controller.dt
+    assert tr.t.size == round(setup.plant.state.t / dt)
+    assert np.allclose(np.diff(tr.t), dt, rtol=0, atol=1e-12)
     assert np.all(np.isfinite(tr.u)) and np.max(np.abs(tr.u)) <= 200.0 + 1e-9
     # the reference is sampled at the same instants as the encoders: it ends at the target
     assert np.allclose(tr.q_ref[-1], result.cycles[-2].q_target, rtol=0, atol=1e-15)
@@ -106,7 +107,7 @@ def test_default_qp_controller_with_relief_is_left_as_it_was():
     from visalign_opt.control import RedundantQPController
 
     setup = build_setup(Scenario(), "qp4")
-    ctrl = RedundantQPController(setup.stage, setup.params, 1e-3)  # relief after every move
+    ctrl = RedundantQPController(setup.stage, setup.params, relief=True)  # after every move
     before = (ctrl.relief, ctrl.settle_tolerance)
     result = align(setup.plant, setup.scene, ctrl, setup.plan, final_hold=0.2)
     assert result.success and all(c.settled for c in result.cycles if c.traces is not None)

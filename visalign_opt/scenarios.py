@@ -44,21 +44,18 @@ class LoopTuning:
         final_hold: post-alignment hold [s]: every controller is held this long after
             alignment, so that internal forces are compared at the same moment (the QP
             controller runs its relief then).
-        dt: control period of every controller [s].
-        qp_bandwidth: the QP controller's task bandwidth in the loop [Hz]: 60 Hz lands a
-            1 mm move within the tolerance in one move more often than not. Margin: at 1 ms
-            sampling 60 Hz is at the task loop's linear stability limit (≈ 60.4 Hz on the
-            frictionless plant, error ×0.9975 per ms; 70 Hz diverges), and part of its
-            one-move landings come from that barely damped oscillation working against
-            stiction (55 Hz: more damping, fewer one-move landings); see
-            ``benchmarks/loop_margin.py``. Its successor, designed in discrete time with the
-            drive's delay, is :mod:`visalign_opt.control.servo`
-            (``benchmarks/servo_margins.py``).
-        qp_settle_max: a move that has not reached its settle tolerance this long after the
-            reference ends is measured as it is [s].
-        qp_rest_window: encoders still for this long count as at rest [s]. The two were
-            chosen on 40 random worlds, checked on 60 others: tact median 0.24 s, 80 % of
-            worlds ≤ 0.35 s, against 0.25 s and 65 % with 20 ms / 60 ms.
+        dt: control period of every controller [s]: 0.25 ms, the period the servo design
+            chose (:mod:`visalign_opt.control.servo.design`).
+        delay: computation delay of the simulated drives [periods]: each command acts one
+            period after the encoders it was computed from, as on a real drive
+            (:class:`~visalign_opt.sim.CommandDelay`); the controllers are designed for it.
+        coarse_fraction: a move counts settled within this fraction of its length (never
+            tighter than the controller's own settle tolerance; see
+            :func:`~visalign_opt.loop.align`): 0.1 µm per mm, so that the designed loop
+            settles every move to its own tolerance and the first move lands.
+        qp_settle_max: a move whose measured error has not stayed within its settle
+            tolerance this long after the reference ends is measured as it is [s].
+        qp_rest_window: encoders still for this long count as at rest [s].
         fast_limits: kinematic limits of our planned moves (velocity [m/s], acceleration
             [m/s²], jerk [m/s³]): the drives' real capability (≈ 14 m/s² in y with X passive,
             28 m/s² with four axes; DESIGN §7) less a margin.
@@ -69,10 +66,11 @@ class LoopTuning:
 
     tolerance: Tolerance = Tolerance(xy=1e-6, phi=5e-6)
     final_hold: float = 1.2
-    dt: float = 1e-3
-    qp_bandwidth: float = 60.0
-    qp_settle_max: float = 0.035
-    qp_rest_window: float = 0.01
+    dt: float = 2.5e-4
+    delay: int = 1
+    coarse_fraction: float = 1e-4
+    qp_settle_max: float = 0.1
+    qp_rest_window: float = 0.005
     fast_limits: tuple[float, float, float] = (0.05, 8.0, 2000.0)
     backlash_preload: float = 30.0
     paper_quintic: float = 0.6
@@ -82,7 +80,10 @@ class LoopTuning:
             raise ParameterError(f"tolerance must be a Tolerance, got {self.tolerance!r}",
                                  name="tolerance")
         object.__setattr__(self, "final_hold", in_range(self.final_hold, "final_hold", 0.0, 60.0))
-        for name in ("dt", "qp_bandwidth", "qp_settle_max", "qp_rest_window", "paper_quintic"):
+        if isinstance(self.delay, bool) or self.delay not in (0, 1):
+            raise ParameterError(f"delay must be 0 or 1 periods, got {self.delay!r}",
+                                 name="delay")
+        for name in ("dt", "coarse_fraction", "qp_settle_max", "qp_rest_window", "paper_quintic"):
             object.__setattr__(self, name, positive(getattr(self, name), name))
         object.__setattr__(self, "backlash_preload",
                            positive(self.backlash_preload, "backlash_preload", allow_zero=True))
@@ -95,8 +96,8 @@ class LoopTuning:
 
     @property
     def qp_options(self) -> dict[str, Any]:
-        """The QP controller's loop keywords (bandwidth, settle_max, rest_window)."""
-        return {"bandwidth": self.qp_bandwidth, "settle_max": self.qp_settle_max,
+        """The QP controller's loop keywords (delay, settle_max, rest_window)."""
+        return {"delay": self.delay, "settle_max": self.qp_settle_max,
                 "rest_window": self.qp_rest_window}
 
 
@@ -396,6 +397,7 @@ def build_setup(scenario: Scenario, controller: str, *, dt: float | None = None)
         ParameterError: not a :class:`Scenario`, an unknown controller, or ``dt`` not in
             (0, 10 ms].
     """
+    from .sim.delay import CommandDelay
     from .sim.plant import StagePlant
     from .sim.scene import Scene
 
@@ -407,7 +409,8 @@ def build_setup(scenario: Scenario, controller: str, *, dt: float | None = None)
     true_stage = stage.perturbed(axis_offsets=[scenario.base_offset_u, 0.0, 0.0, 0.0],
                                  h_scale=scenario.h_scale)
     rng = np.random.default_rng(scenario.seed)
-    plant = StagePlant(stage, true, true_stage=true_stage, rng=rng)
+    plant = CommandDelay(StagePlant(stage, true, true_stage=true_stage, rng=rng),
+                         TUNING.delay)
     scene = Scene(stage, panel_offset=scenario.misalignment,
                   noise_sigma=5.0 * scenario.camera_noise_scale, rng=rng)
     _warm_up_detector(scene)
@@ -484,7 +487,8 @@ def run_scenario(scenario: Scenario, controller: str, *, tolerance: Tolerance | 
     result = align(setup.plant, setup.scene, setup.controller, setup.plan,
                    estimator=setup.estimator,
                    tolerance=TUNING.tolerance if tolerance is None else tolerance,
-                   max_cycles=max_cycles, keep_images=keep_images, final_hold=final_hold)
+                   max_cycles=max_cycles, keep_images=keep_images, final_hold=final_hold,
+                   coarse_fraction=TUNING.coarse_fraction)
     return result, metrics(result, setup)
 
 

@@ -335,7 +335,7 @@ def track(plant: Plant, controller: Controller, reference: Reference, *, dt: flo
 
 
 def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_end: float, *,
-                  dt: float = 1e-3, hold_from: float | None = None,
+                  dt: float | None = None, hold_from: float | None = None,
                   on_step: Callable[[int], None] | None = None) -> RunSummary:
     """Reset the simulated ``plant``, run ``controller`` on ``reference`` until ``t_end`` [s].
 
@@ -344,7 +344,7 @@ def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_en
         controller: the servo under test.
         reference: what it follows, from t = 0.
         t_end: simulated time [s].
-        dt: control period [s].
+        dt: control period [s]; default the controller's ``dt``.
         hold_from: start of the hold for the peak internal force [s] (default: the reference's
             end).
         on_step: see :func:`track`.
@@ -353,6 +353,7 @@ def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_en
         :class:`RunSummary` of the run, with the full :class:`TrackResult`.
     """
     t_end = in_range(t_end, "t_end", 0.0, MAX_WAIT)
+    dt = controller.dt if dt is None else dt
     plant.reset()
     run = track(plant, controller, reference, dt=dt,
                 timeout=max(t_end - reference.duration, 0.0), stop_when_done=False,

@@ -15,6 +15,7 @@ from ..._validate import positive
 from ...params import PlantParams
 from ...stage import Stage
 from ..reference import Reference
+from ..servo import DEFAULT_DT
 from .base import ControllerBase, RestDetector, nominal_joint_mass, pid_gains
 
 
@@ -113,7 +114,7 @@ class ThreeAxisPID(_JointPID):
         settle_tolerance: largest joint error [m] at which a move at rest counts settled.
     """
 
-    def __init__(self, stage: Stage, params: PlantParams | None = None, dt: float = 1e-3, *,
+    def __init__(self, stage: Stage, params: PlantParams | None = None, dt: float = DEFAULT_DT, *,
                  bandwidth: float = 40.0, velocity_cutoff: float = 200.0,
                  rest_window: float = 0.02, settle_max: float = 0.3,
                  settle_tolerance: float = 0.3e-6) -> None:
@@ -135,7 +136,7 @@ class FourAxisPID(_JointPID):
     stated; at 40 Hz it locks into a force-limit cycle after fast moves.
     """
 
-    def __init__(self, stage: Stage, params: PlantParams | None = None, dt: float = 1e-3, *,
+    def __init__(self, stage: Stage, params: PlantParams | None = None, dt: float = DEFAULT_DT, *,
                  integral: bool = True, bandwidth: float = 25.0, velocity_cutoff: float = 200.0,
                  rest_window: float = 0.02, settle_max: float = 0.3,
                  settle_tolerance: float = 0.3e-6) -> None:

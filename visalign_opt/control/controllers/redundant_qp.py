@@ -1,14 +1,23 @@
-"""The redundant-actuation controller: task-space PID + per-step allocation QP + relief.
+"""The redundant-actuation controller: discrete-time task servo + per-step allocation QP + relief.
 
-:class:`RedundantQPController` estimates the pose by least-squares FK of all four encoders,
-runs a task-space PID with feed-forward of the reference acceleration through the task-space
-inertia M = M_p + Jᵀ diag(m) J and kinetic-friction feed-forward, and hands the wrench to the
-:class:`~visalign_opt.control.allocation.RedundantAllocator`. At the end of a move, at rest, it
-runs the :class:`~visalign_opt.control.controllers.relief.InternalForceRelief`.
+:class:`RedundantQPController` estimates the pose by the least-squares FK of all four encoders
+and runs the task-space servo law of :mod:`visalign_opt.control.servo` (observer with the
+computation delay, PID with a managed integrator, filter at the limb mode; gains from the
+sampled model by :func:`~visalign_opt.control.servo.design_servo`). The law's acceleration
+becomes a wrench through the rigid task inertia M = M_p + Jᵀ diag(m) J, plus the nominal
+kinetic friction of the reference's joint velocities, and the
+:class:`~visalign_opt.control.allocation.RedundantAllocator` turns it into four motor forces.
+
+Stiction (DESIGN §6b): near rest the Stribeck friction turns an integrating loop into a
+hunting one. The treatment is an internal-force dither along the null space, with a
+closed-loop exit: :mod:`.relief` (phases move → settle → relief → done). The integrator runs
+while the carriages slide, holds once they stick, and holds inside a dead band of half an
+encoder count; the loop stays closed in every phase.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -16,68 +25,83 @@ import numpy as np
 from numba import njit
 
 from ..._validate import finite, positive
-from ...exceptions import ControlError
+from ...exceptions import ControlError, ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
-from ...stage import Stage, task_inertia
+from ...stage import Stage
 from ...stage._kernels import COEF_AX, COEF_AY, FK_OK, jacobian_phi, paper_forward_into
 from ..allocation import RedundantAllocator
 from ..reference import Reference
-from .base import ControllerBase, pid_gains
+from ..servo import DEFAULT_DT, ServoDesign, ServoTuning, design_servo, servo_step
+from ..servo.law import COEF_I_DEADBAND, ST_INT
+from .base import ControllerBase
 from .relief import InternalForceRelief, Phase, ReliefOptions
+
+# -- kernel configuration vector (``cfg``) ---------------------------------------------------
+CFG_DT = 0  #: control period [s]
+CFG_ALPHA = 1  #: low-pass factor of the joint-velocity estimate [-]
+CFG_MP = 2  #: platform mass [kg]
+CFG_IP = 3  #: platform inertia [kg·m²]
+CFG_MC = 4  #: carriage mass [kg]
+CFG_FC = 5  #: Coulomb friction of the feed-forward [N]
+CFG_FV = 6  #: viscous friction of the feed-forward [N·s/m]
+CFG_VEPS = 7  #: velocity that smooths the Coulomb sign [m/s]
+CFG_FS = 8  #: static (breakaway) friction of the feed-forward [N]
+CFG_VS = 9  #: Stribeck velocity [m/s]
+N_CFG = 10
+
+#: distance the allocator's stroke rows keep from the hard stop [m]: with the drive's delay
+#: the servo and the stroke rows chatter by ±25 µm where a target lies beyond the stroke
+STROKE_MARGIN = 60e-6
+
+#: time constant of the integral's bleed once the move is over [s]
+INTEGRAL_BLEED = 5e-3
+
+#: velocity that smooths sign(v) in the kinetic-friction feed-forward [m/s]
+FRICTION_SMOOTHING = 1e-5
 
 
 @njit(cache=True)
-def _task_kernel(pose, enc, state, ref_p, ref_v, ref_a, ref_qd, gains, cfg, coef, null0,
-                 wrench, qd_out, integrate, rest_tol):  # pragma: no cover - compiled
-    """Velocity estimates, task PID with inertia and friction feed-forward.
+def _task_kernel(pose, enc, state, servo_coef, servo_state, ref_p, ref_v, ref_a, ref_qd, cfg,
+                 coef, null0, wrench, qd_out, integrate, rest_tol):  # pragma: no cover
+    """Joint-velocity estimate, rest anchor, servo law, wrench with feed-forward.
 
-    state rows: 0 previous pose, 1 filtered pose velocity, 2 integral of the pose error,
-    3 previous encoders (4), 4 filtered joint velocities (4), 5 rest anchor (4): reset to the
-    encoders when one moved more than ``rest_tol`` from it. gains rows: kp, kd, ki (3).
-    cfg: dt, alpha, m_p, I_p, m_c, F_c, viscous, v_eps, integral limits (3). geo: the
-    allocator's Jacobian pieces. Writes wrench (3,) and qd_out (4,).
+    state rows: 0 previous encoders (4), 1 filtered joint velocities (4), 2 rest anchor (4):
+    reset to the encoders when one moved more than ``rest_tol`` from it. Writes wrench (3,)
+    and qd_out (4,).
 
     Returns:
         (nᵀF̂, the internal part of the friction feed-forward [N]; anchor moved).
     """
-    dt, alpha = cfg[0], cfg[1]
+    dt, alpha = cfg[CFG_DT], cfg[CFG_ALPHA]
     moved = False
     for i in range(4):
-        if abs(enc[i] - state[5, i]) > rest_tol:
+        if abs(enc[i] - state[2, i]) > rest_tol:
             moved = True
     if moved:
         for i in range(4):
-            state[5, i] = enc[i]
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    for k in range(3):
-        vel = (pose[k] - state[0, k]) / dt
-        state[1, k] += alpha * (vel - state[1, k])
-        state[0, k] = pose[k]
+            state[2, i] = enc[i]
     for i in range(4):
-        vel = (enc[i] - state[3, i]) / dt
-        state[4, i] += alpha * (vel - state[4, i])
-        state[3, i] = enc[i]
-        qd_out[i] = state[4, i]
+        vel = (enc[i] - state[0, i]) / dt
+        state[1, i] += alpha * (vel - state[1, i])
+        state[0, i] = enc[i]
+        qd_out[i] = state[1, i]
+    acc = np.empty(3)
+    servo_step(servo_coef, servo_state, pose, ref_p, ref_v, ref_a, integrate, acc)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
     jac = np.empty((4, 3))
     for i in range(4):
         jac[i, 0] = coef[i, COEF_AX]
         jac[i, 1] = coef[i, COEF_AY]
         jac[i, 2] = jacobian_phi(coef, i, c, s)
-    acc = np.empty(3)
-    for k in range(3):
-        e = ref_p[k] - pose[k]
-        if integrate:
-            lim = cfg[8 + k]
-            state[2, k] = min(max(state[2, k] + e * dt, -lim), lim)
-        acc[k] = ref_a[k] + gains[0, k] * e + gains[1, k] * (ref_v[k] - state[1, k]) \
-            + gains[2, k] * state[2, k]
     # w = (M_p + Jᵀ m_c J) a + Jᵀ F̂(q̇_ref)
     fric = np.empty(4)
     for i in range(4):
         v = ref_qd[i]
-        fric[i] = cfg[5] * v / (abs(v) + cfg[7]) + cfg[6] * v
-    mp = (cfg[2], cfg[2], cfg[3])
+        # Stribeck: F_c + (F_s − F_c) exp(−(v/v_s)²), signed (smoothed), plus viscous
+        level = cfg[CFG_FC] + (cfg[CFG_FS] - cfg[CFG_FC]) * np.exp(-(v / cfg[CFG_VS]) ** 2)
+        fric[i] = level * v / (abs(v) + cfg[CFG_VEPS]) + cfg[CFG_FV] * v
+    mp = (cfg[CFG_MP], cfg[CFG_MP], cfg[CFG_IP])
     internal = 0.0
     for k in range(3):
         total = mp[k] * acc[k]
@@ -85,7 +109,7 @@ def _task_kernel(pose, enc, state, ref_p, ref_v, ref_a, ref_qd, gains, cfg, coef
             jv = 0.0
             for j in range(3):
                 jv += jac[i, j] * acc[j]
-            total += jac[i, k] * (cfg[4] * jv + fric[i])
+            total += jac[i, k] * (cfg[CFG_MC] * jv + fric[i])
         wrench[k] = total
     for i in range(4):
         internal += fric[i] * null0[i]
@@ -93,44 +117,68 @@ def _task_kernel(pose, enc, state, ref_p, ref_v, ref_a, ref_qd, gains, cfg, coef
 
 
 class RedundantQPController(ControllerBase):
-    """Task-space PID + per-step allocation QP, with friction-aware internal-force relief.
+    """Discrete-time task servo + per-step allocation QP, with stiction dither and relief.
 
     Args:
         stage: nominal stage model (the controller never sees the true geometry).
         params: nominal plant parameters (masses, friction, force limit, encoder quantum).
-        dt: control period [s].
+        dt: control period [s] (default 0.25 ms: see :mod:`visalign_opt.control.servo.design`).
+        delay: computation delay of the drive [periods] (0 or 1): a command computed from the
+            encoders of period k acts from period k + ``delay``. It must match the set-up
+            (:class:`~visalign_opt.sim.CommandDelay`).
+        tuning: the servo design's knobs (default
+            :data:`~visalign_opt.control.servo.DEFAULT_TUNING`).
         backend: allocation QP backend (see :class:`RedundantAllocator`).
-        failed: failed actuators (indices or names): the same QP drives the stage on three.
+        failed: failed actuators (indices or names): the same QP drives the stage on three
+            (without a null space: no dither, no relief).
         preload: internal-force setpoint f_pre [N] (0: minimise; > 0 removes backlash).
-        relief: run the friction-aware relief at rest after each move (4 actuators only).
-        bandwidth: task-space closed-loop bandwidth [Hz] of the continuous-time design; the
-            1 ms sampling and the velocity filter lower the real damping, and with the
-            default plant the PID loop stops being stable a little above 60 Hz
-            (``benchmarks/loop_margin.py``).
-        integral: PID (True) or PD (False) in task space.
+        relief: end every move with the relief proper (the long dither decay); default only
+            when asked per move (``reset(..., relief=True)``, as the hold after alignment does).
+        integral: keep the servo's integrator (False: PD with observer).
         friction_feedforward: add the nominal kinetic + viscous friction of the reference's
             joint velocities to the wrench and the internal-force target.
-        velocity_cutoff: low-pass cutoff of the velocity estimates [Hz].
+        velocity_cutoff: low-pass cutoff of the joint-velocity estimate the allocator's
+            braking rows use [Hz].
         rest_window: encoders still for this long count as at rest [s].
-        settle_tolerance: pose error [m] (and [rad] / h) below which the move counts settled.
-        settle_max: after the reference ends, start the relief after this long anyway [s].
-        relief_options: timing and amplitudes of the relief sweep (:class:`ReliefOptions`).
+        settle_tolerance: measured pose error [m] (and [rad] × the stage's arm) within which
+            a move counts settled (one encoder count by default).
+        settle_max: the settle phase ends after this long even if not within tolerance [s].
+        relief_options: the dither (:class:`ReliefOptions`).
         **allocator_options: passed to :class:`RedundantAllocator` (weights, stroke margin,
             brake_accel, velocity_limit, reserve, strict).
     """
 
-    def __init__(self, stage: Stage, params: PlantParams | None = None, dt: float = 1e-3, *,
+    def __init__(self, stage: Stage, params: PlantParams | None = None,
+                 dt: float = DEFAULT_DT, *, delay: int = 1, tuning: ServoTuning | None = None,
                  backend: str = "daqp", failed: Iterable[int | str] = (), preload: float = 0.0,
-                 relief: bool = True, bandwidth: float = 40.0, integral: bool = True,
-                 friction_feedforward: bool = True, velocity_cutoff: float = 200.0,
-                 rest_window: float = 0.02, settle_tolerance: float = 0.3e-6,
-                 settle_max: float = 0.3, relief_options: ReliefOptions | None = None,
+                 relief: bool = False, integral: bool = True, friction_feedforward: bool = True,
+                 velocity_cutoff: float = 200.0, rest_window: float = 0.005,
+                 settle_tolerance: float = 0.1e-6, settle_max: float = 0.1,
+                 relief_options: ReliefOptions | None = None,
                  **allocator_options: Any) -> None:
-        super().__init__(stage, params, dt, bandwidth=bandwidth, velocity_cutoff=velocity_cutoff,
-                         settle_max=settle_max)
+        if isinstance(delay, bool) or delay not in (0, 1):
+            raise ParameterError(f"delay must be 0 or 1 periods, got {delay!r}", name="delay",
+                                 value=delay)
+        design = design_servo(stage, params, positive(dt, "dt"), delay=int(delay),
+                              tuning=tuning)
+        super().__init__(stage, params, dt, bandwidth=design.tuning.bandwidth,
+                         velocity_cutoff=velocity_cutoff, settle_max=settle_max)
         p = self.params
-        self.allocator = RedundantAllocator(stage, p, dt, backend=backend, failed=failed,
-                                            **allocator_options)
+        self.delay = int(delay)
+        self.design: ServoDesign = design
+        self._servo_coef = np.ascontiguousarray(design.coef.copy())
+        jac0 = stage.jacobian(Pose2D())
+        # length that turns a rotation error into a corner displacement: h for the paper stage
+        self._phi_arm = 2.0 * float(np.max(np.abs(jac0[:, 2])))
+        # the integrator holds within half an encoder count (a corner's worth for φ)
+        half_count = 0.5 * p.encoder_resolution
+        self._servo_coef[:, COEF_I_DEADBAND] = (half_count, half_count,
+                                                half_count / self._phi_arm)
+        # the stroke rows look one period further ahead per period of delay (a command acts
+        # only after the commands already in flight), and keep a wider margin from the stop
+        allocator_options.setdefault("stroke_margin", STROKE_MARGIN)
+        self.allocator = RedundantAllocator(stage, p, self.dt * (1 + self.delay),
+                                            backend=backend, failed=failed, **allocator_options)
         self.preload = finite(preload, "preload")  # [N]
         self.relief = bool(relief) and not self.allocator.failed
         self.integral = bool(integral)
@@ -140,29 +188,20 @@ class RedundantQPController(ControllerBase):
         self.slip_force = p.friction_static / float(np.min(np.abs(n0)))  # F_slip [N]
         self._relief = InternalForceRelief(
             ReliefOptions() if relief_options is None else relief_options,
-            max(self.slip_force, 1e-12))
-        self._relieve = self.relief  # this move ends with a relief
-        jac0 = stage.jacobian(Pose2D())
-        task_mass = task_inertia(stage, p, Pose2D())
-        gains = np.array([pid_gains(m, bandwidth, integral=integral)
-                          for m in np.ones(3)])  # acceleration-level: M is applied separately
-        self._gains = np.ascontiguousarray(gains.T)  # rows kp, kd, ki
-        ki = self._gains[2]
-        # integral clamp: the integral term alone may ask for at most what the motors can give
-        # along each task axis, Σᵢ u_max |J_ik| (N for x and y, N·m for φ)
-        capacity = p.force_limit * np.sum(np.abs(jac0), axis=0)
-        limits = np.where(ki > 0, capacity / (np.maximum(ki, 1e-300) * np.diag(task_mass)),
-                          0.0)
-        fc = p.friction_coulomb if friction_feedforward else 0.0
-        fv = p.friction_viscous if friction_feedforward else 0.0
+            max(self.slip_force, 1e-12), enabled=not self.allocator.failed)
+        self._relieve = self.relief  # this move ends with the relief proper
+        self._bleed = math.exp(-self.dt / INTEGRAL_BLEED)
+        ff = 1.0 if friction_feedforward else 0.0
         self._cfg = np.array([self.dt, self._alpha, p.platform_mass, p.inertia, p.carriage_mass,
-                              fc, fv, 1e-5, *limits])
+                              ff * p.friction_coulomb, ff * p.friction_viscous,
+                              FRICTION_SMOOTHING, ff * p.friction_static,
+                              max(p.stribeck_velocity, 1e-12)])
         self._coef = np.ascontiguousarray(stage.ik_coefficients)
         self._null0 = np.ascontiguousarray(n0)
         self._paper_h = stage.paper_h
-        # length that turns a rotation error into a corner displacement: h for the paper stage
-        self._phi_arm = 2.0 * float(np.max(np.abs(jac0[:, 2])))
-        self._state = np.zeros((6, 4))
+        self._state = np.zeros((3, 4))
+        self._servo_state = design.initial_state(np.zeros(3))
+        self._started = False
         self._rest_tol = 1.5 * max(p.encoder_resolution, 1e-12)
         self._rest_window = positive(rest_window, "rest_window")
         self._rest_since = 0.0
@@ -170,20 +209,22 @@ class RedundantQPController(ControllerBase):
         self._wrench = np.zeros(3)
         self._qd = np.zeros(4)
         self._ref = np.zeros((3, 3))
+        self._goal = np.zeros(3)
         self.internal_command = 0.0
-        _task_kernel(self._pose, self._qd, self._state.copy(), self._pose, self._pose,
-                     self._pose, self._qd, self._gains, self._cfg, self._coef, self._null0,
-                     self._wrench, self._qd.copy(), True, 1.0)  # compile before the first real step
+        _task_kernel(self._pose, self._qd, self._state.copy(), self._servo_coef,
+                     self._servo_state.copy(), self._pose, self._pose, self._pose, self._qd,
+                     self._cfg, self._coef, self._null0, self._wrench, self._qd.copy(), True,
+                     1.0)  # compile before the first real step
 
     @property
     def settle_budget(self) -> float:
         """Longest time from the reference's end until :meth:`finished` can be True [s]."""
-        extra = self._relief.ramp + self._relief.duration if self.relief else 0.0
-        return self.settle_max + extra + self._rest_window + 2.0 * self.dt
+        return (self.settle_max + self._relief.decay_time(True) + self._rest_window
+                + 4.0 * self.dt)
 
     @property
     def phase(self) -> Phase:
-        """Where the controller is: idle, move, relief or done."""
+        """Where the controller is: idle, move, settle, relief or done."""
         return self._relief.phase
 
     # -- estimation ------------------------------------------------------------------------
@@ -207,24 +248,31 @@ class RedundantQPController(ControllerBase):
               settle_tolerance: float | None = None, relief: bool | None = None) -> None:
         """Start following ``reference`` from the current ``encoders`` [m] at time ``t`` [s].
 
+        The servo's integrators, filter and last command carry over from the previous move
+        (no bump at a new move); the observer restarts at the measured pose.
+
         Args:
             reference: what to follow.
             encoders: current readings [m], shape (4,).
             t: current time [s].
             settle_tolerance: the move counts settled within this pose error [m] (never
                 tighter than the controller's ``settle_tolerance``).
-            relief: run the internal-force relief at the end of this move (default the
-                controller's ``relief``); never with a failed actuator.
+            relief: end this move with the relief proper (default the controller's
+                ``relief``); never with a failed actuator.
         """
         enc = self._begin(reference, encoders, t)
         self._tolerance = self._move_tolerance(settle_tolerance)
         self._relieve = (self.relief if relief is None else bool(relief)) \
             and not self.allocator.failed
         self._estimate(enc)
+        previous = self._servo_state if self._started else None
+        self._servo_state = self.design.initial_state(self._pose, previous=previous)
+        self._started = True
+        goal = reference.sample(reference.duration).pose
+        self._goal[:] = (goal.x, goal.y, goal.phi)
         self._state[:] = 0.0
-        self._state[0, :3] = self._pose
-        self._state[3] = enc
-        self._state[5] = enc
+        self._state[0] = enc
+        self._state[2] = enc
         self._rest_since = float(t)
         self.allocator.reset()
         self._relief.begin_move(t)
@@ -236,35 +284,40 @@ class RedundantQPController(ControllerBase):
         if enc is None:  # fault: the safe stop (see ControllerBase)
             return self._u
         assert self.reference is not None  # _check_encoders raises before reset()
-        ref = self.reference.sample(t - self._t0)
+        tau = t - self._t0
+        ref = self.reference.sample(tau + self.delay * self.dt)  # when the command acts
         self._estimate(enc)
+        phase = self._relief.update(
+            t, reference_over=tau >= self._duration, within=self._within(),
+            timed_out=tau >= self._duration + self.settle_max, relieve=self._relieve)
         rp, r = ref.pose, self._ref
         r[0, 0], r[0, 1], r[0, 2] = rp.x, rp.y, rp.phi
         r[1] = ref.velocity
         r[2] = ref.acceleration
-        phase = self._relief.phase
-        moving = phase == Phase.MOVE or not self._relieve  # without relief: servo on
+        # integrator management: it runs during the move, where it takes up what the friction
+        # feed-forward misses of the kinetic friction; once the dither makes the carriages
+        # slide at the goal (settle) that friction averages out, so the integral bleeds away
+        # instead of pushing the platform past the goal; after the dither they stick, and
+        # integrating through stiction would wind up and hunt, so it holds (at zero)
+        integrate = self.integral and phase == Phase.MOVE and self._unsaturated()
+        if phase != Phase.MOVE:
+            self._servo_state[:, ST_INT] *= self._bleed
         fric_internal, moved = _task_kernel(
-            self._pose, enc, self._state, r[0], r[1], r[2], ref.qd, self._gains, self._cfg,
-            self._coef, self._null0, self._wrench, self._qd,
-            moving and self.integral and self._unsaturated(),
-            self._rest_tol)
+            self._pose, enc, self._state, self._servo_coef, self._servo_state, r[0], r[1],
+            r[2], ref.qd, self._cfg, self._coef, self._null0, self._wrench, self._qd,
+            integrate, self._rest_tol)
         if moved:
             self._rest_since = t
         self._at_rest = t - self._rest_since >= self._rest_window
-        wrench, target = self._wrench, self.preload + fric_internal
-        if not moving:
-            wrench, target = self._relief.command(t, self.preload)
-        elif phase == Phase.MOVE and self._settled(t):
-            self._relief.start(t, self._wrench, relieve=self._relieve)
+        target = self.preload + fric_internal + self._relief.dither(t)
         self.internal_command = target
-        res = self.allocator.allocate_fast(self._pose[2], wrench, target, enc, self._qd)
+        res = self.allocator.allocate_fast(self._pose[2], self._wrench, target, enc, self._qd)
         self.last_allocation = res
         self._u = res.u
         return res.u
 
     def finished(self, t: float) -> bool:
-        """Move over, relief (if any) done and the encoders at rest."""
+        """Move over, settled, dither decayed and the encoders at rest."""
         return self._relief.phase == Phase.DONE and self._at_rest
 
     # -- phases ----------------------------------------------------------------------------
@@ -272,17 +325,10 @@ class RedundantQPController(ControllerBase):
         res = self.last_allocation
         return res is None or (res.found and not res.limited)
 
-    def _settled(self, t: float) -> bool:
-        if not self._move_over(t):
-            return False
-        if t - self._t0 >= self._duration + self.settle_max:
-            return True
-        if not self._at_rest:
-            return False
-        assert self.reference is not None  # only called from step(), after the check
-        ref = self.reference.sample(t - self._t0).pose
-        err = max(abs(ref.x - self._pose[0]), abs(ref.y - self._pose[1]),
-                  abs(ref.phi - self._pose[2]) * self._phi_arm)
+    def _within(self) -> bool:
+        """The measured pose is within the move's settle tolerance of the goal."""
+        g, p = self._goal, self._pose
+        err = max(abs(g[0] - p[0]), abs(g[1] - p[1]), abs(g[2] - p[2]) * self._phi_arm)
         return err <= self._tolerance
 
 

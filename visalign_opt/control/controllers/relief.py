@@ -1,11 +1,37 @@
-"""The friction-aware internal-force relief run at rest after a move (DESIGN §6).
+"""Stiction by design: an internal-force dither that settles a move and relieves the preload.
 
-At rest Jᵀf = 0, so the limb forces are f = s·n and the locked internal force s is whatever
-stiction left (up to ~ΣF_static/2). The relief ramps the task wrench to zero (stiction holds the
-platform), then sweeps the internal-force command nᵀu as a sine of decaying amplitude from
-above the nominal slip level to below it, so that the carriages slip along the internal mode
-(which moves no platform) until the locked internal force is within about one sweep decrement
-of the preload.
+On an actuation-redundant stage the internal force s = nᵀu (n the null vector of Jᵀ) moves
+no platform: at rest Jᵀf = 0 and the limb forces are f = s·n. A sine on s whose amplitude is
+above the carriages' slip level F_slip = F_static / min|nᵢ| keeps every carriage sliding back
+and forth along the internal mode, so the joints see kinetic, not static, friction — and
+kinetic friction averaged over a dither period is nearly zero at zero mean velocity. The
+servo then positions the platform as if friction were viscous: no stick-slip, no hunting,
+no integrator wound up against stiction. The carriages' internal-mode motion (≈ 2 µm at
+the default amplitude) is invisible to the least-squares FK the servo measures by (it lies
+along n, orthogonal to the range of J).
+
+The treatment, per move (:class:`InternalForceRelief` is its phase machine):
+
+* ``MOVE`` — the reference runs; the carriages slide on kinetic friction, which the
+  controller feeds forward; no dither (it would double the friction compensation); the servo
+  integrates.
+* ``SETTLE`` — the reference is over; dither on, servo integrating, until the *measured*
+  pose error has stayed within the settle tolerance for ``window`` (closed-loop exit, not a
+  timer; ``settle_max`` bounds it).
+* ``RELIEF`` — the integrator holds; the dither's amplitude decays geometrically to
+  ``floor`` (below the lowest slip level), so the carriages stop sliding one after another
+  with the position loop still closed and the platform where the servo put it. The last slip
+  leaves the locked internal force within about one decrement of the preload: a short decay
+  (``settle_decay``) after an intermediate move, a long one (``relief_decay``) for the relief
+  proper in the hold after alignment.
+* ``DONE`` — dither off; the servo keeps the loop closed with its integrator held (it cannot
+  hunt against stiction it no longer integrates).
+
+Parameters from the nominal friction (``PlantParams.friction_static``): the amplitude
+(×``amplitude`` F_slip) slides the carriages for friction up to ×2 of the model with the
+moving task force on top; the floor (×``floor``) is below the slip level of friction ×0.5.
+The frequency sits between the servo's crossover (≈ 70 Hz) and the limb mode (≥ 340 Hz
+over the plant family).
 """
 
 from __future__ import annotations
@@ -13,8 +39,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
-
-import numpy as np
 
 from ..._validate import positive
 from ...exceptions import ParameterError
@@ -25,6 +49,7 @@ class Phase(str, Enum):
 
     IDLE = "idle"
     MOVE = "move"
+    SETTLE = "settle"
     RELIEF = "relief"
     DONE = "done"
 
@@ -34,86 +59,125 @@ class Phase(str, Enum):
 
 @dataclass(frozen=True)
 class ReliefOptions:
-    """Timing and amplitude of the relief sweep.
+    """Amplitude, frequency and timing of the internal-force dither.
 
     Attributes:
-        ramp: time to ramp the task wrench to zero before the sweep [s].
-        duration: duration of the decaying internal-force sweep [s]; rounded to a whole
-            number of half periods so that the sweep ends at a zero crossing.
-        frequency: frequency of the sweep [Hz].
-        amplitude: initial sweep amplitude as a multiple of the nominal slip level
-            F_slip = F_static / min|nᵢ| (14 N for the defaults) [-]; above the true slip level
-            for friction up to 40 % above nominal.
-        floor: final sweep amplitude, same unit [-]; below the true slip level for friction
-            down to 50 % of nominal. The amplitude decays linearly in between, so the last
-            slip leaves the internal force within about one decrement of the preload.
+        amplitude: dither amplitude as a multiple of the nominal slip level
+            F_slip = F_static / min|nᵢ| (14 N for the defaults) [-].
+        floor: amplitude at the end of the decay, same unit [-]; below the slip level of
+            friction ×0.5.
+        frequency: dither frequency [Hz].
+        window: the measured error must stay within tolerance this long to count settled [s].
+        settle_decay: decay time from ``amplitude`` to ``floor`` after a move [s].
+        relief_decay: decay time of the relief proper (the hold after alignment) [s].
+        relief_frequency: dither frequency of the relief proper [Hz]: lower than the
+            settling dither's, so that the carriages follow it quasi-statically (well below
+            the carriage-on-limb mode) and each half period's slip is set by the amplitude.
     """
 
-    ramp: float = 0.02
-    duration: float = 1.0
-    frequency: float = 4.0
-    amplitude: float = 1.4
-    floor: float = 0.5
+    amplitude: float = 2.5
+    floor: float = 0.3
+    frequency: float = 300.0
+    window: float = 0.003
+    settle_decay: float = 0.012
+    relief_decay: float = 0.4
+    relief_frequency: float = 60.0
 
     def __post_init__(self) -> None:
-        positive(self.ramp, "relief ramp")
-        positive(self.duration, "relief duration")
-        positive(self.frequency, "relief frequency")
-        positive(self.amplitude, "relief amplitude")
-        positive(self.floor, "relief floor", allow_zero=True)
+        for name in ("amplitude", "frequency", "window", "settle_decay", "relief_decay",
+                     "relief_frequency"):
+            positive(getattr(self, name), f"relief {name}")
+        positive(self.floor, "relief floor")
         if self.floor >= self.amplitude:
             raise ParameterError("relief floor must be below relief amplitude",
                                  name="relief_floor", value=self.floor)
 
 
 class InternalForceRelief:
-    """The relief's phase machine: ramp the task wrench down, then sweep nᵀu around the preload.
+    """The dither's phase machine: move, settle (closed-loop exit), decay, done.
 
     Args:
-        options: timing and amplitudes.
-        slip_force: nominal internal force at which all carriages slip [N].
+        options: amplitudes and timing.
+        slip_force: nominal internal force at which all carriages slip [N] (> 0).
+        enabled: False (no null space: a failed actuator) gives no dither at all; the phases
+            still run, with the decay skipped.
     """
 
-    def __init__(self, options: ReliefOptions, slip_force: float) -> None:
+    def __init__(self, options: ReliefOptions, slip_force: float, *,
+                 enabled: bool = True) -> None:
         self.options = options
         self.slip_force = positive(slip_force, "slip_force")
-        self.ramp = options.ramp
-        self.frequency = options.frequency
-        # a whole number of half periods, so that the sweep ends at a zero crossing
-        half_periods = max(1, round(2.0 * options.duration * self.frequency))
-        self.duration = half_periods / (2.0 * self.frequency)
+        self.enabled = bool(enabled)
         self.amplitude = options.amplitude * self.slip_force  # [N]
         self.floor = options.floor * self.slip_force  # [N]
+        self.frequency = options.frequency
+        self.window = options.window
         self.phase = Phase.IDLE
-        self._t0 = 0.0
-        self._ramp_from = np.zeros(3)
+        self._t0 = 0.0  # start of the move [s]
+        self._settle_t0 = 0.0  # start of the settle phase [s]
+        self._decay_t0 = 0.0  # start of the decay [s]
+        self._decay = 0.0  # decay duration [s], a whole number of half periods
+        self._decay_f = self.frequency  # decay frequency [Hz]
+        self._within_since: float | None = None
+
+    def decay_time(self, relieve: bool) -> float:
+        """Duration of the decay [s] after a move (``relieve``: the relief proper)."""
+        if not self.enabled:
+            return 0.0
+        span = self.options.relief_decay if relieve else self.options.settle_decay
+        frequency = self._decay_frequency(relieve)
+        half_periods = max(1, math.ceil(2.0 * span * frequency))
+        return half_periods / (2.0 * frequency)
+
+    def _decay_frequency(self, relieve: bool) -> float:
+        return self.options.relief_frequency if relieve else self.frequency
 
     def begin_move(self, t: float) -> None:
         """A move starts at ``t`` [s]."""
         self.phase = Phase.MOVE
         self._t0 = float(t)
+        self._within_since = None
 
-    def start(self, t: float, wrench: np.ndarray, *, relieve: bool) -> None:
-        """The move has settled at ``t`` [s] with task ``wrench``; relieve, or be done."""
-        self._ramp_from = np.array(wrench, dtype=float)
-        self._t0 = float(t)
-        self.phase = Phase.RELIEF if relieve else Phase.DONE
+    def update(self, t: float, *, reference_over: bool, within: bool, timed_out: bool,
+               relieve: bool) -> Phase:
+        """Advance the phase at ``t`` [s] from what the controller measured; the new phase.
 
-    def command(self, t: float, preload: float) -> tuple[np.ndarray, float]:
-        """Task wrench (3,) and internal-force target [N] at ``t`` [s] during and after it."""
-        tau = t - self._t0
-        if self.phase == Phase.DONE:
-            return np.zeros(3), preload
-        if tau < self.ramp:
-            return self._ramp_from * (1.0 - tau / self.ramp), preload
-        sweep = tau - self.ramp
-        if sweep >= self.duration:
+        Args:
+            t: time [s].
+            reference_over: the reference has ended.
+            within: the measured pose error is within the settle tolerance now.
+            timed_out: the settle phase has lasted the controller's ``settle_max``.
+            relieve: this move ends with the relief proper (the long decay).
+        """
+        if self.phase == Phase.MOVE and reference_over:
+            self.phase = Phase.SETTLE
+            self._settle_t0 = float(t)
+        if self.phase == Phase.SETTLE:
+            if not within:
+                self._within_since = None
+            elif self._within_since is None:
+                self._within_since = t
+            held = self._within_since is not None and t - self._within_since >= self.window
+            if held or timed_out:
+                self.phase = Phase.RELIEF
+                self._decay_t0 = float(t)
+                self._decay = self.decay_time(relieve)
+                self._decay_f = self._decay_frequency(relieve)
+        if self.phase == Phase.RELIEF and t - self._decay_t0 >= self._decay:
             self.phase = Phase.DONE
-            return np.zeros(3), preload
-        a0, a1 = self.amplitude, self.floor
-        amplitude = a0 + (a1 - a0) * sweep / self.duration
-        return np.zeros(3), preload + amplitude * math.sin(
-            2.0 * math.pi * self.frequency * sweep)
+        return self.phase
+
+    def dither(self, t: float) -> float:
+        """The dither on the internal-force command at ``t`` [s] [N] (0 when off)."""
+        if not self.enabled or self.phase in (Phase.IDLE, Phase.MOVE, Phase.DONE):
+            return 0.0
+        if self.phase != Phase.RELIEF:
+            return self.amplitude * math.sin(2.0 * math.pi * self.frequency
+                                             * (t - self._t0))
+        # the decay restarts the sine at its start, so that it ends at a zero crossing
+        tau = t - self._decay_t0
+        amplitude = self.amplitude * (self.floor / self.amplitude) ** (tau / self._decay)
+        return amplitude * math.sin(2.0 * math.pi * self._decay_f * tau)
 
 
 __all__ = ["InternalForceRelief", "Phase", "ReliefOptions"]
