@@ -38,11 +38,13 @@ from _common import cli_main, missing_extra, parse_args
 from visalign_opt.control.allocation import BACKENDS, AllocationProblem, RedundantAllocator
 from visalign_opt.control.controllers import FourAxisPID, RedundantQPController, ThreeAxisPID
 from visalign_opt.control.reference import PoseQuintic, TrajectorySample
+from visalign_opt.control.servo import DEFAULT_DT
 from visalign_opt.control.trajectory import quintic_trajectory
 from visalign_opt.loop import run_from_rest
 from visalign_opt.params import PlantParams
 from visalign_opt.pose import Pose2D
 from visalign_opt.reporting import markdown_table, summary_us, write_json
+from visalign_opt.sim.delay import CommandDelay
 from visalign_opt.sim.plant import StagePlant
 from visalign_opt.stage import Stage, paper_stage
 
@@ -71,14 +73,14 @@ class Presampled:
 
 
 def make_plant(stage: Stage, params: PlantParams, *, friction: float = 1.0,
-               three_axis: bool = False, base_error: bool = True) -> StagePlant:
-    """The simulated stage: optional U base error, friction scaled, X optionally unpowered."""
+               three_axis: bool = False, base_error: bool = True) -> CommandDelay:
+    """The simulated stage (commands one period late): U base error, friction, X unpowered."""
     plant_params = dataclasses.replace(
         params, friction_coulomb=params.friction_coulomb * friction,
         friction_static=params.friction_static * friction,
         powered=(True, True, True, not three_axis))
     true_stage = stage.perturbed(base_offsets=BASE_ERROR) if base_error else stage
-    return StagePlant(stage, plant_params, true_stage=true_stage)
+    return CommandDelay(StagePlant(stage, plant_params, true_stage=true_stage), 1)
 
 
 def record_problems(stage: Stage, params: PlantParams, fast: bool) -> list[AllocationProblem]:
@@ -127,7 +129,8 @@ def step_table(stage: Stage, params: PlantParams, fast: bool) -> list[dict[str, 
     t_end = 1.0 if fast else 3.0
     rows = []
     move = quintic_trajectory(stage, Pose2D(), TARGET, 0.6)
-    for label, reference in (("pre-sampled", Presampled(move, 1e-3, int(t_end * 1e3))),
+    grid = int(round(t_end / DEFAULT_DT))
+    for label, reference in (("pre-sampled", Presampled(move, DEFAULT_DT, grid)),
                              ("live Trajectory.sample", move)):
         for backend in ("daqp", "active-set", "osqp", "qpsolvers:osqp"):
             ctrl = RedundantQPController(stage, params, backend=backend)
@@ -142,9 +145,9 @@ def internal_force_table(stage: Stage, params: PlantParams, fast: bool) -> list[
     """End-of-hold and peak internal force per controller, friction nominal and ±20 %."""
     t_end = 3.2  # 0.6 s move, then a 2.6 s hold (the QP's relief ends near 1.9 s)
     controllers: list[tuple[str, bool, Callable[[], Any]]] = [
-        ("RedundantQP", False, lambda: RedundantQPController(stage, params)),
+        ("RedundantQP", False, lambda: RedundantQPController(stage, params, relief=True)),
         ("RedundantQP preload 5 N", False,
-         lambda: RedundantQPController(stage, params, preload=5.0)),
+         lambda: RedundantQPController(stage, params, preload=5.0, relief=True)),
         ("RedundantQP no relief", False,
          lambda: RedundantQPController(stage, params, relief=False)),
         ("FourAxisPID (PID)", False, lambda: FourAxisPID(stage, params, integral=True)),

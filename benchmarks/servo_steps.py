@@ -4,8 +4,9 @@ The redundant controller (designed servo, 0.25 ms, one period of computation del
 plant, stiction dither along the internal mode) on the default ``StagePlant`` whose friction
 (Coulomb, static and viscous together) is ×0.5, ×1 and ×2 of the nominal model the
 controller uses. Each step (1 µm and 10 µm in x, y, and the same corner displacement in φ) is
-commanded as a 5 ms quintic from rest (the controller's reference; a raw step would ask for
-an infinite acceleration); the run lasts 0.1 s more, then 2 s at rest.
+commanded as a 5 ms quintic from rest (the library's joint-space ``quintic_trajectory``, the
+controller's reference; a raw step would ask for an infinite acceleration); the run lasts
+0.1 s more, then 2 s at rest.
 
 Per case, from the simulator's *true* platform pose (φ as the displacement of a corner,
 φ · h): the time from the command until the error stays within ±0.1 µm (one encoder count)
@@ -30,8 +31,8 @@ import numpy as np
 from _common import cli_main, parse_args
 
 from visalign_opt.control import RedundantQPController
-from visalign_opt.control.reference import PoseQuintic
 from visalign_opt.control.servo import DEFAULT_DT
+from visalign_opt.control.trajectory import quintic_trajectory
 from visalign_opt.loop import track
 from visalign_opt.params import PlantParams
 from visalign_opt.pose import Pose2D
@@ -69,7 +70,7 @@ def step_case(axis: str, size: float, factor: float, hold: float) -> dict[str, A
     controller = RedundantQPController(stage, nominal, DEFAULT_DT, delay=1)
     goal = np.zeros(3)
     goal[AXES.index(axis)] = size / arm if axis == "phi" else size
-    reference = PoseQuintic(stage, Pose2D(), Pose2D(*goal), STEP_SHAPE)
+    reference = quintic_trajectory(stage, Pose2D(), Pose2D(*goal), duration=STEP_SHAPE)
     t0 = time.perf_counter()
     run = track(plant, controller, reference, dt=DEFAULT_DT, timeout=SETTLE_ALLOWANCE + hold,
                 stop_when_done=False)

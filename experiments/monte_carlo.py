@@ -39,11 +39,14 @@ def main(argv=None) -> int:
                         help="JSON-lines file the runs are appended to")
     parser.add_argument("--json", default="results/monte_carlo.json", type=output_file,
                         help="summary JSON")
+    parser.add_argument("--perturbed", action="store_true",
+                        help="each world's plant also off the model: limb stiffness and "
+                             "friction x0.5-2, masses x0.7-1.3")
     parser.add_argument("--fast", action="store_true", help="a handful of scenarios")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     n = 3 if is_fast(args.fast) else args.n
-    scenarios = random_scenarios(n, args.seed)
+    scenarios = random_scenarios(n, args.seed, perturbed=args.perturbed)
     items = [(s.to_dict(), c) for s in scenarios for c in args.controllers]
     keys = [f"seed{args.seed}/{s.name}/{c}" for s in scenarios for c in args.controllers]
     rows = run_sweep(sweep_task, items, keys, results_path=args.results, n_jobs=args.n_jobs,
@@ -51,12 +54,15 @@ def main(argv=None) -> int:
     summary = summarise(rows)
     print(markdown_table(summary, ["controller", "runs", "success_rate", "true_success_rate",
                                    "tact_p50_s",
-                                   "tact_p90_s", "tact_p99_s", "moves_mean",
-                                   "hold_internal_abs_p90_N"],
+                                   "tact_p90_s", "tact_p99_s", "moves_mean", "one_move_rate",
+                                   "hold_internal_abs_p90_N", "hold_internal_abs_p99_N",
+                                   "hold_drift_p99_um"],
                          ["controller", "runs", "success", "true residual in tol",
                           "tact p50 [s]", "tact p90 [s]",
-                          "tact p99 [s]", "moves (mean)", "|nᵀf| after hold p90 [N]"]))
+                          "tact p99 [s]", "moves (mean)", "one move", "|nᵀf| after hold p90 [N]",
+                          "|nᵀf| p99 [N]", "hold drift p99 [µm]"]))
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
+                           "perturbed": args.perturbed,
                            "results_file": args.results})
     return 0
 

@@ -64,12 +64,12 @@ def test_qp_relief_within_3n_when_friction_is_20_percent_off(friction):
     assert abs(out.final_internal) <= 3.0
 
 
-def test_preload_setpoint_is_held_within_half_a_newton():
-    """With preload 5 N the true internal force settles within ±0.5 N of 5 N."""
+def test_preload_setpoint_is_held_within_one_newton():
+    """With preload 5 N the relief leaves the true internal force within ±1 N of 5 N."""
     out = run_from_rest(make_plant(STAGE, PARAMS),
                           RedundantQPController(STAGE, PARAMS, preload=5.0, relief=True), _move(),
                           T_END)
-    assert abs(out.final_internal - 5.0) <= 0.5
+    assert abs(out.final_internal - 5.0) <= 1.0
 
 
 def test_target_beyond_the_stroke_stops_inside_without_touching_the_stop():

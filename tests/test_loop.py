@@ -150,3 +150,16 @@ def test_cameras_with_another_pixel_pitch_are_detected_with_their_own_spec():
     assert abs(measured.phi - truth.phi) < 10e-6
     result = align(setup.plant, scene, setup.controller, setup.plan, keep_images=False)
     assert result.success and all(d.status == "ok" for c in result.cycles for d in c.detections)
+
+
+def test_target_beyond_the_usable_stroke_is_refused_before_the_move():
+    """Inside the ±3 mm stroke but past the allocator's braking margin: refused, nothing moves."""
+    setup = build_setup(Scenario("edge", dx=2.5e-3, dphi=6.3e-3), "qp4")
+    ctrl = setup.controller
+    assert ctrl.usable_stroke == pytest.approx(setup.stage.stroke - ctrl.allocator.stroke_margin)
+    q = setup.stage.inverse(Pose2D(2.5e-3, 0.0, 6.3e-3))  # inside the full stroke
+    assert ctrl.usable_stroke < np.max(np.abs(q)) < setup.stage.stroke
+    result = align(setup.plant, setup.scene, ctrl, setup.plan)
+    assert result.reason == "stroke" and not result.success and result.n_moves == 0
+    assert "usable stroke" in result.message and "U by" in result.message
+    assert setup.plant.state.pose == Pose2D()

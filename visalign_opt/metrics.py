@@ -78,18 +78,20 @@ def sweep_task(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
     return {"scenario": scenario.name, "controller": controller, **m}
 
 
-def _p90_abs(values: list[Any]) -> float | None:
-    """90th percentile of |v| over the values that exist (None if none)."""
+def _abs_percentile(values: list[Any], q: float) -> float | None:
+    """``q``-th percentile of |v| over the values that exist (None if none)."""
     present = [abs(v) for v in values if v is not None]
-    return float(np.percentile(present, 90)) if present else None
+    return float(np.percentile(present, q)) if present else None
 
 
 def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per-controller summary of Monte-Carlo rows.
 
-    Per controller: success rate, tact-time percentiles of the successful runs, and the 90th
-    percentile of |nᵀf| after the post-alignment hold (aligned runs only). A figure with no
-    run to take it from (no successful run, no hold) is None, not NaN.
+    Per controller: success rate, the share whose true residual after the hold is within the
+    tolerance, the share aligned in one move, tact-time percentiles of the successful runs,
+    the 90th and 99th percentiles of |nᵀf| after the post-alignment hold and the 99th of the
+    platform's drift during it (aligned runs only). A figure with no run to take it from (no
+    successful run, no hold) is None, not NaN.
 
     Raises:
         ParameterError: ``rows`` is not a list of metric rows (dicts with ``controller``,
@@ -113,7 +115,12 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             / len(mine),
             "tact_p50_s": pct(50), "tact_p90_s": pct(90), "tact_p99_s": pct(99),
             "moves_mean": float(np.mean([r["cycles"] for r in mine])),
-            "hold_internal_abs_p90_N": _p90_abs([r.get("hold_final_internal_N") for r in mine]),
+            "one_move_rate": sum(r["success"] and r["cycles"] == 1 for r in mine) / len(mine),
+            "hold_internal_abs_p90_N": _abs_percentile(
+                [r.get("hold_final_internal_N") for r in mine], 90),
+            "hold_internal_abs_p99_N": _abs_percentile(
+                [r.get("hold_final_internal_N") for r in mine], 99),
+            "hold_drift_p99_um": _abs_percentile([r.get("hold_drift_um") for r in mine], 99),
         })
     return out
 

@@ -36,11 +36,12 @@ class LoopTuning:
     """The look-and-move loop's tuned constants, in one place.
 
     Attributes:
-        tolerance: the loop's tolerance, 1 µm and 5 µrad on the measured misalignment. A
-            guard band (``uncertainty_*``) of the vision's rotation noise (about 1.5 µrad for
-            marks 120 mm apart) was tried on 203 worlds: it did not raise the share whose true
-            residual is inside the tolerance (97 %), because corrections of one encoder count
-            (1.3 µrad) then hunt in stiction.
+        tolerance: the loop's tolerance, 1 µm and 5 µrad on the measured misalignment, with
+            a guard band of 2 µrad on the rotation (``uncertainty_phi``: the vision's rotation
+            noise is about 1.5 µrad for marks 120 mm apart), so that the *true* rotation left
+            is inside 5 µrad: on 200 random worlds it raised the share whose true residual
+            after the hold is in tolerance from 95 % to 99.5 % for one more small correction
+            move in 18 % of the worlds (such a move now settles without hunting).
         final_hold: post-alignment hold [s]: every controller is held this long after
             alignment, so that internal forces are compared at the same moment (the QP
             controller runs its relief then).
@@ -64,7 +65,7 @@ class LoopTuning:
         paper_quintic: rise time of the paper's quintic references [s].
     """
 
-    tolerance: Tolerance = Tolerance(xy=1e-6, phi=5e-6)
+    tolerance: Tolerance = Tolerance(xy=1e-6, phi=5e-6, uncertainty_phi=2e-6)
     final_hold: float = 1.2
     dt: float = 2.5e-4
     delay: int = 1
@@ -116,6 +117,9 @@ class Scenario:
         base_offset_u: true base-point error of limb U along its axis [m].
         h_scale: true stage size relative to nominal (1.003 = +0.3 %).
         friction_scale: true friction relative to the controller's nominal value.
+        stiffness_scale: true limb stiffness relative to nominal.
+        platform_mass_scale: true platform mass and inertia relative to nominal.
+        carriage_mass_scale: true carriage mass relative to nominal.
         backlash: true backlash per limb [m].
         camera_noise_scale: camera noise relative to the default σ.
         qp_preload: internal-force preload the QP controllers hold [N]; a stage known to
@@ -130,6 +134,9 @@ class Scenario:
     base_offset_u: float = 0.0
     h_scale: float = 1.0
     friction_scale: float = 1.0
+    stiffness_scale: float = 1.0
+    platform_mass_scale: float = 1.0
+    carriage_mass_scale: float = 1.0
     backlash: float = 0.0
     camera_noise_scale: float = 1.0
     qp_preload: float = 0.0
@@ -140,7 +147,8 @@ class Scenario:
             raise ParameterError(f"name must be a string, got {self.name!r}", name="name")
         for name in ("dx", "dy", "dphi", "base_offset_u", "qp_preload"):
             object.__setattr__(self, name, finite(getattr(self, name), name))
-        for name in ("h_scale", "friction_scale"):
+        for name in ("h_scale", "friction_scale", "stiffness_scale", "platform_mass_scale",
+                     "carriage_mass_scale"):
             object.__setattr__(self, name, positive(getattr(self, name), name))
         for name in ("backlash", "camera_noise_scale"):
             object.__setattr__(self, name, positive(getattr(self, name), name, allow_zero=True))
@@ -214,16 +222,21 @@ def marks_in_view(scenario: Scenario, marks: Any = None) -> bool:
                 and np.all(off[:, 1] <= HALF_FOV[1] - FOV_MARGIN))
 
 
-def random_scenarios(n: int, seed: int = 0) -> list[Scenario]:
+def random_scenarios(n: int, seed: int = 0, *, perturbed: bool = False) -> list[Scenario]:
     """``n`` random worlds: misalignment ±1 mm, ±0.5°; geometry errors; friction spread.
 
     Worlds that put a mark out of the cameras' view are redrawn (see :func:`marks_in_view`).
+    With ``perturbed`` each world's plant also differs from the controller's model: limb
+    stiffness and friction ×0.5–2 (log-uniform), platform and carriage masses ×0.7–1.3 — the
+    same worlds otherwise (the extra draws come from their own generator).
 
     Raises:
         ParameterError: ``n`` not an integer >= 0, or ``seed`` not an integer >= 0.
     """
     n = integer(n, "n", minimum=0)
-    rng = np.random.default_rng(_seed(seed, "seed"))
+    base = _seed(seed, "seed")
+    rng = np.random.default_rng(base)
+    plant_rng = np.random.default_rng([0 if base is None else base, 1])
     out: list[Scenario] = []
     while len(out) < n:
         i = len(out)
@@ -236,6 +249,13 @@ def random_scenarios(n: int, seed: int = 0) -> list[Scenario]:
             friction_scale=float(rng.uniform(0.8, 1.25)),
             seed=int(rng.integers(2**31)))
         if marks_in_view(candidate):
+            if perturbed:
+                candidate = replace(
+                    candidate, name=f"mp{i:05d}",
+                    friction_scale=float(2.0 ** plant_rng.uniform(-1.0, 1.0)),
+                    stiffness_scale=float(2.0 ** plant_rng.uniform(-1.0, 1.0)),
+                    platform_mass_scale=float(plant_rng.uniform(0.7, 1.3)),
+                    carriage_mass_scale=float(plant_rng.uniform(0.7, 1.3)))
             out.append(candidate)
     return out
 
@@ -338,6 +358,10 @@ def plant_params(scenario: Scenario, controller: str) -> tuple[PlantParams, Plan
     true = replace(nominal, friction_coulomb=nominal.friction_coulomb * scenario.friction_scale,
                    friction_static=nominal.friction_static * scenario.friction_scale,
                    friction_viscous=nominal.friction_viscous * scenario.friction_scale,
+                   limb_stiffness=nominal.limb_stiffness * scenario.stiffness_scale,
+                   platform_mass=nominal.platform_mass * scenario.platform_mass_scale,
+                   platform_inertia=nominal.platform_inertia * scenario.platform_mass_scale,
+                   carriage_mass=nominal.carriage_mass * scenario.carriage_mass_scale,
                    backlash=scenario.backlash)
     return nominal, true
 

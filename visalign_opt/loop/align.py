@@ -205,8 +205,9 @@ def align(
             break
         target = Pose2D(pose_est.x + measured.x, pose_est.y + measured.y,
                         pose_est.phi + measured.phi)
-        try:
+        try:  # refused before the move: a target the controller cannot reach
             cycle.q_target = stage.inverse(target)
+            stage.check_stroke(cycle.q_target, limit=controller.usable_stroke)
         except StrokeError as err:
             reason, message = Reason.STROKE, str(err)
             break

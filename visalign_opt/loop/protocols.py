@@ -130,6 +130,11 @@ class Controller(Protocol):
         ...
 
     @property
+    def usable_stroke(self) -> float:
+        """The joint stroke the controller can reach, ± [m] (inside its braking margin)."""
+        ...
+
+    @property
     def fault(self) -> str | None:
         """Why the controller entered its safe stop, or None."""
         ...

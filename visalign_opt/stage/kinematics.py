@@ -208,26 +208,34 @@ class Stage:
             else 1)
         return as_array(q, "q", (self.n_limbs,) if ndim == 1 else (None, self.n_limbs))
 
-    def stroke_excess(self, q: object) -> np.ndarray:
-        """How far each joint is beyond ±stroke [m] (0 inside), same shape as ``q``.
+    def stroke_excess(self, q: object, limit: float | None = None) -> np.ndarray:
+        """How far each joint is beyond ±``limit`` [m] (0 inside), same shape as ``q``.
 
         Args:
             q: joint values [m], shape (L,) or (N, L); finite.
+            limit: the usable stroke [m]; default the full ``stroke``.
 
         Raises:
             InputError: ``q`` of the wrong shape, not real or not finite.
         """
-        return np.maximum(np.abs(self._joints(q)) - self.stroke, 0.0)
+        bound = self.stroke if limit is None else float(limit)
+        return np.maximum(np.abs(self._joints(q)) - bound, 0.0)
 
-    def check_stroke(self, q: object) -> None:
+    def check_stroke(self, q: object, limit: float | None = None) -> None:
         """Raise :class:`StrokeError` naming the joints beyond the stroke and by how much.
 
+        Args:
+            q: joint values [m], shape (L,) or (N, L).
+            limit: the usable stroke [m] (a controller's, inside its braking margin);
+                default the full ``stroke``.
+
         Raises:
-            StrokeError: a joint is beyond ±stroke.
+            StrokeError: a joint is beyond ±``limit``.
             InputError: ``q`` of the wrong shape (L,) or (N, L), not real or not finite.
         """
         qa = self._joints(q)
-        excess = self.stroke_excess(qa)
+        bound = self.stroke if limit is None else float(limit)
+        excess = self.stroke_excess(qa, bound)
         if not np.any(excess > 0):
             return
         worst = excess if qa.ndim == 1 else excess.max(axis=0)
@@ -235,9 +243,10 @@ class Stage:
         joints = tuple(self.names[i] for i in out)
         amounts = tuple(float(worst[i]) for i in out)
         desc = ", ".join(f"{j} by {a * 1e6:.1f} µm" for j, a in zip(joints, amounts, strict=True))
+        what = "stroke" if limit is None else "usable stroke"
         raise StrokeError(
-            f"pose is beyond the ±{self.stroke * 1e3:g} mm stroke: {desc}",
-            joints=joints, q=qa, excess=amounts, limit=self.stroke)
+            f"pose is beyond the ±{bound * 1e3:g} mm {what}: {desc}",
+            joints=joints, q=qa, excess=amounts, limit=bound)
 
     # -- forward kinematics ------------------------------------------------------------
     @overload

@@ -182,6 +182,10 @@ class RedundantAllocator:
         if margin >= stage.stroke:
             raise ParameterError("stroke_margin must be below the stroke", name="stroke_margin",
                                  value=stroke_margin)
+        #: distance the stroke rows keep from the hard stops [m]
+        self.stroke_margin = margin
+        #: the stroke the rows let a joint reach, ±(stroke − stroke_margin) [m]
+        self.usable_stroke = stage.stroke - margin
         gamma = positive(cbf_rate, "cbf_rate")
         if gamma > 1.0:
             raise ParameterError("cbf_rate must be in (0, 1]", name="cbf_rate", value=cbf_rate)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from ..._validate import as_array, positive, real
 from ...exceptions import ControlError, InputError, ParameterError
@@ -77,6 +78,17 @@ class RestDetector:
         return t - self._since >= self.window
 
 
+@njit(cache=True)
+def _readings_plausible(enc, mode, limit, closure_limit):  # pragma: no cover - compiled
+    """All |encoders| within ``limit`` and |modeᵀ enc| within ``closure_limit`` (False: NaN)."""
+    closure = 0.0
+    for i in range(enc.shape[0]):
+        if not abs(enc[i]) <= limit:
+            return False
+        closure += mode[i] * enc[i]
+    return abs(closure) <= closure_limit
+
+
 #: closure residual [m] that calibration (base-point, size) errors may add to the readings
 GEOMETRY_ALLOWANCE = 250e-6
 
@@ -127,6 +139,14 @@ class ControllerBase:
         #: largest closure residual |nᵀq| the readings may show before a fault [m]
         self.closure_limit = 4.0 * p.force_limit / p.limb_stiffness + GEOMETRY_ALLOWANCE
 
+    @property
+    def usable_stroke(self) -> float:
+        """The joint stroke this controller can reach, ±[m]: targets beyond it are refused.
+
+        The full stroke here; a controller that brakes before the end stops keeps its margin.
+        """
+        return self.stage.stroke
+
     def _begin(self, reference: Reference, encoders: object, t: float) -> np.ndarray:
         if not isinstance(reference, Reference):
             raise InputError("reference must implement the Reference protocol (duration, "
@@ -152,9 +172,8 @@ class ControllerBase:
         if (self.fault is None and isinstance(encoders, np.ndarray) and encoders.shape == (4,)
                 and encoders.dtype == np.float64 and isinstance(t, float)
                 and math.isfinite(t)):  # an int time takes the checked path below
-            peak = float(np.max(np.abs(encoders)))
-            closure = abs(float(self._closure_mode @ encoders))
-            if peak <= self._reading_limit and closure <= self.closure_limit:  # False for NaN
+            if _readings_plausible(encoders, self._closure_mode, self._reading_limit,
+                                   self.closure_limit):
                 return encoders
         enc = as_array(encoders, "encoders", (4,), finite=False)
         now = real(t, "t")

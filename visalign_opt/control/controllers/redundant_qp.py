@@ -54,6 +54,12 @@ N_CFG = 10
 #: the servo and the stroke rows chatter by ±25 µm where a target lies beyond the stroke
 STROKE_MARGIN = 60e-6
 
+#: in the relief proper the loop acts only beyond this measured error [m]: a trade between
+#: the internal force the relief leaves (the servo's small wrench biases where each carriage
+#: slips) and the platform's drift during it; on 200 random worlds 0.1 µm left 2.7 N at p90
+#: (drift 0.21 µm at p90), 0.3 µm 1.3 N (0.20 µm), no loop at all 1.1 N (0.68 µm)
+RELIEF_DEADBAND = 3e-7
+
 #: time constant of the integral's bleed once the move is over [s]
 INTEGRAL_BLEED = 5e-3
 
@@ -63,12 +69,12 @@ FRICTION_SMOOTHING = 1e-5
 
 @njit(cache=True)
 def _task_kernel(pose, enc, state, servo_coef, servo_state, ref_p, ref_v, ref_a, ref_qd, cfg,
-                 coef, null0, wrench, qd_out, integrate, rest_tol):  # pragma: no cover
+                 coef, null0, wrench, qd_out, integrate, bleed, rest_tol):  # pragma: no cover
     """Joint-velocity estimate, rest anchor, servo law, wrench with feed-forward.
 
     state rows: 0 previous encoders (4), 1 filtered joint velocities (4), 2 rest anchor (4):
-    reset to the encoders when one moved more than ``rest_tol`` from it. Writes wrench (3,)
-    and qd_out (4,).
+    reset to the encoders when one moved more than ``rest_tol`` from it. The servo's
+    integrals are multiplied by ``bleed`` first (1: kept). Writes wrench (3,) and qd_out (4,).
 
     Returns:
         (nᵀF̂, the internal part of the friction feed-forward [N]; anchor moved).
@@ -86,6 +92,8 @@ def _task_kernel(pose, enc, state, servo_coef, servo_state, ref_p, ref_v, ref_a,
         state[1, i] += alpha * (vel - state[1, i])
         state[0, i] = enc[i]
         qd_out[i] = state[1, i]
+    for k in range(servo_state.shape[0]):
+        servo_state[k, ST_INT] *= bleed
     acc = np.empty(3)
     servo_step(servo_coef, servo_state, pose, ref_p, ref_v, ref_a, integrate, acc)
     c, s = np.cos(pose[2]), np.sin(pose[2])
@@ -214,13 +222,18 @@ class RedundantQPController(ControllerBase):
         _task_kernel(self._pose, self._qd, self._state.copy(), self._servo_coef,
                      self._servo_state.copy(), self._pose, self._pose, self._pose, self._qd,
                      self._cfg, self._coef, self._null0, self._wrench, self._qd.copy(), True,
-                     1.0)  # compile before the first real step
+                     1.0, 1.0)  # compile before the first real step
 
     @property
     def settle_budget(self) -> float:
         """Longest time from the reference's end until :meth:`finished` can be True [s]."""
         return (self.settle_max + self._relief.decay_time(True) + self._rest_window
                 + 4.0 * self.dt)
+
+    @property
+    def usable_stroke(self) -> float:
+        """±(stroke − the allocator's braking margin) [m]: the stroke rows stop a joint there."""
+        return self.allocator.usable_stroke
 
     @property
     def phase(self) -> Phase:
@@ -287,8 +300,9 @@ class RedundantQPController(ControllerBase):
         tau = t - self._t0
         ref = self.reference.sample(tau + self.delay * self.dt)  # when the command acts
         self._estimate(enc)
+        within = self._within()
         phase = self._relief.update(
-            t, reference_over=tau >= self._duration, within=self._within(),
+            t, reference_over=tau >= self._duration, within=within,
             timed_out=tau >= self._duration + self.settle_max, relieve=self._relieve)
         rp, r = ref.pose, self._ref
         r[0, 0], r[0, 1], r[0, 2] = rp.x, rp.y, rp.phi
@@ -300,17 +314,21 @@ class RedundantQPController(ControllerBase):
         # instead of pushing the platform past the goal; after the dither they stick, and
         # integrating through stiction would wind up and hunt, so it holds (at zero)
         integrate = self.integral and phase == Phase.MOVE and self._unsaturated()
-        if phase != Phase.MOVE:
-            self._servo_state[:, ST_INT] *= self._bleed
+        bleed = 1.0 if phase == Phase.MOVE else self._bleed
         fric_internal, moved = _task_kernel(
             self._pose, enc, self._state, self._servo_coef, self._servo_state, r[0], r[1],
             r[2], ref.qd, self._cfg, self._coef, self._null0, self._wrench, self._qd,
-            integrate, self._rest_tol)
+            integrate, bleed, self._rest_tol)
         if moved:
             self._rest_since = t
         self._at_rest = t - self._rest_since >= self._rest_window
         target = self.preload + fric_internal + self._relief.dither(t)
         self.internal_command = target
+        if phase == Phase.RELIEF and self._relieve and self._error() <= RELIEF_DEADBAND:
+            # the relief proper: the loop acts only beyond RELIEF_DEADBAND; inside it the
+            # joints carry the sweep alone, so that the small wrench the servo holds at rest
+            # does not bias where each carriage slips (it leaves newtons locked)
+            self._wrench[:] = 0.0
         res = self.allocator.allocate_fast(self._pose[2], self._wrench, target, enc, self._qd)
         self.last_allocation = res
         self._u = res.u
@@ -325,11 +343,14 @@ class RedundantQPController(ControllerBase):
         res = self.last_allocation
         return res is None or (res.found and not res.limited)
 
+    def _error(self) -> float:
+        """The measured pose error from the goal, largest of x, y and φ × arm [m]."""
+        g, p = self._goal, self._pose
+        return max(abs(g[0] - p[0]), abs(g[1] - p[1]), abs(g[2] - p[2]) * self._phi_arm)
+
     def _within(self) -> bool:
         """The measured pose is within the move's settle tolerance of the goal."""
-        g, p = self._goal, self._pose
-        err = max(abs(g[0] - p[0]), abs(g[1] - p[1]), abs(g[2] - p[2]) * self._phi_arm)
-        return err <= self._tolerance
+        return self._error() <= self._tolerance
 
 
 __all__ = ["RedundantQPController"]

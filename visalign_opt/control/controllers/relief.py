@@ -64,31 +64,35 @@ class ReliefOptions:
     Attributes:
         amplitude: dither amplitude as a multiple of the nominal slip level
             F_slip = F_static / min|nᵢ| (14 N for the defaults) [-].
-        floor: amplitude at the end of the decay, same unit [-]; below the slip level of
+        floor: amplitude at the end of the decay, same unit [-]; at the slip level of
             friction ×0.5.
         frequency: dither frequency [Hz].
         window: the measured error must stay within tolerance this long to count settled [s].
         settle_decay: decay time from ``amplitude`` to ``floor`` after a move [s].
         relief_decay: decay time of the relief proper (the hold after alignment) [s].
-        relief_frequency: dither frequency of the relief proper [Hz]: lower than the
-            settling dither's, so that the carriages follow it quasi-statically (well below
-            the carriage-on-limb mode) and each half period's slip is set by the amplitude.
+        relief_frequency: dither frequency of the relief proper [Hz]: far below the servo's
+            crossover (≈ 70 Hz), so that the closed loop holds the platform against what the
+            slips push it by, and the carriages follow quasi-statically.
+        relief_amplitude: starting amplitude of the relief proper, × F_slip [-]: above the
+            slip level of the friction spread the relief is made for (×0.8–1.25), not the
+            settling dither's ×2: a smaller sweep moves the platform less.
     """
 
-    amplitude: float = 2.5
-    floor: float = 0.3
-    frequency: float = 300.0
+    amplitude: float = 3.0
+    floor: float = 0.5
+    frequency: float = 400.0
     window: float = 0.003
     settle_decay: float = 0.012
-    relief_decay: float = 0.4
-    relief_frequency: float = 60.0
+    relief_decay: float = 1.0
+    relief_frequency: float = 4.0
+    relief_amplitude: float = 1.6
 
     def __post_init__(self) -> None:
         for name in ("amplitude", "frequency", "window", "settle_decay", "relief_decay",
-                     "relief_frequency"):
+                     "relief_frequency", "relief_amplitude"):
             positive(getattr(self, name), f"relief {name}")
         positive(self.floor, "relief floor")
-        if self.floor >= self.amplitude:
+        if self.floor >= min(self.amplitude, self.relief_amplitude):
             raise ParameterError("relief floor must be below relief amplitude",
                                  name="relief_floor", value=self.floor)
 
@@ -118,6 +122,7 @@ class InternalForceRelief:
         self._decay_t0 = 0.0  # start of the decay [s]
         self._decay = 0.0  # decay duration [s], a whole number of half periods
         self._decay_f = self.frequency  # decay frequency [Hz]
+        self._decay_from = self.amplitude  # decay starting amplitude [N]
         self._within_since: float | None = None
 
     def decay_time(self, relieve: bool) -> float:
@@ -163,6 +168,8 @@ class InternalForceRelief:
                 self._decay_t0 = float(t)
                 self._decay = self.decay_time(relieve)
                 self._decay_f = self._decay_frequency(relieve)
+                self._decay_from = (self.options.relief_amplitude * self.slip_force if relieve
+                                    else self.amplitude)
         if self.phase == Phase.RELIEF and t - self._decay_t0 >= self._decay:
             self.phase = Phase.DONE
         return self.phase
@@ -176,7 +183,8 @@ class InternalForceRelief:
                                              * (t - self._t0))
         # the decay restarts the sine at its start, so that it ends at a zero crossing
         tau = t - self._decay_t0
-        amplitude = self.amplitude * (self.floor / self.amplitude) ** (tau / self._decay)
+        start = self._decay_from
+        amplitude = start * (self.floor / start) ** (tau / self._decay)
         return amplitude * math.sin(2.0 * math.pi * self._decay_f * tau)
 
 
