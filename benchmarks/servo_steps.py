@@ -12,7 +12,8 @@ Per case, from the simulator's *true* platform pose (φ as the displacement of a
 φ · h): the time from the command until the error stays within ±0.1 µm (one encoder count)
 for the rest of the run, the largest error over the last 2 s (at rest), the true pose's peak-to-peak
 over the last 2 s (hunting shows as motion here), how many encoder readings changed over
-the last 2 s, and the internal force at the end.
+the last 2 s, the internal force at the end and its peak (the dither's, in the limbs: near
+the carriage-on-limb mode it rings up well beyond the commanded amplitude).
 
 Run ``python benchmarks/servo_steps.py [--json PATH] [--fast]``; writes
 ``results/servo_steps.json`` by default. ``--fast`` holds 0.3 s instead of 2 s.
@@ -89,6 +90,7 @@ def step_case(axis: str, size: float, factor: float, hold: float) -> dict[str, A
             "settle_ms": settle * 1e3, "held_max_err_um": float(worst[rest].max()) * 1e6,
             "held_ptp_um": float(motion.max()) * 1e6, "encoder_changes_at_rest": changes,
             "final_internal_N": float(tr.internal_force[-1]),
+            "peak_internal_N": float(np.max(np.abs(tr.internal_force))),
             "step_median_us": float(np.median(tr.step_time)) * 1e6, "wall_s": wall}
 
 
@@ -102,7 +104,8 @@ def run(fast: bool) -> dict[str, Any]:
             "worst_settle_ms": max(r["settle_ms"] for r in rows),
             "worst_held_ptp_um": max(r["held_ptp_um"] for r in rows),
             "all_within_30ms": all(r["settle_ms"] <= 30.0 for r in rows),
-            "no_hunting": all(r["encoder_changes_at_rest"] == 0 for r in rows)}
+            "no_hunting": all(r["encoder_changes_at_rest"] == 0 for r in rows),
+            "worst_peak_internal_N": max(r["peak_internal_N"] for r in rows)}
 
 
 @cli_main("servo_steps.py")
@@ -113,11 +116,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(markdown_table(results["rows"],
                          ["axis", "step_um", "friction", "settle_ms", "held_max_err_um",
                           "held_ptp_um", "encoder_changes_at_rest", "final_internal_N",
-                          "step_median_us"],
+                          "peak_internal_N", "step_median_us"],
                          ["axis", "step [µm]", "friction ×", "within ±0.1 µm after [ms]",
                           "max error at rest [µm]", "p-p at rest [µm]",
                           "encoder changes at rest", "internal force end [N]",
-                          "controller step median [µs]"]))
+                          "peak |internal force| [N]", "controller step median [µs]"]))
     print(f"\nworst settling {results['worst_settle_ms']:.1f} ms; "
           f"hunting at rest: {'none' if results['no_hunting'] else 'YES'}")
     out = Path(args.json or DEFAULT_JSON)

@@ -60,8 +60,12 @@ STROKE_MARGIN = 60e-6
 #: (drift 0.21 µm at p90), 0.3 µm 1.3 N (0.20 µm), no loop at all 1.1 N (0.68 µm)
 RELIEF_DEADBAND = 3e-7
 
-#: time constant of the integral's bleed once the move is over [s]
-INTEGRAL_BLEED = 5e-3
+#: time constant of the integral's bleed once the move is over [s]: the integral held what
+#: the friction feed-forward missed of the kinetic friction, and the dither removes that
+#: friction within a period, so the integral goes with it (a slower bleed pushes the platform
+#: past the goal: 30 random first moves converged 26 ms after the reference at 5 ms, 13 ms
+#: at 0.5 ms)
+INTEGRAL_BLEED = 5e-4
 
 #: velocity that smooths sign(v) in the kinetic-friction feed-forward [m/s]
 FRICTION_SMOOTHING = 1e-5

@@ -30,8 +30,12 @@ The treatment, per move (:class:`InternalForceRelief` is its phase machine):
 Parameters from the nominal friction (``PlantParams.friction_static``): the amplitude
 (×``amplitude`` F_slip) slides the carriages for friction up to ×2 of the model with the
 moving task force on top; the floor (×``floor``) is below the slip level of friction ×0.5.
-The frequency sits between the servo's crossover (≈ 70 Hz) and the limb mode (≥ 340 Hz
-over the plant family).
+The frequency (330 Hz) sits well above the servo's crossover (≈ 70 Hz) and between the
+carriage-on-limb modes of the plant family (290 Hz at 10 N/µm, 411 Hz nominal, 581 Hz at
+40 N/µm): near a mode the limbs' internal force rings up far beyond the commanded
+amplitude (at 400 Hz, next to the nominal mode, it reached 300 N against 42 N commanded),
+far from all of them the carriages barely slide on the stiff limbs; at 330 Hz the peak stays
+below ~155 N over the family while the steps still settle.
 """
 
 from __future__ import annotations
@@ -80,9 +84,9 @@ class ReliefOptions:
 
     amplitude: float = 3.0
     floor: float = 0.5
-    frequency: float = 400.0
-    window: float = 0.003
-    settle_decay: float = 0.012
+    frequency: float = 330.0
+    window: float = 0.002
+    settle_decay: float = 0.006
     relief_decay: float = 1.0
     relief_frequency: float = 4.0
     relief_amplitude: float = 1.6
