@@ -1052,7 +1052,8 @@ def loop_function_cases() -> Iterator[Case]:
                      {"dt": bad_positive(), "timeout": bad_real() + [-1.0],
                       "reference": [None, 5]})
     yield from slots("loop", "run_from_rest", lambda **k: run_from_rest(plant, ctrl, ref, **k),
-                     {"t_end": 0.01}, {"t_end": bad_real() + [-1.0], "dt": bad_positive()})
+                     {"t_end": 0.01}, {"t_end": bad_real() + [-1.0], "dt": bad_positive()},
+                     optional=("dt",))  # dt=None: the controller's period
     yield from slots("loop", "hold_pose", lambda **k: hold_pose(plant, ctrl, **k),
                      {"pose": Pose2D(), "dt": 1e-3, "duration": 0.01},
                      {"duration": bad_real() + [-1.0], "pose": [None, (0, 0, 0)]})
