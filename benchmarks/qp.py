@@ -3,9 +3,9 @@
 Four tables:
 
 1. **Backends** on a recorded closed-loop sequence of allocation QPs (a move with a 50 µm base
-   error on U, hold and relief, plus a move aimed beyond the stroke so that the stroke rows
-   bind): median / p99 solve time per step and the largest deviation from the exact optimum
-   (quadprog, a dense Goldfarb–Idnani active-set solver).
+   error on U, hold and relief, plus a fast move to 10 µm inside the usable stroke, so that
+   the stroke rows bind while it brakes): median / p99 solve time per step and the largest
+   deviation from the exact optimum (quadprog, a dense Goldfarb–Idnani active-set solver).
 2. **Controller step**: the full ``RedundantQPController.step`` (estimate + QP data + solve)
    in closed loop, with the reference pre-sampled (the trajectory's own cost excluded) and
    with the reference sampled live.
@@ -84,10 +84,11 @@ def make_plant(stage: Stage, params: PlantParams, *, friction: float = 1.0,
 
 
 def record_problems(stage: Stage, params: PlantParams, fast: bool) -> list[AllocationProblem]:
-    """Allocation QPs met in closed loop: a normal move + relief, and a beyond-stroke push."""
+    """Allocation QPs met in closed loop: a move + relief, and a move to the stroke's edge."""
     problems: list[AllocationProblem] = []
+    edge = RedundantQPController(stage, params).usable_stroke - 10e-6
     moves = [(quintic_trajectory(stage, Pose2D(), TARGET, 0.6), 1.0 if fast else 2.6),
-             (PoseQuintic(stage, Pose2D(), Pose2D(3.5e-3, 0.0, 0.0), 0.3), 0.6 if fast else 1.0)]
+             (PoseQuintic(stage, Pose2D(), Pose2D(edge, 0.0, 0.0), 0.1), 0.6 if fast else 1.0)]
     for reference, t_end in moves:
         ctrl = RedundantQPController(stage, params)
         plant = make_plant(stage, params)

@@ -16,7 +16,7 @@ from visalign_opt.control.controllers import (
     pid_gains,
 )
 from visalign_opt.control.reference import HoldReference, PoseQuintic
-from visalign_opt.exceptions import InputError, ParameterError
+from visalign_opt.exceptions import InputError, ParameterError, StrokeError
 from visalign_opt.loop import run_from_rest
 from visalign_opt.params import PlantParams
 from visalign_opt.pose import Pose2D
@@ -72,16 +72,24 @@ def test_preload_setpoint_is_held_within_one_newton():
     assert abs(out.final_internal - 5.0) <= 1.0
 
 
-def test_target_beyond_the_stroke_stops_inside_without_touching_the_stop():
-    """A move aimed 0.5 mm past the stroke ends inside it; the hard stop is never touched."""
-    goal = Pose2D(3.5e-3, 0.0, 0.0)
-    plant = make_plant(STAGE, PARAMS, base_error=False)
+def test_target_beyond_the_usable_stroke_is_refused_before_the_move():
+    """A move aimed past the usable stroke (stroke − braking margin) raises StrokeError."""
     ctrl = RedundantQPController(STAGE, PARAMS)
-    out = run_from_rest(plant, ctrl, _move(goal, 0.3), 1.0)
+    edge = ctrl.usable_stroke
+    assert edge == pytest.approx(STAGE.stroke - ctrl.allocator.stroke_margin)
+    for x in (3.5e-3, edge + 5e-6):  # past the full stroke; inside it, past the margin
+        with pytest.raises(StrokeError, match="usable stroke"):
+            ctrl.reset(_move(Pose2D(x, 0.0, 0.0), 0.3), np.zeros(4))
+
+
+def test_target_just_inside_the_usable_stroke_is_reached_without_touching_the_stop():
+    """10 µm inside the usable stroke: reached within a count, the hard stop never touched."""
+    ctrl = RedundantQPController(STAGE, PARAMS)
+    goal = Pose2D(ctrl.usable_stroke - 10e-6, 0.0, 0.0)
+    plant = make_plant(STAGE, PARAMS, base_error=False)
+    out = run_from_rest(plant, ctrl, _move(goal, 0.3), 0.6)
     assert not out.stop_hit
-    assert out.max_encoder < STAGE.stroke
-    assert out.max_encoder > STAGE.stroke - 100e-6  # it went as far as allowed
-    assert plant.state.carriage[0] > STAGE.stroke - 100e-6
+    assert abs(out.error[0]) <= 0.15e-6 and abs(out.error[1]) <= 0.15e-6
 
 
 @pytest.mark.parametrize("three_axis_plant", [True, False])

@@ -149,7 +149,9 @@ class Controller(Protocol):
         """Start following ``reference`` from ``encoders`` [m] at ``t`` [s].
 
         ``settle_tolerance`` [m] overrides the controller's own for this move;
-        ``relief`` asks for (or suppresses) the internal-force relief at its end.
+        ``relief`` asks for (or suppresses) the internal-force relief at its end. A reference
+        that ends beyond :attr:`usable_stroke` raises
+        :class:`~visalign_opt.exceptions.StrokeError` (nothing moves).
         """
         ...
 

@@ -108,7 +108,8 @@ class ControllerBase:
     every motor from then on (the stage coasts to rest on its friction; no axis is driven
     further into a stop); ``fault`` names the cause and :func:`~visalign_opt.loop.align`
     reports it. With ``raise_on_fault`` set, ``step`` raises :class:`ControlError` instead.
-    ``reset`` clears the fault.
+    ``reset`` clears the fault, and raises :class:`~visalign_opt.exceptions.StrokeError` for a
+    reference that ends beyond the controller's :attr:`usable_stroke` (refused before the move).
     """
 
     settle_tolerance: float
@@ -152,6 +153,10 @@ class ControllerBase:
             raise InputError("reference must implement the Reference protocol (duration, "
                              "sample(t))", name="reference")
         enc = as_array(encoders, "encoders", (4,))
+        # a move that ends beyond the usable stroke is refused before it starts (it could only
+        # end short, or against the stops)
+        goal = reference.sample(float(reference.duration)).q
+        self.stage.check_stroke(goal, limit=self.usable_stroke)
         self.reference = reference
         self._t0 = float(t)
         self._duration = float(reference.duration)
