@@ -5,14 +5,15 @@ and runs the task-space servo law of :mod:`visalign_opt.control.servo` (observer
 computation delay, PID with a managed integrator, filter at the limb mode; gains from the
 sampled model by :func:`~visalign_opt.control.servo.design_servo`). The law's acceleration
 becomes a wrench through the rigid task inertia M = M_p + Jᵀ diag(m) J, plus the nominal
-kinetic friction of the reference's joint velocities, and the
+Stribeck friction of the reference's joint velocities, and the
 :class:`~visalign_opt.control.allocation.RedundantAllocator` turns it into four motor forces.
 
 Stiction (DESIGN §6b): near rest the Stribeck friction turns an integrating loop into a
 hunting one. The treatment is an internal-force dither along the null space, with a
 closed-loop exit: :mod:`.relief` (phases move → settle → relief → done). The integrator runs
-while the carriages slide, holds once they stick, and holds inside a dead band of half an
-encoder count; the loop stays closed in every phase.
+during the move, is released when the settle phase starts (with a failed actuator too, where
+there is no dither: the stage then settles on its P/D terms and stiction), holds after it,
+and holds inside a dead band of half an encoder count; the loop stays closed in every phase.
 """
 
 from __future__ import annotations
@@ -314,9 +315,9 @@ class RedundantQPController(ControllerBase):
         r[2] = ref.acceleration
         # integrator management: it runs during the move, where it takes up what the friction
         # feed-forward misses of the kinetic friction; once the dither makes the carriages
-        # slide at the goal (settle) that friction averages out, so the integral bleeds away
-        # instead of pushing the platform past the goal; after the dither they stick, and
-        # integrating through stiction would wind up and hunt, so it holds (at zero)
+        # slide at the goal (settle) that friction averages out, so the integral is released
+        # (INTEGRAL_BLEED) instead of pushing the platform past the goal; after the dither
+        # they stick, and integrating through stiction would wind up and hunt, so it holds
         integrate = self.integral and phase == Phase.MOVE and self._unsaturated()
         bleed = 1.0 if phase == Phase.MOVE else self._bleed
         fric_internal, moved = _task_kernel(

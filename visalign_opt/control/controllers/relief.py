@@ -6,30 +6,33 @@ above the carriages' slip level F_slip = F_static / min|nᵢ| keeps every carria
 and forth along the internal mode, so the joints see kinetic, not static, friction — and
 kinetic friction averaged over a dither period is nearly zero at zero mean velocity. The
 servo then positions the platform as if friction were viscous: no stick-slip, no hunting,
-no integrator wound up against stiction. The carriages' internal-mode motion (≈ 2 µm at
-the default amplitude) is invisible to the least-squares FK the servo measures by (it lies
-along n, orthogonal to the range of J).
+no integrator wound up against stiction. The carriages' internal-mode motion (a few µm at
+the default amplitude, as the encoders read nᵀq) is invisible to the least-squares FK the
+servo measures by (it lies along n, orthogonal to the range of J).
 
 The treatment, per move (:class:`InternalForceRelief` is its phase machine):
 
 * ``MOVE`` — the reference runs; the carriages slide on kinetic friction, which the
   controller feeds forward; no dither (it would double the friction compensation); the servo
   integrates.
-* ``SETTLE`` — the reference is over; dither on, servo integrating, until the *measured*
+* ``SETTLE`` — the reference is over; dither on; the integral the servo built during the
+  move is released (the dither removes the friction it made up for); until the *measured*
   pose error has stayed within the settle tolerance for ``window`` (closed-loop exit, not a
   timer; ``settle_max`` bounds it).
 * ``RELIEF`` — the integrator holds; the dither's amplitude decays geometrically to
-  ``floor`` (below the lowest slip level), so the carriages stop sliding one after another
-  with the position loop still closed and the platform where the servo put it. The last slip
-  leaves the locked internal force within about one decrement of the preload: a short decay
-  (``settle_decay``) after an intermediate move, a long one (``relief_decay``) for the relief
-  proper in the hold after alignment.
+  ``floor``, so the carriages stop sliding one after another with the position loop still
+  closed and the platform where the servo put it: a short decay (``settle_decay``) after a
+  move, or the relief proper in the hold after alignment — a slow sweep from
+  ``relief_amplitude`` (``relief_frequency``, ``relief_decay``) with the loop acting beyond a
+  dead band (see the controller). The last slips leave the locked internal force near the
+  preload: over 1000 random worlds 0.6 N median, 1.9 N at p99 (a carriage's last slip is a
+  stick-slip jump of the order of F_s − F_c).
 * ``DONE`` — dither off; the servo keeps the loop closed with its integrator held (it cannot
   hunt against stiction it no longer integrates).
 
 Parameters from the nominal friction (``PlantParams.friction_static``): the amplitude
 (×``amplitude`` F_slip) slides the carriages for friction up to ×2 of the model with the
-moving task force on top; the floor (×``floor``) is below the slip level of friction ×0.5.
+moving task force on top; the floor (×``floor``) is at the slip level of friction ×0.5.
 The frequency (330 Hz) sits well above the servo's crossover (≈ 70 Hz) and between the
 carriage-on-limb modes of the plant family (290 Hz at 10 N/µm, 411 Hz nominal, 581 Hz at
 40 N/µm): near a mode the limbs' internal force rings up far beyond the commanded
