@@ -163,3 +163,18 @@ def test_target_beyond_the_usable_stroke_is_refused_before_the_move():
     assert result.reason == "stroke" and not result.success and result.n_moves == 0
     assert "usable stroke" in result.message and "U by" in result.message
     assert setup.plant.state.pose == Pose2D()
+
+
+def test_a_plan_that_ends_beyond_the_usable_stroke_is_refused_by_the_controller():
+    """A plan ending inside the stroke but past its braking margin: reason stroke, no move."""
+    from visalign_opt.control.trajectory import quintic_trajectory
+
+    setup = build_setup(Scenario(), "qp4")
+
+    def overshooting_plan(stage, p0, p1):
+        return quintic_trajectory(stage, p0, Pose2D(2.97e-3, 0.0, 0.0), duration=0.1)
+
+    result = align(setup.plant, setup.scene, setup.controller, overshooting_plan)
+    assert result.reason == "stroke" and not result.success
+    assert "usable stroke" in result.message
+    assert setup.plant.state.pose == Pose2D()

@@ -222,8 +222,12 @@ def align(
         cycle.trajectory = reference
         q_start = stage.inverse(pose_est, check=False)
         move_length = float(np.max(np.abs(cycle.q_target - q_start)))  # largest stroke [m]
-        run = track(plant, controller, reference, dt=dt, timeout=settle_timeout,
-                    settle_tolerance=coarse_fraction * move_length)
+        try:  # the controller refuses a plan that ends beyond its usable stroke
+            run = track(plant, controller, reference, dt=dt, timeout=settle_timeout,
+                        settle_tolerance=coarse_fraction * move_length)
+        except StrokeError as err:
+            reason, message = Reason.STROKE, str(err)
+            break
         cycle.traces = run.traces
         cycle.timing["motion"] = run.motion
         cycle.timing["settling"] = run.settling
