@@ -21,7 +21,6 @@ Run ``python benchmarks/servo_steps.py [--json PATH] [--fast]``; writes
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import time
 from collections.abc import Sequence
@@ -55,19 +54,12 @@ SIZES = (1e-6, 10e-6)
 AXES = ("x", "y", "phi")
 
 
-def scaled_friction(params: PlantParams, factor: float) -> PlantParams:
-    """``params`` with Coulomb, static and viscous friction all times ``factor``."""
-    return dataclasses.replace(params, friction_coulomb=params.friction_coulomb * factor,
-                               friction_static=params.friction_static * factor,
-                               friction_viscous=params.friction_viscous * factor)
-
-
 def step_case(axis: str, size: float, factor: float, hold: float) -> dict[str, Any]:
     """One step from rest on the delayed plant; the figures of the module docstring."""
     stage = paper_stage()
     nominal = PlantParams()
     arm = float(stage.paper_h)  # corner displacement per rad
-    plant = CommandDelay(StagePlant(stage, scaled_friction(nominal, factor)), 1)
+    plant = CommandDelay(StagePlant(stage, nominal.with_friction(factor)), 1)
     controller = RedundantQPController(stage, nominal, DEFAULT_DT, delay=1)
     goal = np.zeros(3)
     goal[AXES.index(axis)] = size / arm if axis == "phi" else size

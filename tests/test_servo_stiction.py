@@ -7,8 +7,6 @@ and then stay at rest (no encoder moves: no hunting, no limit cycle), with the d
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -27,13 +25,14 @@ ARM = float(STAGE.paper_h)  # corner displacement per rad [m]
 COUNT = 1e-7  # one encoder count [m]
 
 
-def _step(goal: Pose2D, friction: float, rest: float = 0.4):
-    """Run a 5 ms quintic step from rest; (controller, time [s], true error [m] (N, 3), enc)."""
-    true = dataclasses.replace(NOMINAL, friction_coulomb=NOMINAL.friction_coulomb * friction,
-                               friction_static=NOMINAL.friction_static * friction,
-                               friction_viscous=NOMINAL.friction_viscous * friction)
-    plant = CommandDelay(StagePlant(STAGE, true), 1)
-    ctrl = RedundantQPController(STAGE, NOMINAL)
+def _step(goal: Pose2D, friction: float, rest: float = 0.4, **controller_options):
+    """Run a 5 ms quintic step from rest; (controller, time [s], true error [m] (N, 3), enc).
+
+    The plant's friction is ``friction`` × the model's; ``controller_options`` go to the
+    :class:`RedundantQPController`.
+    """
+    plant = CommandDelay(StagePlant(STAGE, NOMINAL.with_friction(friction)), 1)
+    ctrl = RedundantQPController(STAGE, NOMINAL, **controller_options)
     run = track(plant, ctrl, PoseQuintic(STAGE, Pose2D(), goal, 5e-3), dt=ctrl.dt,
                 timeout=0.1 + rest, stop_when_done=False)
     tr = run.traces
@@ -62,14 +61,7 @@ def test_without_the_dither_the_same_step_sticks_short():
 
     The dither is what lands the step, so the test above can fail.
     """
-    true = dataclasses.replace(NOMINAL, friction_coulomb=NOMINAL.friction_coulomb * 2.0,
-                               friction_static=NOMINAL.friction_static * 2.0,
-                               friction_viscous=NOMINAL.friction_viscous * 2.0)
-    plant = CommandDelay(StagePlant(STAGE, true), 1)
     weak = ReliefOptions(amplitude=1e-3, floor=1e-4, relief_amplitude=1e-3)
-    ctrl = RedundantQPController(STAGE, NOMINAL, relief_options=weak, settle_max=0.05)
-    goal = Pose2D(0.0, 0.0, 10e-6 / ARM)
-    run = track(plant, ctrl, PoseQuintic(STAGE, Pose2D(), goal, 5e-3), dt=ctrl.dt,
-                timeout=0.2, stop_when_done=False)
-    err = (run.traces.pose[-1] - np.array([goal.x, goal.y, goal.phi])) * np.array([1, 1, ARM])
-    assert np.max(np.abs(err)) > COUNT
+    _, _, err, _ = _step(Pose2D(0.0, 0.0, 10e-6 / ARM), 2.0, rest=0.1, relief_options=weak,
+                         settle_max=0.05)
+    assert np.max(np.abs(err[-1])) > COUNT

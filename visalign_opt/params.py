@@ -10,7 +10,7 @@ The paper gives none; these are documented assumptions for a 150 mm stage, all o
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -89,6 +89,12 @@ class PlantParams:
     def inertia(self) -> float:
         """Platform rotational inertia I_z [kg·m²] (the same as ``platform_inertia``)."""
         return self.platform_inertia
+
+    def with_friction(self, factor: float) -> PlantParams:
+        """These parameters with Coulomb, static and viscous friction all times ``factor``."""
+        return replace(self, friction_coulomb=self.friction_coulomb * factor,
+                       friction_static=self.friction_static * factor,
+                       friction_viscous=self.friction_viscous * factor)
 
     @classmethod
     def three_axis(cls, **overrides: object) -> PlantParams:

@@ -355,9 +355,7 @@ def plant_params(scenario: Scenario, controller: str) -> tuple[PlantParams, Plan
     _scenario(scenario)
     powered = (True, True, True, recipe(controller).axes == 4)
     nominal = PlantParams(powered=powered)
-    true = replace(nominal, friction_coulomb=nominal.friction_coulomb * scenario.friction_scale,
-                   friction_static=nominal.friction_static * scenario.friction_scale,
-                   friction_viscous=nominal.friction_viscous * scenario.friction_scale,
+    true = replace(nominal.with_friction(scenario.friction_scale),
                    limb_stiffness=nominal.limb_stiffness * scenario.stiffness_scale,
                    platform_mass=nominal.platform_mass * scenario.platform_mass_scale,
                    platform_inertia=nominal.platform_inertia * scenario.platform_mass_scale,

@@ -155,9 +155,10 @@ class ControllerBase:
         enc = as_array(encoders, "encoders", (4,))
         # a move that ends beyond the usable stroke is refused before it starts (it could only
         # end short, or against the stops)
-        goal = reference.sample(float(reference.duration)).q
-        self.stage.check_stroke(goal, limit=self.usable_stroke)
+        end = reference.sample(float(reference.duration))
+        self.stage.check_stroke(end.q, limit=self.usable_stroke)
         self.reference = reference
+        self._end = end  # where the move ends (the reference's last sample)
         self._t0 = float(t)
         self._duration = float(reference.duration)
         self._at_rest = False

@@ -286,7 +286,7 @@ class RedundantQPController(ControllerBase):
         previous = self._servo_state if self._started else None
         self._servo_state = self.design.initial_state(self._pose, previous=previous)
         self._started = True
-        goal = reference.sample(reference.duration).pose
+        goal = self._end.pose
         self._goal[:] = (goal.x, goal.y, goal.phi)
         self._state[:] = 0.0
         self._state[0] = enc
@@ -305,9 +305,9 @@ class RedundantQPController(ControllerBase):
         tau = t - self._t0
         ref = self.reference.sample(tau + self.delay * self.dt)  # when the command acts
         self._estimate(enc)
-        within = self._within()
+        error = self._error()
         phase = self._relief.update(
-            t, reference_over=tau >= self._duration, within=within,
+            t, reference_over=tau >= self._duration, within=error <= self._tolerance,
             timed_out=tau >= self._duration + self.settle_max, relieve=self._relieve)
         rp, r = ref.pose, self._ref
         r[0, 0], r[0, 1], r[0, 2] = rp.x, rp.y, rp.phi
@@ -329,7 +329,7 @@ class RedundantQPController(ControllerBase):
         self._at_rest = t - self._rest_since >= self._rest_window
         target = self.preload + fric_internal + self._relief.dither(t)
         self.internal_command = target
-        if phase == Phase.RELIEF and self._relieve and self._error() <= RELIEF_DEADBAND:
+        if phase == Phase.RELIEF and self._relieve and error <= RELIEF_DEADBAND:
             # the relief proper: the loop acts only beyond RELIEF_DEADBAND; inside it the
             # joints carry the sweep alone, so that the small wrench the servo holds at rest
             # does not bias where each carriage slips (it leaves newtons locked)
@@ -352,10 +352,6 @@ class RedundantQPController(ControllerBase):
         """The measured pose error from the goal, largest of x, y and φ × arm [m]."""
         g, p = self._goal, self._pose
         return max(abs(g[0] - p[0]), abs(g[1] - p[1]), abs(g[2] - p[2]) * self._phi_arm)
-
-    def _within(self) -> bool:
-        """The measured pose is within the move's settle tolerance of the goal."""
-        return self._error() <= self._tolerance
 
 
 __all__ = ["RedundantQPController"]

@@ -125,7 +125,6 @@ class InternalForceRelief:
         self.window = options.window
         self.phase = Phase.IDLE
         self._t0 = 0.0  # start of the move [s]
-        self._settle_t0 = 0.0  # start of the settle phase [s]
         self._decay_t0 = 0.0  # start of the decay [s]
         self._decay = 0.0  # decay duration [s], a whole number of half periods
         self._decay_f = self.frequency  # decay frequency [Hz]
@@ -163,7 +162,6 @@ class InternalForceRelief:
         """
         if self.phase == Phase.MOVE and reference_over:
             self.phase = Phase.SETTLE
-            self._settle_t0 = float(t)
         if self.phase == Phase.SETTLE:
             if not within:
                 self._within_since = None
