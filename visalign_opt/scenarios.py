@@ -236,7 +236,7 @@ def random_scenarios(n: int, seed: int = 0, *, perturbed: bool = False) -> list[
     n = integer(n, "n", minimum=0)
     base = _seed(seed, "seed")
     rng = np.random.default_rng(base)
-    plant_rng = np.random.default_rng([0 if base is None else base, 1])
+    plant_rng = np.random.default_rng(None if base is None else [base, 1])
     out: list[Scenario] = []
     while len(out) < n:
         i = len(out)
