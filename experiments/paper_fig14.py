@@ -1,34 +1,176 @@
-"""The paper's Fig. 14 alignment reproduced on the simulated stage, next to ours.
+"""The paper's world reproduced (Figs. 14 and 15, the vision timing of §5), and ours beside it.
 
-Start: IK (U, V, W) = (132.4, −592.6, −1367.6) µm (Δx 750 µm, Δy 25 µm, Δφ ≈ −8.2 mrad).
-The paper's recipe: three axes (X not active), joint PIDs, quintic references with rise time
-0.6 s, look-and-move until aligned; it reported (U, V, W) = (−73.4, −3.5, 66.5) µm after the
-first cycle and two cycles in all. Ours: the 4-axis QP controller with minimum-time moves.
-Prints a table, the fastest tact any one-move alignment of this world could have (and so the
-largest possible speed-up over the paper's recipe), writes JSON and Fig. 14/15-style figures.
+The world (``paper_world``): the marks' midpoint 9.15 mm off the platform's rotation centre
+and lenses 0.59 % off their datasheet magnification, so that the paper's recipe — midpoint
+misalignment (eqs. 1-5) from datasheet-scaled cameras, three axes (X unpowered), joint PIDs,
+quintic references of 0.6 s — measures the paper's start and is left with the paper's
+cycle-1 residual. Printed and written:
+
+1. Fig. 14: the recipe with the paper's own (joint-space) tolerance, IK per look against the
+   paper's vectors; Fig. 15: the joint control errors of its cycle 2, stick-slip in V counted.
+2. §5: detection time per look (both frames) of the paper's flow, NCC, PC and our sub-pixel
+   default on this world's frames, as ratios beside the paper's 37 / 661 / 197 ms.
+3. Ours (calibrated cameras, exact rigid fit about the rotation centre, minimum-time plan,
+   4-axis QP) against the recipe, and the recipe with one of our parts at a time.
+4. The tact ratio over ``--seeds`` seeds of the world's camera noise: median and p10.
+
+Run ``python experiments/paper_fig14.py [--seeds 200] [--n-jobs -1] [--fast]``.
 """
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from visalign_opt import paper_stage
-from visalign_opt._cli_errors import ArgumentParser, cli_main, output_dir, output_file
-from visalign_opt.reporting import markdown_table, plot_joints, plot_misalignment, write_json
-from visalign_opt.scenarios import CONTROLLERS, TUNING, Scenario, run_scenario
+from visalign_opt._cli_errors import (
+    ArgumentParser,
+    cli_main,
+    n_jobs_int,
+    output_dir,
+    output_file,
+    positive_int,
+)
+from visalign_opt.reporting import (
+    is_fast,
+    markdown_table,
+    plot_joint_errors,
+    plot_joints,
+    plot_misalignment,
+    write_json,
+)
+from visalign_opt.scenarios import (
+    CONTROLLERS,
+    TUNING,
+    paper_tolerance,
+    paper_world,
+    recipe,
+    run_scenario,
+)
+from visalign_opt.stick_slip import stick_slip
 
 PAPER_IK_START_UM = (132.4, -592.6, -1367.6)
 PAPER_IK_AFTER_1_UM = (-73.4, -3.5, 66.5)
+#: the paper's §5 detection times per look [ms]: proposed, NC, PC
+PAPER_VISION_MS = {"paper": 37.0, "ncc": 661.0, "pc": 197.0}
+#: largest joint difference from the paper's IK vectors accepted [µm]
+IK_MATCH_UM = 5.0
+
+_PID3 = CONTROLLERS["pid3"]
+_QP4 = CONTROLLERS["qp4"]
+#: the recipe with one of our parts swapped in at a time, and ours (all held to our tolerance)
+VARIANTS = {
+    "recipe": _PID3,
+    "recipe + calibrated cameras": replace(
+        _PID3, name="pid3+cal", nominal_cameras=False,
+        description="the paper's recipe, pixels scaled by the calibrated pitch"),
+    "recipe + rigid fit about the centre": replace(
+        _PID3, name="pid3+fit", paper_misalignment=False,
+        description="the paper's recipe, exact rigid fit about the rotation centre"),
+    "recipe + our measurement (both)": replace(
+        _PID3, name="pid3+meas", nominal_cameras=False, paper_misalignment=False,
+        description="the paper's recipe, calibrated cameras and the exact rigid fit"),
+    "recipe + our trajectory (minimum time)": replace(
+        _PID3, name="pid3+traj", paper_quintic=False,
+        description="the paper's recipe, minimum-time moves instead of 0.6 s quintics"),
+    "recipe + our controller (4-axis QP)": replace(
+        _QP4, name="qp4+recipe", paper_quintic=True, paper_misalignment=True,
+        nominal_cameras=True,
+        description="the paper's measurement and quintics, driven by the 4-axis QP"),
+    "ours": _QP4,
+}
 
 
-def one_move_floor(result) -> float:
-    """Shortest tact any one-move alignment of this world could have [s].
+def ik_um(pose) -> np.ndarray:
+    """IK (U, V, W, X) of a correction from home [µm], as the paper prints it."""
+    return paper_stage().inverse(pose, check=False) * 1e6
 
-    Two frames, the first look's vision and planning, the planned (minimum-time) move, one rest
-    window to see the stage still, and the last look's vision; no settling at all.
-    """
-    first, last = result.cycles[0], result.cycles[-1]
-    return (2 * first.timing["capture"] + first.timing["vision"] + first.timing["planning"]
-            + first.timing["motion"] + TUNING.qp_rest_window + last.timing["vision"])
+
+def look_rows(label: str, result) -> list[dict]:
+    """One row per look: measured IK and the true misalignment."""
+    rows = []
+    for c in result.cycles:
+        q = ik_um(c.measured if c.measured is not None else c.true)
+        rows.append({"run": label, "look": c.index, "U_um": q[0], "V_um": q[1], "W_um": q[2],
+                     "X_um": q[3], "true_dx_um": c.true.x * 1e6, "true_dy_um": c.true.y * 1e6,
+                     "true_dphi_urad": c.true.phi * 1e6})
+    return rows
+
+
+def fig14_check(result) -> dict:
+    """The recipe's IK at the start and after cycle 1 against the paper's, and its cycles."""
+    looks = [ik_um(c.measured)[:3] for c in result.cycles[:2] if c.measured is not None]
+    out = {"cycles": result.n_moves, "aligned": bool(result.success)}
+    for key, paper, i in (("start", PAPER_IK_START_UM, 0),
+                          ("after_cycle1", PAPER_IK_AFTER_1_UM, 1)):
+        if i < len(looks):
+            diff = looks[i] - np.asarray(paper)
+            out[f"ik_{key}_um"] = looks[i].tolist()
+            out[f"ik_{key}_diff_um"] = diff.tolist()
+            out[f"ik_{key}_within_5um"] = bool(np.all(np.abs(diff) <= IK_MATCH_UM))
+    return out
+
+
+def fig15(result) -> dict:
+    """Stick-slip of U, V, W in the recipe's cycle 2 (index 1), the paper's Fig. 15."""
+    if len(result.cycles) < 2 or result.cycles[1].traces is None:
+        return {}
+    tr = result.cycles[1].traces
+    return {name: stick_slip(tr.t, tr.q_ref[:, i], tr.encoders[:, i])
+            for i, name in enumerate("UVW")}
+
+
+def vision_timing(results: dict, repeats: int) -> dict:
+    """Median detection time per look (both frames) of each method on the runs' frames [ms]."""
+    import time
+
+    from visalign_opt.vision import detect_marks
+
+    looks = [(c.images, res) for res in results.values() for c in res.cycles if c.images]
+    out = {}
+    for method in ("paper", "ncc", "pc", "subpixel"):
+        times = []
+        for images, _ in looks:
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                for image in images:
+                    detect_marks(image, None, method=method)
+                times.append(time.perf_counter() - t0)
+        out[method] = float(np.median(times) * 1e3)
+    return out
+
+
+def seed_task(seed: int) -> dict:
+    """Recipe (paper's and our tolerance) and ours on the paper world with camera seed ``seed``."""
+    world = paper_world(seed)
+    row = {"seed": seed}
+    for key, name, tol in (("recipe_paper_tol", "pid3", paper_tolerance()),
+                           ("recipe", "pid3", None), ("ours", "qp4", None)):
+        result, m = run_scenario(world, name, tolerance=tol)
+        row[key] = {"success": bool(result.success), "moves": result.n_moves,
+                    "tact_s": m["tact_s"],
+                    "true_in_our_tolerance": bool(
+                        result.success and TUNING.tolerance.contains(result.final_true))}
+    return row
+
+
+def seed_summary(rows: list[dict]) -> dict:
+    """Tact ratios (recipe / ours) over the seeds: median, p10; ours' one-move share."""
+    out = {"seeds": len(rows)}
+    ours = [r["ours"] for r in rows]
+    out["ours_one_move_rate"] = float(np.mean([o["success"] and o["moves"] == 1 for o in ours]))
+    out["ours_true_in_tolerance_rate"] = float(np.mean([o["true_in_our_tolerance"]
+                                                        for o in ours]))
+    for key in ("recipe_paper_tol", "recipe"):
+        both = [r for r in rows if r[key]["success"] and r["ours"]["success"]]
+        ratio = np.array([r[key]["tact_s"] / r["ours"]["tact_s"] for r in both])
+        out[key] = {"runs_both_aligned": len(both),
+                    "ratio_median": float(np.median(ratio)) if ratio.size else None,
+                    "ratio_p10": float(np.percentile(ratio, 10)) if ratio.size else None,
+                    "moves_mean": float(np.mean([r[key]["moves"] for r in rows])),
+                    "two_cycles_rate": float(np.mean([r[key]["moves"] == 2 for r in rows]))}
+    return out
 
 
 @cli_main("paper_fig14.py")
@@ -36,47 +178,112 @@ def main(argv=None) -> int:
     parser = ArgumentParser(description=__doc__)
     parser.add_argument("--json", default="results/paper_fig14.json", type=output_file)
     parser.add_argument("--plots", default="results/paper_fig14", type=output_dir)
-    parser.add_argument("--fast", action="store_true",
-                        help="accepted for uniformity: the two runs take a few seconds anyway")
+    parser.add_argument("--seeds", type=positive_int, default=200,
+                        help="seeds of the world's camera noise for the tact ratio")
+    parser.add_argument("--n-jobs", type=n_jobs_int, default=-1)
+    parser.add_argument("--fast", action="store_true", help="4 seeds, one timing repeat")
     args = parser.parse_args(argv)
-    stage = paper_stage()
-    rows, runs = [], {}
-    for name in ("pid3", "qp4"):
-        result, m = run_scenario(Scenario("fig14"), name)
-        runs[name] = result
-        for c in result.cycles:
-            d = c.measured if c.measured is not None else c.true
-            q = stage.inverse(d, check=False) * 1e6
-            rows.append({"controller": name, "look": c.index, "U_um": q[0], "V_um": q[1],
-                         "W_um": q[2], "X_um": q[3], "true_dx_um": c.true.x * 1e6,
-                         "true_dy_um": c.true.y * 1e6, "true_dphi_urad": c.true.phi * 1e6,
-                         "tact_so_far_s": None})
-        rows[-1]["tact_so_far_s"] = m["tact_s"]
-    print(markdown_table(rows, ["controller", "look", "U_um", "V_um", "W_um", "X_um",
-                                "true_dx_um", "true_dy_um", "true_dphi_urad", "tact_so_far_s"],
-                         ["controller", "look", "U [µm]", "V [µm]", "W [µm]", "X [µm]",
-                          "true dx [µm]", "true dy [µm]", "true dφ [µrad]", "tact [s]"]))
-    print(f"\npaper: IK at start {PAPER_IK_START_UM} µm, after cycle 1 {PAPER_IK_AFTER_1_UM} µm,"
-          " two cycles; its stage and friction are not ours, so after-cycle values differ.")
-    floor = one_move_floor(runs["qp4"])
-    paper_tact = runs["pid3"].tact["total"]
-    print(f"fastest conceivable one-move alignment of this world: {floor:.3f} s, so the paper's "
-          f"recipe ({paper_tact:.3f} s, {runs['pid3'].n_moves} move(s)) can be at most "
-          f"{paper_tact / floor:.2f}x slower than one move with these cameras and motion limits")
+    fast = is_fast(args.fast)
+    world = paper_world(0)
+
+    # 1. Fig. 14 and 15: the recipe with the paper's tolerance
+    recipe_run, recipe_m = run_scenario(world, "pid3", tolerance=paper_tolerance(),
+                                        keep_images=True)
+    check = fig14_check(recipe_run)
+    sticks = fig15(recipe_run)
+    print("## Fig. 14: the paper's recipe on the paper world (the paper's joint tolerance, 4 µm)")
+    print(markdown_table(look_rows("recipe", recipe_run),
+                         ["look", "U_um", "V_um", "W_um", "X_um", "true_dx_um", "true_dy_um",
+                          "true_dphi_urad"],
+                         ["look", "U [µm]", "V [µm]", "W [µm]", "X [µm]", "true dx [µm]",
+                          "true dy [µm]", "true dφ [µrad]"]))
+    print(f"\npaper: IK at start {PAPER_IK_START_UM}, after cycle 1 {PAPER_IK_AFTER_1_UM} µm, "
+          f"two cycles. Here: {check['cycles']} cycles; start within ±{IK_MATCH_UM:g} µm: "
+          f"{check.get('ik_start_within_5um')}, after cycle 1: "
+          f"{check.get('ik_after_cycle1_within_5um')} (differences "
+          f"{np.round(check.get('ik_after_cycle1_diff_um', []), 2).tolist()} µm)")
+    print("\n## Fig. 15: joint control errors in cycle 2 (X inactive)")
+    print(markdown_table([{"joint": k, **v.summary()} for k, v in sticks.items()],
+                         ["joint", "sticks", "stick_time_ms", "longest_stick_ms",
+                          "stick_fraction", "slips", "largest_jump_um", "mean_jump_um",
+                          "peak_error_um"],
+                         ["joint", "sticks", "stuck [ms]", "longest [ms]", "stuck share",
+                          "slips", "largest slip [µm]", "mean slip [µm]", "peak error [µm]"]))
+
+    # 3. ours and the one-part swaps, all against our tolerance
+    runs, rows = {}, []
+    for label, chosen in VARIANTS.items():
+        result, m = run_scenario(world, chosen, keep_images=label in ("recipe", "ours"))
+        runs[label] = result
+        final = result.final_true
+        rows.append({"run": label, "aligned": bool(result.success), "moves": result.n_moves,
+                     "tact_s": m["tact_s"] if result.success else None,
+                     "final_dx_um": final.x * 1e6, "final_dy_um": final.y * 1e6,
+                     "final_dphi_urad": final.phi * 1e6,
+                     "true_in_tolerance": bool(result.success
+                                               and TUNING.tolerance.contains(final))})
+    ours_tact = runs["ours"].tact["total"]
+    for r in rows:
+        r["x_ours"] = r["tact_s"] / ours_tact if r["tact_s"] else None
+    print("\n## Ours beside the recipe, one part swapped in at a time (tolerance 1 µm / 5 µrad; "
+          "the residual is the true one after the 1.2 s hold)")
+    print(markdown_table(rows, ["run", "aligned", "moves", "tact_s", "x_ours", "final_dx_um",
+                                "final_dy_um", "final_dphi_urad", "true_in_tolerance"],
+                         ["run", "aligned", "moves", "tact [s]", "× ours", "dx [µm]",
+                          "dy [µm]", "dφ [µrad]", "true in tol"]))
+    paper_ratio = recipe_run.tact["total"] / ours_tact
+    print(f"\nrecipe with the paper's tolerance: {recipe_run.tact['total']:.3f} s in "
+          f"{recipe_run.n_moves} cycles = {paper_ratio:.2f}× ours ({ours_tact:.3f} s, "
+          f"{runs['ours'].n_moves} move)")
+
+    # 2. §5 vision timing on this world's frames
+    timing = vision_timing({"recipe": recipe_run, "ours": runs["ours"]}, 1 if fast else 5)
+    vision_rows = [{"method": k, "ms": v, "x_paper_flow": v / timing["paper"],
+                    "paper_ms": PAPER_VISION_MS.get(k),
+                    "paper_x": (PAPER_VISION_MS[k] / PAPER_VISION_MS["paper"]
+                                if k in PAPER_VISION_MS else None)} for k, v in timing.items()]
+    print("\n## §5: detection time per look (two frames), this machine vs the paper's")
+    print(markdown_table(vision_rows, ["method", "ms", "x_paper_flow", "paper_ms", "paper_x"],
+                         ["method", "here [ms]", "× paper flow", "paper [ms]",
+                          "paper: × proposed"]))
+
+    # 4. the tact ratio over the world's camera noise
+    from joblib import Parallel, delayed
+
+    n_seeds = 4 if fast else args.seeds
+    seed_rows = Parallel(n_jobs=args.n_jobs)(delayed(seed_task)(s) for s in range(n_seeds))
+    seeds = seed_summary(seed_rows)
+    print(f"\n## Over {n_seeds} seeds of the camera noise: recipe tact / ours")
+    print(markdown_table([{"recipe tolerance": k, **seeds[k]}
+                          for k in ("recipe_paper_tol", "recipe")],
+                         ["recipe tolerance", "runs_both_aligned", "ratio_median", "ratio_p10",
+                          "moves_mean", "two_cycles_rate"],
+                         ["recipe", "both aligned", "ratio median", "ratio p10",
+                          "recipe moves (mean)", "recipe in 2 cycles"]))
+    print(f"ours: one move {seeds['ours_one_move_rate']:.1%}, true residual after the hold in "
+          f"tolerance {seeds['ours_true_in_tolerance_rate']:.1%}")
+
     out = Path(args.plots)
-    for name, res in runs.items():
-        plot_joints(res, out / f"fig14_{name}_joints.png", title=f"{name}: {CONTROLLERS[name]}")
-    plot_misalignment(runs, out / "fig14_misalignment.png")
-    tact = {k: r.tact for k, r in runs.items()}
-    write_json(args.json, {"rows": rows, "tact": tact,
-                           "paper_ik_start_um": PAPER_IK_START_UM,
-                           "paper_ik_after_cycle1_um": PAPER_IK_AFTER_1_UM,
-                           "aligned": {k: r.success for k, r in runs.items()},
-                           "one_move_floor_s": floor,
-                           "largest_possible_speedup": paper_tact / floor,
-                           "speedup_qp4_vs_paper": (tact["pid3"]["total"] / tact["qp4"]["total"]
-                                                    if all(r.success for r in runs.values())
-                                                    else None)})
+    plot_joints(recipe_run, out / "fig14_recipe_joints.png",
+                title=f"paper world: {CONTROLLERS['pid3']}")
+    plot_joints(runs["ours"], out / "fig14_ours_joints.png", title=f"paper world: {_QP4}")
+    plot_misalignment({"recipe (paper tolerance)": recipe_run, "ours": runs["ours"]},
+                      out / "fig14_misalignment.png")
+    if recipe_run.cycles[1].traces is not None:
+        plot_joint_errors(recipe_run.cycles[1].traces, out / "fig15_cycle2_joint_errors.png",
+                          sticks={i: v.sticks for i, v in enumerate(sticks.values())},
+                          title="paper world, recipe, cycle 2: reference − encoder (X inactive)")
+    write_json(args.json, {
+        "world": world.to_dict(), "fig14": check,
+        "fig14_looks": look_rows("recipe", recipe_run),
+        "fig14_tact_s": recipe_run.tact["total"], "fig14_metrics": recipe_m,
+        "fig15_cycle2": {k: {**v.summary(), "sticks_s": v.sticks, "jumps_um":
+                             [j * 1e6 for j in v.jumps]} for k, v in sticks.items()},
+        "variants": rows, "variant_recipes": {k: str(recipe(v)) for k, v in VARIANTS.items()},
+        "ratio_recipe_paper_tolerance_vs_ours": paper_ratio,
+        "vision_ms_per_look": vision_rows, "seeds": seeds, "seed_rows": seed_rows,
+        "paper_ik_start_um": PAPER_IK_START_UM, "paper_ik_after_cycle1_um": PAPER_IK_AFTER_1_UM,
+        "fast": fast})
     return 0
 
 

@@ -48,13 +48,17 @@ def test_every_control_step_is_traced():
 
 
 def test_paper_recipe_aligns_but_slower():
-    """On the same worlds the paper's 3-axis recipe (quintic 0.6 s) aligns too, but slower."""
-    from visalign_opt.scenarios import random_scenarios
+    """The paper's recipe aligns the same worlds too, but slower.
+
+    It runs to its own looser tolerance (4 µm per joint), ours to 1 µm / 5 µrad.
+    """
+    from visalign_opt.scenarios import paper_tolerance, random_scenarios
 
     fast, slow = [], []
     for scenario in [Scenario(), *random_scenarios(3, seed=5)]:
         qp, _ = run_scenario(scenario, "qp4", final_hold=0.0)
-        paper, _ = run_scenario(scenario, "pid3", final_hold=0.0, max_cycles=6)
+        paper, _ = run_scenario(scenario, "pid3", final_hold=0.0, max_cycles=6,
+                                tolerance=paper_tolerance())
         assert qp.success and paper.success
         assert paper.tact["motion"] >= 0.6 * paper.n_moves - 1e-9
         fast.append(qp.tact["total"])

@@ -23,7 +23,7 @@ import numpy as np
 from ._validate import as_array, finite, in_range, integer, positive
 from ._validate import seed as _seed
 from .exceptions import InputError, ParameterError
-from .loop import AlignmentResult, Tolerance, align
+from .loop import AlignmentResult, JointTolerance, Tolerance, align
 from .params import PlantParams
 from .pose import Pose2D
 from .stage import Stage, paper_stage
@@ -122,6 +122,13 @@ class Scenario:
         carriage_mass_scale: true carriage mass relative to nominal.
         backlash: true backlash per limb [m].
         camera_noise_scale: camera noise relative to the default σ.
+        marks_offset: where the marks' midpoint lies relative to the platform's rotation
+            centre (x, y) [m]: the mark pairs sit at ``DEFAULT_MARKS + marks_offset`` and the
+            cameras are centred on them.
+        camera_scale: true object-side pixel pitch of the cameras relative to the datasheet
+            value (1.0056: the lenses magnify 0.56 % less than specified). Recipes that
+            calibrate their cameras measure with the true pitch; the paper's recipe
+            (``nominal_cameras``) with the datasheet one.
         qp_preload: internal-force preload the QP controllers hold [N]; a stage known to
             have backlash is run with one (it takes up the play).
         seed: seed of the scenario's randomness (camera noise).
@@ -139,6 +146,8 @@ class Scenario:
     carriage_mass_scale: float = 1.0
     backlash: float = 0.0
     camera_noise_scale: float = 1.0
+    marks_offset: tuple[float, float] = (0.0, 0.0)
+    camera_scale: float = 1.0
     qp_preload: float = 0.0
     seed: int = 0
 
@@ -147,8 +156,13 @@ class Scenario:
             raise ParameterError(f"name must be a string, got {self.name!r}", name="name")
         for name in ("dx", "dy", "dphi", "base_offset_u", "qp_preload"):
             object.__setattr__(self, name, finite(getattr(self, name), name))
+        try:
+            offset = as_array(self.marks_offset, "marks_offset", (2,))
+        except InputError as err:
+            raise ParameterError(str(err), name="marks_offset") from None
+        object.__setattr__(self, "marks_offset", (float(offset[0]), float(offset[1])))
         for name in ("h_scale", "friction_scale", "stiffness_scale", "platform_mass_scale",
-                     "carriage_mass_scale"):
+                     "carriage_mass_scale", "camera_scale"):
             object.__setattr__(self, name, positive(getattr(self, name), name))
         for name in ("backlash", "camera_noise_scale"):
             object.__setattr__(self, name, positive(getattr(self, name), name, allow_zero=True))
@@ -173,9 +187,84 @@ class Scenario:
         """The initial correction as a pose."""
         return Pose2D(self.dx, self.dy, self.dphi)
 
+    @property
+    def marks(self) -> np.ndarray:
+        """Home positions of the mark pairs in the stage frame [m], shape (2, 2)."""
+        from .sim.scene import DEFAULT_MARKS
+
+        return np.asarray(DEFAULT_MARKS, dtype=float) + np.asarray(self.marks_offset)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
         return asdict(self)
+
+
+#: the paper's world: the marks' midpoint lies this far (y) from the platform's rotation
+#: centre [m] — with the paper's midpoint misalignment the −8.2 mrad turn about the centre then
+#: leaves Δx ≈ +Δφ·8.5 mm ≈ −70 µm and no Δy (the paper's (U − W)/2 after cycle 1, V ≈ 0);
+#: 9.15 mm because the lens error below adds +4.4 µm in x (fitted: see paper_world)
+PAPER_MARKS_OFFSET_Y = 9.15e-3
+#: the paper's world: the lenses' true object-side pixel pitch relative to the datasheet's
+#: (10 µm from "FOV 6.4 × 4.8 mm"): every offset the uncalibrated cameras measure is 0.59 % short,
+#: so the −8.2 mrad turn is under-corrected by ≈ −48 µrad, the paper's (U + W)/2 ≈ −3.45 µm
+#: after cycle 1 (a magnification tolerance of ±1 % is common for such lenses)
+PAPER_CAMERA_SCALE = 1.0059
+
+
+def paper_measurement(scenario: Scenario) -> Pose2D:
+    """What the paper's recipe measures at home in ``scenario``, without noise or detection.
+
+    The true mark centres seen through the true cameras and converted back with the
+    datasheet ones, then the paper's eqs. 1-5.
+    """
+    from .stage import misalignment_paper
+
+    datasheet, true_cameras = scene_cameras(scenario)
+    home = scenario.marks
+
+    def measured(points: np.ndarray) -> np.ndarray:
+        return np.array([d.to_stage(t.to_pixel(p))
+                         for d, t, p in zip(datasheet, true_cameras, points, strict=True)])
+    return misalignment_paper(measured(scenario.misalignment.apply(home)), measured(home))
+
+
+def paper_world(seed: int = 0) -> Scenario:
+    """The paper's Fig. 14 world, whose physics explains its second cycle (DESIGN §8b).
+
+    The panel lies so that the paper's recipe *measures* its Fig. 14 start (Δx 750 µm,
+    Δy 25 µm, Δφ = ``FIG14_PHI``, IK (132.4, −592.6, −1367.6) µm), with:
+
+    - the marks' midpoint ``PAPER_MARKS_OFFSET_Y`` off the rotation centre (the paper's
+      eqs. 1-5 rotate about the midpoint, the stage turns about its centre) and
+    - cameras whose true pitch is ``PAPER_CAMERA_SCALE`` × the datasheet's;
+
+    together they leave the recipe's cycle 1 at about IK (−73.4, −3.5, 66.5) µm, the paper's.
+    Friction is the model's (×1): the second cycle's V reference (≈ −4 µm over 0.6 s,
+    ≈ 12 µm/s peak) is far below the 0.1 mm/s Stribeck velocity, and the joint PID's V sticks
+    and slips as in Fig. 15. Stage geometry is nominal; ``seed`` draws the camera noise.
+
+    The true correction (about the rotation centre) is found by a fixed-point iteration on
+    :func:`paper_measurement` (it converges like 0.6 %ⁿ).
+    """
+    goal = np.array([750e-6, 25e-6, FIG14_PHI])
+    world = Scenario("paper", marks_offset=(0.0, PAPER_MARKS_OFFSET_Y),
+                     camera_scale=PAPER_CAMERA_SCALE, seed=seed)
+    x = goal.copy()
+    for _ in range(20):
+        world = replace(world, dx=float(x[0]), dy=float(x[1]), dphi=float(x[2]))
+        m = paper_measurement(world)
+        x += goal - np.array([m.x, m.y, m.phi])
+    return world
+
+
+def paper_tolerance() -> JointTolerance:
+    """The paper's tolerance as its Fig. 14 implies it: every active joint within 4 µm.
+
+    The paper judged the misalignment per joint ("the misalignments in U-axis and W-axis are
+    still over the tolerance" at (−73.4, −3.5, 66.5) µm), so V's 3.5 µm was inside it:
+    4 µm is the tightest round figure that says so.
+    """
+    return JointTolerance(joint=4e-6, stage=paper_stage())
 
 
 STANDARD_SCENARIOS: tuple[Scenario, ...] = (
@@ -210,12 +299,10 @@ def marks_in_view(scenario: Scenario, marks: Any = None) -> bool:
 
     Args:
         scenario: the world.
-        marks: home positions of the mark pairs [m], shape (N, 2); default the scene's.
+        marks: home positions of the mark pairs [m], shape (N, 2); default the scenario's.
     """
     _scenario(scenario)
-    if marks is None:
-        from .sim.scene import DEFAULT_MARKS as marks
-    home = as_array(marks, "marks", (None, 2))
+    home = scenario.marks if marks is None else as_array(marks, "marks", (None, 2))
     panel = scenario.misalignment.apply(home)
     off = np.abs(panel - home)
     return bool(np.all(off[:, 0] <= HALF_FOV[0] - FOV_MARGIN)
@@ -274,6 +361,11 @@ class ControllerRecipe:
             ``TUNING.paper_quintic``) instead of the minimum-time planner.
         three_axis_estimate: estimate the pose from U, V, W alone (``Stage.forward_3axis``,
             what a 3-axis joint controller positions by) instead of the FK of all four.
+        paper_misalignment: turn mark centres into a correction by the paper's eqs. 1-5
+            (the marks' midpoint; ``align(fit="paper")``) instead of the exact rigid fit
+            about the platform's rotation centre.
+        nominal_cameras: convert pixels with the cameras' datasheet pitch instead of their
+            calibrated one (the two differ by the world's ``camera_scale``).
     """
 
     name: str
@@ -282,6 +374,8 @@ class ControllerRecipe:
     controller: Callable[..., Any]
     paper_quintic: bool = False
     three_axis_estimate: bool = False
+    paper_misalignment: bool = False
+    nominal_cameras: bool = False
 
     def __str__(self) -> str:
         return self.description
@@ -323,13 +417,16 @@ CONTROLLERS: dict[str, ControllerRecipe] = {r.name: r for r in (
                      3, _qp3),
     ControllerRecipe("pid4", "FourAxisPID: four independent joint PIDs, minimum-time plan", 4,
                      _pid4),
-    ControllerRecipe("pid3", "ThreeAxisPID: the paper's recipe, X unpowered, quintic 0.6 s", 3,
-                     _pid3, paper_quintic=True, three_axis_estimate=True),
+    ControllerRecipe("pid3", "ThreeAxisPID: the paper's recipe, X unpowered, quintic 0.6 s, "
+                     "midpoint misalignment, datasheet cameras", 3, _pid3, paper_quintic=True,
+                     three_axis_estimate=True, paper_misalignment=True, nominal_cameras=True),
 )}
 
 
-def recipe(name: str) -> ControllerRecipe:
-    """The recipe called ``name``; a :class:`ParameterError` listing the choices otherwise."""
+def recipe(name: str | ControllerRecipe) -> ControllerRecipe:
+    """The recipe called ``name`` (a recipe as it is); a :class:`ParameterError` otherwise."""
+    if isinstance(name, ControllerRecipe):
+        return name
     try:
         return CONTROLLERS[name]
     except (KeyError, TypeError):
@@ -348,9 +445,11 @@ class Setup:
     plan: Any
     params: PlantParams
     estimator: Callable[[np.ndarray], Pose2D] | None = None
+    fit: str = "rigid"
 
 
-def plant_params(scenario: Scenario, controller: str) -> tuple[PlantParams, PlantParams]:
+def plant_params(scenario: Scenario, controller: str | ControllerRecipe
+                 ) -> tuple[PlantParams, PlantParams]:
     """(nominal, true) plant parameters; 3-axis recipes leave X unpowered on both."""
     _scenario(scenario)
     powered = (True, True, True, recipe(controller).axes == 4)
@@ -401,7 +500,7 @@ def make_controller(name: str, stage: Stage, params: PlantParams, dt: float, *,
     return chosen.controller(stage, params, dt, preload, **qp_options)
 
 
-def make_plan(name: str) -> Callable[[Stage, Pose2D, Pose2D], Any]:
+def make_plan(name: str | ControllerRecipe) -> Callable[[Stage, Pose2D, Pose2D], Any]:
     """How each move of recipe ``name`` is planned: the paper's quintic or minimum time."""
     from .control.trajectory import quintic_trajectory
 
@@ -412,8 +511,24 @@ def make_plan(name: str) -> Callable[[Stage, Pose2D, Pose2D], Any]:
     return lambda stage, p0, p1: planner.plan(p0, p1)
 
 
-def build_setup(scenario: Scenario, controller: str, *, dt: float | None = None) -> Setup:
-    """Plant, scene, controller and planner for one scenario and controller name.
+def scene_cameras(scenario: Scenario) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """(datasheet, true) cameras of a world: one per mark pair, centred on its home position.
+
+    The datasheet cameras have the default 10 µm pitch; the true ones that pitch times the
+    world's ``camera_scale``.
+    """
+    from .vision import Camera, MarkSpec
+
+    pitch = MarkSpec.paper().pixel_pitch
+    datasheet = tuple(Camera(position=(float(m[0]), float(m[1])), pixel_pitch=pitch)
+                      for m in _scenario(scenario).marks)
+    return datasheet, tuple(c.moved(pixel_pitch=pitch * scenario.camera_scale)
+                            for c in datasheet)
+
+
+def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
+                dt: float | None = None) -> Setup:
+    """Plant, scene, controller and planner for one scenario and controller (name or recipe).
 
     Raises:
         ParameterError: not a :class:`Scenario`, an unknown controller, or ``dt`` not in
@@ -433,14 +548,18 @@ def build_setup(scenario: Scenario, controller: str, *, dt: float | None = None)
     rng = np.random.default_rng(scenario.seed)
     plant = CommandDelay(StagePlant(stage, true, true_stage=true_stage, rng=rng),
                          TUNING.delay)
-    scene = Scene(stage, panel_offset=scenario.misalignment,
+    datasheet, true_cameras = scene_cameras(scenario)
+    scene = Scene(stage, cameras=datasheet if chosen.nominal_cameras else true_cameras,
+                  true_cameras=true_cameras, marks=scenario.marks,
+                  panel_offset=scenario.misalignment,
                   noise_sigma=5.0 * scenario.camera_noise_scale, rng=rng)
     _warm_up_detector(scene)
     estimator = ((lambda enc: stage.forward_3axis(enc[:3])) if chosen.three_axis_estimate
                  else None)
     return Setup(stage, plant, scene,
                  chosen.controller(stage, nominal, dt, scenario.qp_preload),
-                 make_plan(controller), nominal, estimator)
+                 make_plan(chosen), nominal, estimator,
+                 "paper" if chosen.paper_misalignment else "rigid")
 
 
 def _scenario(scenario: Any) -> Scenario:
@@ -471,19 +590,21 @@ def _warm_up_detector(scene: Any) -> None:
 
     This way compile time is not counted as vision time.
     """
-    if scene.spec in _WARMED_UP:
-        return
     from .vision import detect_marks, render_marks
 
-    # a frame of its own (not scene.capture): the scene's noise generator stays untouched,
-    # so a run's camera noise does not depend on what ran before it in the process
-    image, _ = render_marks(scene.spec, circle=(320.0, 240.0), cross=(340.0, 230.0),
-                            noise_sigma=5.0, rng=0)
-    detect_marks(image, scene.spec)
-    _WARMED_UP.add(scene.spec)
+    for spec in scene.specs:  # what the detectors look for
+        if spec in _WARMED_UP:
+            continue
+        # a frame of its own (not scene.capture): the scene's noise generator stays untouched,
+        # so a run's camera noise does not depend on what ran before it in the process
+        image, _ = render_marks(spec, circle=(320.0, 240.0), cross=(340.0, 230.0),
+                                noise_sigma=5.0, rng=0)
+        detect_marks(image, spec)
+        _WARMED_UP.add(spec)
 
 
-def run_scenario(scenario: Scenario, controller: str, *, tolerance: Tolerance | None = None,
+def run_scenario(scenario: Scenario, controller: str | ControllerRecipe, *,
+                 tolerance: Tolerance | None = None,
                  max_cycles: int = 5, keep_images: bool = False,
                  final_hold: float | None = None) -> tuple[AlignmentResult, dict[str, Any]]:
     """Align one scenario with one controller; return the result and its metrics.
@@ -507,7 +628,7 @@ def run_scenario(scenario: Scenario, controller: str, *, tolerance: Tolerance | 
     setup = build_setup(scenario, controller)
     final_hold = TUNING.final_hold if final_hold is None else final_hold
     result = align(setup.plant, setup.scene, setup.controller, setup.plan,
-                   estimator=setup.estimator,
+                   estimator=setup.estimator, fit=setup.fit,
                    tolerance=TUNING.tolerance if tolerance is None else tolerance,
                    max_cycles=max_cycles, keep_images=keep_images, final_hold=final_hold,
                    coarse_fraction=TUNING.coarse_fraction)
@@ -549,7 +670,8 @@ def compare_controllers(*, fast: bool = False, plots: str | Path | None = None) 
             "scenarios": [s.to_dict() for s in scenarios], "fast": fast}
 
 
-__all__ = ["CONTROLLERS", "FIG14_PHI", "STANDARD_SCENARIOS", "TUNING", "ControllerRecipe",
-           "LoopTuning", "Scenario", "Setup", "build_setup", "compare_controllers",
-           "make_controller", "make_plan", "marks_in_view", "plant_params", "random_scenarios",
-           "recipe", "run_scenario"]
+__all__ = ["CONTROLLERS", "FIG14_PHI", "PAPER_CAMERA_SCALE", "PAPER_MARKS_OFFSET_Y",
+           "STANDARD_SCENARIOS", "TUNING", "ControllerRecipe", "LoopTuning", "Scenario", "Setup",
+           "build_setup", "compare_controllers", "make_controller", "make_plan",
+           "marks_in_view", "paper_measurement", "paper_tolerance", "paper_world",
+           "plant_params", "random_scenarios", "recipe", "run_scenario", "scene_cameras"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from .align import (
+    FITS,
     Detector,
     PlanFn,
     align,
@@ -13,9 +14,18 @@ from .align import (
     track,
 )
 from .protocols import CameraRig, Capture, Controller, Plant, PlantState
-from .results import AlignmentResult, Cycle, Reason, Tolerance, Traces, TrackResult
+from .results import (
+    AlignmentResult,
+    Cycle,
+    JointTolerance,
+    Reason,
+    RunSummary,
+    Tolerance,
+    Traces,
+    TrackResult,
+)
 
-__all__ = ["AlignmentResult", "CameraRig", "Capture", "Controller", "Cycle", "Detector",
-           "Plant", "PlantState", "PlanFn", "Reason", "RunSummary", "Tolerance", "TrackResult",
-           "Traces", "align", "default_detectors", "hold_pose", "measure_misalignment",
-           "run_from_rest", "track"]
+__all__ = ["FITS", "AlignmentResult", "CameraRig", "Capture", "Controller", "Cycle", "Detector",
+           "JointTolerance", "Plant", "PlantState", "PlanFn", "Reason", "RunSummary",
+           "Tolerance", "TrackResult", "Traces", "align", "default_detectors", "hold_pose",
+           "measure_misalignment", "run_from_rest", "track"]

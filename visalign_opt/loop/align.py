@@ -31,7 +31,7 @@ from ..exceptions import (
     TrajectoryInfeasible,
 )
 from ..pose import Pose2D
-from ..stage import Stage, misalignment
+from ..stage import Stage, misalignment, misalignment_paper
 from .protocols import CameraRig, Controller, Plant
 from .results import AlignmentResult, Cycle, Reason, RunSummary, Tolerance, Traces, TrackResult
 
@@ -44,6 +44,10 @@ MAX_WAIT = 3600.0
 PlanFn = Callable[[Stage, Pose2D, Pose2D], Reference]
 #: a mark detector: image (H, W) -> MarkDetection
 Detector = Callable[[np.ndarray], Any]
+#: how a look turns mark centres into a correction: ``"rigid"``, the exact rigid move about the
+#: platform's rotation centre (:func:`~visalign_opt.stage.misalignment`); ``"paper"``, the
+#: paper's eqs. 1-5 (translation of the marks' midpoint, rotation about it; two marks)
+FITS = ("rigid", "paper")
 
 
 def default_detectors(rig: CameraRig) -> tuple[Detector, ...]:
@@ -57,19 +61,22 @@ def default_detectors(rig: CameraRig) -> tuple[Detector, ...]:
 
 
 def measure_misalignment(rig: CameraRig, images: Sequence[np.ndarray],
-                         detectors: Sequence[Detector], pose_estimate: Pose2D
-                         ) -> tuple[Pose2D, tuple[Any, ...]]:
-    """Detect the marks in each camera's frame and fit the correction about the platform centre.
+                         detectors: Sequence[Detector], pose_estimate: Pose2D, *,
+                         fit: str = "rigid") -> tuple[Pose2D, tuple[Any, ...]]:
+    """Detect the marks in each camera's frame and fit the correction.
 
     Args:
         rig: the cameras (their calibration turns pixels into stage coordinates).
         images: one frame per camera.
         detectors: one detector per camera (:func:`default_detectors`).
         pose_estimate: the platform pose from the encoders when the frames were taken.
+        fit: one of :data:`FITS`.
 
     Returns:
-        (correction, detections): the rigid move of the mask marks onto the panel marks
-        (about the platform's current centre, ``pose_estimate``'s translation).
+        (correction, detections): with ``fit="rigid"`` the rigid move of the mask marks onto
+        the panel marks about the platform's current centre (``pose_estimate``'s
+        translation); with ``"paper"`` the paper's midpoint misalignment, which is that move
+        only when the marks' midpoint is the rotation centre.
 
     Raises:
         MarkNotFound: a camera's frame does not give both marks.
@@ -84,8 +91,11 @@ def measure_misalignment(rig: CameraRig, images: Sequence[np.ndarray],
                                status=det.status, detection=det)
         mask.append(camera.to_stage(det.circle))
         panel.append(camera.to_stage(det.cross))
-    correction = misalignment(np.array(panel), np.array(mask),
-                              center=(pose_estimate.x, pose_estimate.y))
+    if fit == "paper":
+        correction = misalignment_paper(np.array(panel), np.array(mask))
+    else:
+        correction = misalignment(np.array(panel), np.array(mask),
+                                  center=(pose_estimate.x, pose_estimate.y))
     return correction, tuple(detections)
 
 
@@ -97,6 +107,7 @@ def align(
     *,
     detector: Detector | Sequence[Detector] | None = None,
     estimator: Callable[[np.ndarray], Pose2D] | None = None,
+    fit: str = "rigid",
     tolerance: Tolerance | None = None,
     max_cycles: int = 4,
     dt: float | None = None,
@@ -120,6 +131,8 @@ def align(
             to; default the least-squares FK of all four encoders. It must be the estimate
             the controller positions by (``forward_3axis`` of U, V, W for a 3-axis joint
             controller), or geometry errors make the corrections drift.
+        fit: how mark centres become a correction, one of :data:`FITS` (default the exact
+            rigid fit about the platform's rotation centre; ``"paper"`` for eqs. 1-5).
         tolerance: alignment tolerance (default 1 µm, 5 µrad).
         max_cycles: maximum number of moves, 1 .. 1000.
         dt: control period [s]; default the controller's ``dt``.
@@ -158,6 +171,11 @@ def align(
     if estimator is not None and not callable(estimator):
         raise ParameterError(f"estimator must be callable or None, got "
                              f"{type(estimator).__name__}", name="estimator")
+    if not isinstance(fit, str) or fit not in FITS:
+        raise ParameterError(f"fit must be one of {list(FITS)}, got {fit!r}", name="fit")
+    if fit == "paper" and len(scene.cameras) != 2:
+        raise ParameterError(f"fit 'paper' needs exactly 2 cameras, got {len(scene.cameras)}",
+                             name="fit")
     tolerance = Tolerance() if tolerance is None else tolerance
     if not isinstance(tolerance, Tolerance):
         raise ParameterError(f"tolerance must be a Tolerance, got {type(tolerance).__name__}",
@@ -191,8 +209,8 @@ def align(
     for index in range(int(max_cycles) + 1):
         if cycles:
             clock += sum(cycles[-1].timing.values())
-        cycle, lost = _look(plant, scene, detectors, estimate, index, keep_images=keep_images,
-                            t=clock if free_running else None)
+        cycle, lost = _look(plant, scene, detectors, estimate, fit, index,
+                            keep_images=keep_images, t=clock if free_running else None)
         cycles.append(cycle)
         measured, pose_est = cycle.measured, cycle.pose_estimate
         if lost is not None or measured is None:
@@ -239,7 +257,7 @@ def align(
     if reason == Reason.ALIGNED and final_hold > 0 and cycles[-1].pose_estimate is not None:
         hold = hold_pose(plant, controller, cycles[-1].pose_estimate, dt=dt,
                          duration=final_hold)
-        final_look, _ = _look(plant, scene, detectors, estimate, len(cycles),
+        final_look, _ = _look(plant, scene, detectors, estimate, fit, len(cycles),
                               keep_images=keep_images, t=None)
     result = AlignmentResult(reason == Reason.ALIGNED, reason, message, cycles, tolerance,
                              type(controller).__name__, hold, final_look)
@@ -250,8 +268,8 @@ def align(
 
 
 def _look(plant: Plant, scene: CameraRig, detectors: Sequence[Detector],
-          estimate: Callable[[np.ndarray], Pose2D], index: int, *, keep_images: bool,
-          t: float | None) -> tuple[Cycle, str | None]:
+          estimate: Callable[[np.ndarray], Pose2D], fit: str, index: int, *,
+          keep_images: bool, t: float | None) -> tuple[Cycle, str | None]:
     """Capture, detect and measure once; the cycle, and why the marks were lost (or None).
 
     ``t`` is the tact time of the capture request (free-running cameras), or None.
@@ -264,7 +282,8 @@ def _look(plant: Plant, scene: CameraRig, detectors: Sequence[Detector],
     t0 = time.perf_counter()
     measured: Pose2D | None
     try:
-        measured, detections = measure_misalignment(scene, images, detectors, pose_est)
+        measured, detections = measure_misalignment(scene, images, detectors, pose_est,
+                                                    fit=fit)
         lost = None
     except (MarkNotFound, MisalignmentError) as err:
         measured, detections, lost = None, (), str(err)
@@ -384,5 +403,5 @@ def hold_pose(plant: Plant, controller: Controller, pose: Pose2D, *, dt: float,
                  relief=True).traces
 
 
-__all__ = ["Detector", "PlanFn", "align", "default_detectors", "hold_pose",
+__all__ = ["FITS", "Detector", "PlanFn", "align", "default_detectors", "hold_pose",
            "measure_misalignment", "run_from_rest", "track"]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -67,6 +67,55 @@ class Tolerance:
     def contains(self, d: Pose2D) -> bool:
         """True when a (true) misalignment ``d`` is inside the tolerance itself."""
         return abs(d.x) <= self.xy and abs(d.y) <= self.xy and abs(d.phi) <= self.phi
+
+
+@dataclass(frozen=True)
+class JointTolerance(Tolerance):
+    """The paper's kind of tolerance: each active joint's stroke to the correction.
+
+    A misalignment d is within tolerance when |qᵢ| ≤ ``joint`` for every joint i in ``axes``,
+    q = ``stage.inverse(d)`` (the IK of the correction from home, the figures the paper
+    prints in Fig. 14; about the pose too, since the moves are small). Its ``xy`` and ``phi``
+    are set to the task-space equivalents (``joint``, and the rotation whose largest judged
+    stroke is ``joint``: 2·``joint``/h on the paper's stage), for reports only.
+
+    Attributes:
+        joint: the largest joint stroke left [m].
+        stage: the nominal stage whose IK turns a correction into strokes.
+        axes: the joints judged (default U, V, W: the paper's active ones).
+    """
+
+    joint: float = 4e-6
+    stage: Any = None
+    axes: tuple[int, ...] = (0, 1, 2)
+
+    def __post_init__(self) -> None:
+        from ..stage import Stage
+
+        positive(self.joint, "tolerance.joint")
+        if not isinstance(self.stage, Stage):
+            raise ParameterError(f"stage must be a Stage, got {type(self.stage).__name__}",
+                                 name="stage")
+        axes = tuple(self.axes)
+        if not axes or not all(isinstance(i, int) and 0 <= i < self.stage.n_limbs
+                               for i in axes):
+            raise ParameterError(f"axes must be joint indices, got {self.axes!r}", name="axes")
+        object.__setattr__(self, "axes", axes)
+        object.__setattr__(self, "xy", float(self.joint))
+        lever = float(np.max(np.abs(self.stage.jacobian(Pose2D())[list(axes), 2])))
+        object.__setattr__(self, "phi", float(self.joint) / lever)
+        super().__post_init__()
+
+    def _strokes(self, d: Pose2D) -> np.ndarray:
+        return np.abs(self.stage.inverse(d, check=False)[list(self.axes)])
+
+    def met(self, d: Pose2D) -> bool:
+        """True when every judged joint's stroke to ``d`` is within ``joint``."""
+        return bool(np.all(self._strokes(d) <= self.joint))
+
+    def contains(self, d: Pose2D) -> bool:
+        """The same test (this tolerance has no guard band)."""
+        return self.met(d)
 
 
 @dataclass
@@ -266,5 +315,5 @@ class AlignmentResult:
         return "\n".join(lines)
 
 
-__all__ = ["AlignmentResult", "Cycle", "Reason", "RunSummary", "Tolerance", "TrackResult",
-           "Traces"]
+__all__ = ["AlignmentResult", "Cycle", "JointTolerance", "Reason", "RunSummary", "Tolerance",
+           "TrackResult", "Traces"]

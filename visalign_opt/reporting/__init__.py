@@ -3,8 +3,8 @@
 - :mod:`~visalign_opt.reporting.tables`: ``markdown_table``, ``write_json``, ``summary_us``,
   ``time_calls``, ``is_fast`` (light: numpy only);
 - :mod:`~visalign_opt.reporting.figures`: ``plot_frames``, ``plot_misalignment``,
-  ``plot_joints``, ``plot_internal_force`` (matplotlib on an Agg canvas; the global backend is
-  never changed);
+  ``plot_joints``, ``plot_joint_errors``, ``plot_internal_force`` (matplotlib on an Agg
+  canvas; the global backend is never changed);
 - :mod:`~visalign_opt.reporting.html`: ``write_report`` (figures plus ``index.html``).
 
 Names load lazily, so that a table helper does not import matplotlib.
@@ -23,6 +23,7 @@ _LAZY = {
     "write_json": "tables",
     "plot_frames": "figures",
     "plot_internal_force": "figures",
+    "plot_joint_errors": "figures",
     "plot_joints": "figures",
     "plot_misalignment": "figures",
     "write_report": "html",

@@ -8,7 +8,7 @@ module is left as it was.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -22,7 +22,7 @@ from ..exceptions import InputError
 from ..stage.geometry import JOINT_NAMES
 
 if TYPE_CHECKING:
-    from ..loop import AlignmentResult
+    from ..loop import AlignmentResult, Traces
 
 
 def _figure(figsize: tuple[float, float]) -> Figure:
@@ -121,6 +121,33 @@ def plot_joints(result: AlignmentResult, path: str | Path, *, title: str = "") -
     return _save(fig, path)
 
 
+def plot_joint_errors(traces: Traces, path: str | Path, *, joints: tuple[int, ...] = (0, 1, 2),
+                      sticks: Mapping[int, Sequence[tuple[float, float]]] | None = None,
+                      title: str = "") -> Path:
+    """Joint control errors [µm] of one move over time (paper Fig. 15), sticks shaded.
+
+    Args:
+        traces: the move's traces.
+        path: the PNG to write.
+        joints: the joints drawn (default U, V, W: the paper's active ones).
+        sticks: per joint index, stick intervals (start, end) [s] to shade
+            (:func:`visalign_opt.stick_slip.stick_slip`).
+        title: the figure's title.
+    """
+    fig = _figure(figsize=(9, 2.4 * len(joints)))
+    axes = fig.subplots(len(joints), 1, sharex=True, squeeze=False)[:, 0]
+    t = traces.t - traces.t[0] if traces.t.size else traces.t
+    for ax, i in zip(axes, joints, strict=True):
+        ax.plot(t, (traces.q_ref[:, i] - traces.encoders[:, i]) * 1e6, lw=0.9)
+        for a, b in (sticks or {}).get(i, ()):
+            ax.axvspan(a - traces.t[0], b - traces.t[0], color="tab:red", alpha=0.15, lw=0)
+        ax.set_ylabel(f"{JOINT_NAMES[i]} error [µm]")
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time in the move [s] (shaded: stuck)")
+    axes[0].set_title(title or "joint control errors (reference − encoder)", fontsize=10)
+    return _save(fig, path)
+
+
 def plot_internal_force(results: Mapping[str, AlignmentResult], path: str | Path) -> Path:
     """Internal force nᵀf [N] over time, one line per controller."""
     fig = _figure(figsize=(9, 3.6))
@@ -136,4 +163,5 @@ def plot_internal_force(results: Mapping[str, AlignmentResult], path: str | Path
     return _save(fig, path)
 
 
-__all__ = ["plot_frames", "plot_internal_force", "plot_joints", "plot_misalignment"]
+__all__ = ["plot_frames", "plot_internal_force", "plot_joint_errors", "plot_joints",
+           "plot_misalignment"]

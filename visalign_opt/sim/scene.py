@@ -67,8 +67,11 @@ class Scene:
 
     Args:
         stage: the stage carrying the mask (for reference; marks use the platform pose).
-        cameras: one :class:`~visalign_opt.vision.Camera` per mark pair; default two
+        cameras: one :class:`~visalign_opt.vision.Camera` per mark pair, as the loop knows
+            them (their calibration turns pixels into stage coordinates); default two
             640×480 cameras at 10 µm/px centred on the home mark positions.
+        true_cameras: the cameras as they really are, which form the frames (a mount or
+            magnification the calibration does not know); default ``cameras``.
         marks: home positions of the mark pairs in the stage frame [m], shape (N, 2).
         panel_offset: the panel's own misalignment (pose of its marks relative to home).
         spec: mark geometry; default :meth:`MarkSpec.paper`, rescaled to each camera's pitch.
@@ -87,6 +90,7 @@ class Scene:
 
     stage: Stage = field(default_factory=paper_stage)
     cameras: Sequence[Camera] | None = None
+    true_cameras: Sequence[Camera] | None = None
     marks: Any = DEFAULT_MARKS
     panel_offset: Pose2D = field(default_factory=Pose2D)
     spec: MarkSpec = field(default_factory=MarkSpec.paper)
@@ -104,23 +108,17 @@ class Scene:
             raise ParameterError(f"spec must be a MarkSpec, got {type(self.spec).__name__}",
                                  name="spec")
         self.marks = as_array(self.marks, "marks", (None, 2))
-        if self.cameras is not None and (isinstance(self.cameras, str | bytes) or not isinstance(
-                self.cameras, Sequence)):
-            raise ParameterError(f"cameras must be a sequence of Camera, got {self.cameras!r}",
-                                 name="cameras")
         if self.cameras is None:
             self.cameras = tuple(Camera(position=(float(m[0]), float(m[1])),
                                         pixel_pitch=self.spec.pixel_pitch)
                                  for m in self.marks)
-        self.cameras = tuple(self.cameras)
-        if len(self.cameras) != len(self.marks) or len(self.marks) < 2:
-            raise ParameterError(f"need one camera per mark pair and at least 2 pairs, got "
-                                 f"{len(self.cameras)} cameras for {len(self.marks)} pairs",
-                                 name="cameras")
-        for cam in self.cameras:
-            if not isinstance(cam, Camera):
-                raise ParameterError(f"cameras must be Camera objects, got {cam!r}",
-                                     name="cameras")
+        self.cameras = self._camera_tuple(self.cameras, "cameras")
+        self.true_cameras = (self.cameras if self.true_cameras is None
+                             else self._camera_tuple(self.true_cameras, "true_cameras"))
+        for cam, true in zip(self.cameras, self.true_cameras, strict=True):
+            if cam.shape != true.shape:
+                raise ParameterError(f"a true camera's image shape {true.shape} differs from "
+                                     f"its calibration's {cam.shape}", name="true_cameras")
         if not isinstance(self.panel_offset, Pose2D):
             raise InputError("panel_offset must be a Pose2D", name="panel_offset")
         self.fps = positive(self.fps, "fps")
@@ -137,12 +135,32 @@ class Scene:
             raise ParameterError(f"unknown render_options {unknown}; allowed: "
                                  f"{sorted(RENDER_OPTIONS)}", name="render_options")
         self.rng = as_rng(self.rng, "rng")
-        self._specs = tuple(self.spec.scaled(self.spec.pixel_pitch / cam.pixel_pitch)
-                            for cam in self.cameras)
+        self._specs = self._specs_for(self.cameras)
+        self._true_specs = self._specs_for(self.true_cameras)
+
+    def _camera_tuple(self, cameras: Any, name: str) -> tuple[Camera, ...]:
+        """``cameras`` as a tuple of one Camera per mark pair (a ParameterError otherwise)."""
+        if isinstance(cameras, str | bytes) or not isinstance(cameras, Sequence):
+            raise ParameterError(f"{name} must be a sequence of Camera, got {cameras!r}",
+                                 name=name)
+        cameras = tuple(cameras)
+        if len(cameras) != len(self.marks) or len(self.marks) < 2:
+            raise ParameterError(f"need one camera per mark pair and at least 2 pairs, got "
+                                 f"{len(cameras)} {name} for {len(self.marks)} pairs",
+                                 name=name)
+        for cam in cameras:
+            if not isinstance(cam, Camera):
+                raise ParameterError(f"{name} must be Camera objects, got {cam!r}", name=name)
+        return cameras
+
+    def _specs_for(self, cameras: Sequence[Camera]) -> tuple[MarkSpec, ...]:
+        """``spec`` in each camera's pixels."""
+        return tuple(self.spec.scaled(self.spec.pixel_pitch / cam.pixel_pitch)
+                     for cam in cameras)
 
     @property
     def specs(self) -> tuple[MarkSpec, ...]:
-        """The mark geometry in each camera's pixels (``spec`` rescaled to its pixel pitch)."""
+        """The mark geometry the detectors look for, in each calibrated camera's pixels."""
         return self._specs
 
     # -- geometry ---------------------------------------------------------------------
@@ -182,7 +200,7 @@ class Scene:
         return k / self.fps
 
     def capture(self, source: Any, *, t: float | None = None) -> Capture:
-        """Render both cameras' frames of the true pose.
+        """Render both cameras' frames of the true pose (through the true cameras).
 
         Args:
             source: a :class:`~visalign_opt.pose.Pose2D` (true pose) or a plant state with
@@ -200,8 +218,8 @@ class Scene:
             t = finite(t, "t")
         mask, panel = self.mask_marks(pose), self.panel_marks
         images, truths = [], []
-        assert self.cameras is not None  # a tuple after __post_init__
-        for i, (cam, spec) in enumerate(zip(self.cameras, self.specs, strict=True)):
+        assert self.true_cameras is not None  # a tuple after __post_init__
+        for i, (cam, spec) in enumerate(zip(self.true_cameras, self._true_specs, strict=True)):
             ring_px, cross_px = cam.to_pixel(np.array([mask[i], panel[i]]))
             image, truth = render_marks(
                 spec, circle=(float(ring_px[0]), float(ring_px[1])),
