@@ -40,15 +40,9 @@ from visalign_opt.reporting import (
     plot_misalignment,
     write_json,
 )
-from visalign_opt.scenarios import (
-    CONTROLLERS,
-    TUNING,
-    paper_tolerance,
-    paper_world,
-    recipe,
-    run_scenario,
-)
+from visalign_opt.scenarios import CONTROLLERS, TUNING, recipe, run_scenario
 from visalign_opt.stick_slip import stick_slip
+from visalign_opt.worlds import paper_tolerance, paper_world
 
 PAPER_IK_START_UM = (132.4, -592.6, -1367.6)
 PAPER_IK_AFTER_1_UM = (-73.4, -3.5, 66.5)

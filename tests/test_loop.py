@@ -52,7 +52,8 @@ def test_paper_recipe_aligns_but_slower():
 
     It runs to its own looser tolerance (4 µm per joint), ours to 1 µm / 5 µrad.
     """
-    from visalign_opt.scenarios import paper_tolerance, random_scenarios
+    from visalign_opt.scenarios import random_scenarios
+    from visalign_opt.worlds import paper_tolerance
 
     fast, slow = [], []
     for scenario in [Scenario(), *random_scenarios(3, seed=5)]:

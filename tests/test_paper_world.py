@@ -9,17 +9,14 @@ from visalign_opt import paper_stage
 from visalign_opt.exceptions import ParameterError
 from visalign_opt.loop import JointTolerance, align, default_detectors, measure_misalignment
 from visalign_opt.pose import Pose2D
-from visalign_opt.scenarios import (
+from visalign_opt.scenarios import TUNING, Scenario, build_setup, run_scenario
+from visalign_opt.stick_slip import stick_slip
+from visalign_opt.worlds import (
     PAPER_CAMERA_SCALE,
     PAPER_MARKS_OFFSET_Y,
-    TUNING,
-    Scenario,
-    build_setup,
     paper_tolerance,
     paper_world,
-    run_scenario,
 )
-from visalign_opt.stick_slip import stick_slip
 
 PAPER_IK_START_UM = (132.4, -592.6, -1367.6)
 PAPER_IK_AFTER_1_UM = (-73.4, -3.5, 66.5)

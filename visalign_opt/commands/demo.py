@@ -27,14 +27,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Align, print the per-cycle report, write the HTML report."""
     from .._cli_errors import check_output
-    from ..scenarios import (
-        CONTROLLERS,
-        TUNING,
-        Scenario,
-        paper_tolerance,
-        paper_world,
-        run_scenario,
-    )
+    from ..scenarios import CONTROLLERS, TUNING, Scenario, run_scenario
+    from ..worlds import paper_tolerance, paper_world
 
     if not args.no_report:  # the report folder is checked before the (long) runs
         check_output(args.out, "--out", kind="dir")
