@@ -60,6 +60,11 @@ def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
         out["hold_peak_internal_N"] = float(np.max(np.abs(f_hold)))
         drift = result.hold.pose[-1] - result.hold.pose[0]
         out["hold_drift_um"] = float(math.hypot(drift[0], drift[1]) * 1e6)
+        # the worst true misalignment during the hold (a process force acts on)
+        goal = setup.scene.target_pose
+        off = result.hold.pose - np.array([goal.x, goal.y, goal.phi])
+        out["hold_peak_error_um"] = float(np.max(np.hypot(off[:, 0], off[:, 1])) * 1e6)
+        out["hold_peak_error_urad"] = float(np.max(np.abs(off[:, 2])) * 1e6)
     return out
 
 

@@ -96,6 +96,16 @@ class PlantParams:
                        friction_static=self.friction_static * factor,
                        friction_viscous=self.friction_viscous * factor)
 
+    def with_payload(self, mass: float) -> PlantParams:
+        """These parameters with ``mass`` [kg] more on the platform, spread like the platform.
+
+        Its inertia grows in proportion (I_z = m h²/6 for the square plate).
+        """
+        scale = (self.platform_mass + positive(mass, "mass", allow_zero=True)) \
+            / self.platform_mass
+        return replace(self, platform_mass=self.platform_mass * scale,
+                       platform_inertia=self.platform_inertia * scale)
+
     @classmethod
     def three_axis(cls, **overrides: object) -> PlantParams:
         """The paper's configuration: X unpowered (back-driven; friction and inertia remain)."""

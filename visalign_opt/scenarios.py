@@ -60,6 +60,9 @@ class LoopTuning:
         fast_limits: kinematic limits of our planned moves (velocity [m/s], acceleration
             [m/s²], jerk [m/s³]): the drives' real capability (≈ 14 m/s² in y with X passive,
             28 m/s² with four axes; DESIGN §7) less a margin.
+        force_limits: kinematic limits of moves planned to the drives' force limits
+            (``Scenario.plan_to_force_limits``): far enough above the capability that the
+            motor forces bind.
         backlash_preload: internal-force preload the QP controllers hold on a stage known to
             have backlash [N] (it takes up the play).
         paper_quintic: rise time of the paper's quintic references [s].
@@ -73,6 +76,7 @@ class LoopTuning:
     qp_settle_max: float = 0.1
     qp_rest_window: float = 0.005
     fast_limits: tuple[float, float, float] = (0.05, 8.0, 2000.0)
+    force_limits: tuple[float, float, float] = (0.1, 50.0, 1e4)
     backlash_preload: float = 30.0
     paper_quintic: float = 0.6
 
@@ -88,12 +92,12 @@ class LoopTuning:
             object.__setattr__(self, name, positive(getattr(self, name), name))
         object.__setattr__(self, "backlash_preload",
                            positive(self.backlash_preload, "backlash_preload", allow_zero=True))
-        try:
-            limits = as_array(self.fast_limits, "fast_limits", (3,))
-        except InputError as err:
-            raise ParameterError(str(err), name="fast_limits") from None
-        object.__setattr__(self, "fast_limits",
-                           tuple(positive(float(v), "fast_limits") for v in limits))
+        for name in ("fast_limits", "force_limits"):
+            try:
+                limits = as_array(getattr(self, name), name, (3,))
+            except InputError as err:
+                raise ParameterError(str(err), name=name) from None
+            object.__setattr__(self, name, tuple(positive(float(v), name) for v in limits))
 
     @property
     def qp_options(self) -> dict[str, Any]:
@@ -129,6 +133,15 @@ class Scenario:
             value (1.0056: the lenses magnify 0.56 % less than specified). Recipes that
             calibrate their cameras measure with the true pitch; the paper's recipe
             (``nominal_cameras``) with the datasheet one.
+        payload_mass: a known payload on the platform [kg] (the controllers' model carries it
+            too; the inertia grows in proportion, :meth:`PlantParams.with_payload`).
+        process_force: an external wrench on the platform the controllers do not know
+            (F_x [N], F_y [N], M_z [N m]) (:class:`~visalign_opt.sim.ProcessForce`).
+        process_ripple_hz: 0 for a step of ``process_force``, else its ripple frequency [Hz].
+        process_start: plant time the process force starts [s].
+        plan_to_force_limits: plan minimum-time moves to the drives' force limits (through
+            the nominal model of the powered axes; kinematic limits ``TUNING.force_limits``
+            far above them) instead of to ``TUNING.fast_limits``.
         qp_preload: internal-force preload the QP controllers hold [N]; a stage known to
             have backlash is run with one (it takes up the play).
         seed: seed of the scenario's randomness (camera noise).
@@ -148,6 +161,11 @@ class Scenario:
     camera_noise_scale: float = 1.0
     marks_offset: tuple[float, float] = (0.0, 0.0)
     camera_scale: float = 1.0
+    payload_mass: float = 0.0
+    process_force: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    process_ripple_hz: float = 0.0
+    process_start: float = 0.0
+    plan_to_force_limits: bool = False
     qp_preload: float = 0.0
     seed: int = 0
 
@@ -156,15 +174,20 @@ class Scenario:
             raise ParameterError(f"name must be a string, got {self.name!r}", name="name")
         for name in ("dx", "dy", "dphi", "base_offset_u", "qp_preload"):
             object.__setattr__(self, name, finite(getattr(self, name), name))
-        try:
-            offset = as_array(self.marks_offset, "marks_offset", (2,))
-        except InputError as err:
-            raise ParameterError(str(err), name="marks_offset") from None
-        object.__setattr__(self, "marks_offset", (float(offset[0]), float(offset[1])))
+        for name, size in (("marks_offset", 2), ("process_force", 3)):
+            try:
+                vector = as_array(getattr(self, name), name, (size,))
+            except InputError as err:
+                raise ParameterError(str(err), name=name) from None
+            object.__setattr__(self, name, tuple(float(v) for v in vector))
+        object.__setattr__(self, "process_start", finite(self.process_start, "process_start"))
+        if not isinstance(self.plan_to_force_limits, bool):
+            raise ParameterError(f"plan_to_force_limits must be a bool, got "
+                                 f"{self.plan_to_force_limits!r}", name="plan_to_force_limits")
         for name in ("h_scale", "friction_scale", "stiffness_scale", "platform_mass_scale",
                      "carriage_mass_scale", "camera_scale"):
             object.__setattr__(self, name, positive(getattr(self, name), name))
-        for name in ("backlash", "camera_noise_scale"):
+        for name in ("backlash", "camera_noise_scale", "payload_mass", "process_ripple_hz"):
             object.__setattr__(self, name, positive(getattr(self, name), name, allow_zero=True))
         seed = _seed(self.seed, "seed")
         if seed is None:  # a scenario's noise is always seeded
@@ -298,6 +321,8 @@ class ControllerRecipe:
             about the platform's rotation centre.
         nominal_cameras: convert pixels with the cameras' datasheet pitch instead of their
             calibrated one (the two differ by the world's ``camera_scale``).
+        unpowered: the axes without a working drive (back-driven: friction and inertia
+            remain), by name; default X for a 3-axis recipe, none for a 4-axis one.
     """
 
     name: str
@@ -308,25 +333,43 @@ class ControllerRecipe:
     three_axis_estimate: bool = False
     paper_misalignment: bool = False
     nominal_cameras: bool = False
+    unpowered: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        from .stage.geometry import JOINT_NAMES
+
+        unpowered = (("X",) if self.axes == 3 else ()) if self.unpowered is None \
+            else tuple(self.unpowered)
+        if len(unpowered) != 4 - self.axes or not set(unpowered) <= set(JOINT_NAMES):
+            raise ParameterError(f"a {self.axes}-axis recipe needs {4 - self.axes} unpowered "
+                                 f"axes of {JOINT_NAMES}, got {unpowered!r}", name="unpowered")
+        object.__setattr__(self, "unpowered", unpowered)
+
+    @property
+    def powered(self) -> tuple[bool, bool, bool, bool]:
+        """Which of U, V, W, X have a working drive."""
+        from .stage.geometry import JOINT_NAMES
+
+        assert self.unpowered is not None  # a tuple after __post_init__
+        u, v, w, x = (name not in self.unpowered for name in JOINT_NAMES)
+        return (u, v, w, x)
 
     def __str__(self) -> str:
         return self.description
 
 
-def _qp4(stage: Stage, params: PlantParams, dt: float, preload: float,
-         **overrides: Any) -> Any:
+def _qp(stage: Stage, params: PlantParams, dt: float, preload: float,
+        **overrides: Any) -> Any:
+    """The QP controller on the axes ``params`` powers; the others are its failed ones.
+
+    With all four it holds ``preload``; without a null space there is no internal force to
+    hold. The relief runs once, in the hold after alignment (see align).
+    """
     from .control.controllers import RedundantQPController
 
-    # the relief runs once, in the hold after alignment (see align)
-    return RedundantQPController(stage, params, dt, relief=False, preload=preload,
-                                 **{**TUNING.qp_options, **overrides})
-
-
-def _qp3(stage: Stage, params: PlantParams, dt: float, preload: float,
-         **overrides: Any) -> Any:
-    from .control.controllers import RedundantQPController
-
-    return RedundantQPController(stage, params, dt, failed=("X",),
+    failed = [i for i, powered in enumerate(params.powered) if not powered]
+    return RedundantQPController(stage, params, dt, relief=False, failed=failed,
+                                 preload=0.0 if failed else preload,
                                  **{**TUNING.qp_options, **overrides})
 
 
@@ -344,9 +387,9 @@ def _pid3(stage: Stage, params: PlantParams, dt: float, preload: float) -> Any:
 
 #: the controllers compared throughout, by name
 CONTROLLERS: dict[str, ControllerRecipe] = {r.name: r for r in (
-    ControllerRecipe("qp4", "RedundantQPController, 4 axes, minimum-time plan", 4, _qp4),
+    ControllerRecipe("qp4", "RedundantQPController, 4 axes, minimum-time plan", 4, _qp),
     ControllerRecipe("qp3", "RedundantQPController with X failed (3 axes), minimum-time plan",
-                     3, _qp3),
+                     3, _qp, unpowered=("X",)),
     ControllerRecipe("pid4", "FourAxisPID: four independent joint PIDs, minimum-time plan", 4,
                      _pid4),
     ControllerRecipe("pid3", "ThreeAxisPID: the paper's recipe, X unpowered, quintic 0.6 s, "
@@ -382,10 +425,9 @@ class Setup:
 
 def plant_params(scenario: Scenario, controller: str | ControllerRecipe
                  ) -> tuple[PlantParams, PlantParams]:
-    """(nominal, true) plant parameters; 3-axis recipes leave X unpowered on both."""
+    """(nominal, true) plant parameters; a recipe's unpowered axes are unpowered on both."""
     _scenario(scenario)
-    powered = (True, True, True, recipe(controller).axes == 4)
-    nominal = PlantParams(powered=powered)
+    nominal = PlantParams(powered=recipe(controller).powered).with_payload(scenario.payload_mass)
     true = replace(nominal.with_friction(scenario.friction_scale),
                    limb_stiffness=nominal.limb_stiffness * scenario.stiffness_scale,
                    platform_mass=nominal.platform_mass * scenario.platform_mass_scale,
@@ -395,19 +437,22 @@ def plant_params(scenario: Scenario, controller: str | ControllerRecipe
     return nominal, true
 
 
-@lru_cache(maxsize=1)
-def _planner() -> Any:
-    """The minimum-time planner, built once per process.
+@lru_cache(maxsize=8)
+def _planner(dynamics: PlantParams | None = None) -> Any:
+    """The minimum-time planner, built once per process (and per force model).
 
-    It plans with kinematic limits only (``TUNING.fast_limits``): their 8 m/s² is below what
-    the drives can give with three axes as well as four (≈ 12.6 and 26.9 m/s² in y), so the 3-
-    and 4-axis stages get the same plan here and differ in how they track it. The force-aware
-    3- vs 4-axis minimum times are compared in ``benchmarks/trajectory.py``.
+    Without ``dynamics`` it plans with kinematic limits only (``TUNING.fast_limits``): their
+    8 m/s² is below what the drives can give with three axes as well as four (≈ 12.6 and
+    26.9 m/s² in y), so the 3- and 4-axis stages get the same plan and differ in how they
+    track it. With ``dynamics`` (the nominal model of the powered axes) the plan goes to the
+    drives' force limits (kinematic limits ``TUNING.force_limits``), so that a 4-axis stage
+    may move faster than a 3-axis one.
     """
     from .control.trajectory import KinematicLimits, TrajectoryPlanner
 
-    v, a, j = TUNING.fast_limits
-    return TrajectoryPlanner(paper_stage(), KinematicLimits(velocity=v, acceleration=a, jerk=j))
+    v, a, j = TUNING.fast_limits if dynamics is None else TUNING.force_limits
+    return TrajectoryPlanner(paper_stage(), KinematicLimits(velocity=v, acceleration=a, jerk=j),
+                             dynamics=dynamics)
 
 
 def make_controller(name: str, stage: Stage, params: PlantParams, dt: float, *,
@@ -432,14 +477,22 @@ def make_controller(name: str, stage: Stage, params: PlantParams, dt: float, *,
     return chosen.controller(stage, params, dt, preload, **qp_options)
 
 
-def make_plan(name: str | ControllerRecipe) -> Callable[[Stage, Pose2D, Pose2D], Any]:
-    """How each move of recipe ``name`` is planned: the paper's quintic or minimum time."""
+def make_plan(name: str | ControllerRecipe, dynamics: PlantParams | None = None
+              ) -> Callable[[Stage, Pose2D, Pose2D], Any]:
+    """How each move of recipe ``name`` is planned: the paper's quintic or minimum time.
+
+    ``dynamics``: plan minimum-time moves to the force limits of this nominal model (see
+    :func:`_planner`); the paper's quintic ignores it.
+    """
     from .control.trajectory import quintic_trajectory
 
     if recipe(name).paper_quintic:
         rise = TUNING.paper_quintic
         return lambda stage, p0, p1: quintic_trajectory(stage, p0, p1, duration=rise)
-    planner = _planner()
+    if dynamics is not None and not isinstance(dynamics, PlantParams):
+        raise ParameterError(f"dynamics must be PlantParams or None, got "
+                             f"{type(dynamics).__name__}", name="dynamics")
+    planner = _planner(dynamics)
     return lambda stage, p0, p1: planner.plan(p0, p1)
 
 
@@ -467,6 +520,7 @@ def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
             (0, 10 ms].
     """
     from .sim.delay import CommandDelay
+    from .sim.disturbance import ProcessForce
     from .sim.plant import StagePlant
     from .sim.scene import Scene
 
@@ -478,8 +532,11 @@ def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
     true_stage = stage.perturbed(axis_offsets=[scenario.base_offset_u, 0.0, 0.0, 0.0],
                                  h_scale=scenario.h_scale)
     rng = np.random.default_rng(scenario.seed)
-    plant = CommandDelay(StagePlant(stage, true, true_stage=true_stage, rng=rng),
-                         TUNING.delay)
+    plant: Any = StagePlant(stage, true, true_stage=true_stage, rng=rng)
+    if any(scenario.process_force):
+        plant = ProcessForce(plant, scenario.process_force,
+                             frequency=scenario.process_ripple_hz, start=scenario.process_start)
+    plant = CommandDelay(plant, TUNING.delay)
     datasheet, true_cameras = scene_cameras(scenario)
     scene = Scene(stage, cameras=datasheet if chosen.nominal_cameras else true_cameras,
                   true_cameras=true_cameras, marks=scenario.marks,
@@ -490,7 +547,8 @@ def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
                  else None)
     return Setup(stage, plant, scene,
                  chosen.controller(stage, nominal, dt, scenario.qp_preload),
-                 make_plan(chosen), nominal, estimator,
+                 make_plan(chosen, nominal if scenario.plan_to_force_limits else None),
+                 nominal, estimator,
                  "paper" if chosen.paper_misalignment else "rigid")
 
 
@@ -567,26 +625,41 @@ def run_scenario(scenario: Scenario, controller: str | ControllerRecipe, *,
     return result, metrics(result, setup)
 
 
-def compare_controllers(*, fast: bool = False, plots: str | Path | None = None) -> dict[str, Any]:
-    """Every recipe of :data:`CONTROLLERS` on the standard scenarios, on identical hardware.
+def compare_controllers(*, fast: bool = False, plots: str | Path | None = None,
+                        scenarios: tuple[Scenario, ...] = STANDARD_SCENARIOS,
+                        controllers: tuple[str | ControllerRecipe, ...] = tuple(CONTROLLERS)
+                        ) -> dict[str, Any]:
+    """Every recipe on every scenario, on identical hardware.
 
     Args:
         fast: the first two scenarios only (a smoke run).
         plots: folder for the misalignment, internal-force and joint figures, or None.
+        scenarios: the worlds (default :data:`STANDARD_SCENARIOS`; a family's variants:
+            :data:`visalign_opt.worlds.FAMILIES`).
+        controllers: the recipes (names or :class:`ControllerRecipe`; default all of
+            :data:`CONTROLLERS`).
 
     Returns:
         JSON-ready dict: ``rows`` (one metrics row per scenario and controller),
         ``controllers`` (their descriptions), ``scenarios``, ``fast``.
     """
-    scenarios = STANDARD_SCENARIOS[:2] if fast else STANDARD_SCENARIOS
+    for scenario in scenarios:
+        _scenario(scenario)
+    recipes = [recipe(c) for c in controllers]
+    scenarios = scenarios[:2] if fast else scenarios
     rows: list[dict] = []
     runs: dict[str, dict] = {}
     for scenario in scenarios:
         runs[scenario.name] = {}
-        for name in CONTROLLERS:
-            result, m = run_scenario(scenario, name)
-            rows.append({"scenario": scenario.name, "controller": name, **m})
-            runs[scenario.name][name] = result
+        for chosen in recipes:
+            try:
+                result, m = run_scenario(scenario, chosen)
+            except ParameterError as err:  # a recipe that cannot run here (two drives left)
+                rows.append({"scenario": scenario.name, "controller": chosen.name,
+                             "error": str(err)})
+                continue
+            rows.append({"scenario": scenario.name, "controller": chosen.name, **m})
+            runs[scenario.name][chosen.name] = result
     if plots:
         from .reporting.figures import plot_internal_force, plot_joints, plot_misalignment
 
@@ -598,7 +671,7 @@ def compare_controllers(*, fast: bool = False, plots: str | Path | None = None) 
             for cname, res in by_ctrl.items():
                 plot_joints(res, out / f"{slug}_{cname}_joints.png", title=f"{sname}: {cname}")
     # the one-line description of each controller (str of a recipe)
-    return {"rows": rows, "controllers": {k: str(c) for k, c in CONTROLLERS.items()},
+    return {"rows": rows, "controllers": {c.name: str(c) for c in recipes},
             "scenarios": [s.to_dict() for s in scenarios], "fast": fast}
 
 

@@ -1,19 +1,30 @@
 """Named worlds: the paper's (Figs. 14-15) and the families where a fourth axis may pay.
 
 :func:`paper_world` is the world whose physics explains the paper's second cycle;
-:func:`paper_tolerance` the tolerance its Fig. 14 implies. Both build on
+:func:`paper_tolerance` the tolerance its Fig. 14 implies. :data:`FAMILIES` are the
+families of worlds that ask where a fourth axis pays (payload, backlash, process force, drive
+failure, geometry errors), each with the recipes it compares. All build on
 :class:`~visalign_opt.scenarios.Scenario`.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .exceptions import ParameterError
 from .loop import JointTolerance
+from .params import PlantParams
 from .pose import Pose2D
-from .scenarios import FIG14_PHI, Scenario, scene_cameras
+from .scenarios import (
+    CONTROLLERS,
+    FIG14_PHI,
+    ControllerRecipe,
+    Scenario,
+    random_scenarios,
+    scene_cameras,
+)
 from .stage import paper_stage
 
 #: the paper's world: the marks' midpoint lies this far (y) from the platform's rotation
@@ -84,5 +95,91 @@ def paper_tolerance() -> JointTolerance:
     return JointTolerance(joint=4e-6, stage=paper_stage())
 
 
-__all__ = ["PAPER_CAMERA_SCALE", "PAPER_MARKS_OFFSET_Y", "paper_measurement", "paper_tolerance",
-           "paper_world"]
+
+@dataclass(frozen=True)
+class Family:
+    """A family of worlds that asks where a fourth axis pays, and the recipes it compares.
+
+    Attributes:
+        name: the family's key in :data:`FAMILIES`.
+        question: what it measures, one line.
+        variants: one scenario per condition (its name labels the rows); each is run on the
+            Fig. 14 start and on random misalignments (:func:`family_worlds`).
+        recipes: the recipes compared (names of :data:`~visalign_opt.scenarios.CONTROLLERS`
+            or :class:`~visalign_opt.scenarios.ControllerRecipe` objects).
+    """
+
+    name: str
+    question: str
+    variants: tuple[Scenario, ...]
+    recipes: tuple[str | ControllerRecipe, ...] = tuple(CONTROLLERS)
+
+
+def _failed(base: str, axis: str, axes: int) -> ControllerRecipe:
+    """``base``'s recipe with the drive of ``axis`` failed (reported: the controller knows)."""
+    chosen = CONTROLLERS[base]
+    lost = ((*chosen.unpowered, axis) if chosen.unpowered else (axis,))
+    return replace(chosen, name=f"{base} {axis} failed", axes=axes, unpowered=lost,
+                   description=f"{chosen.description}; the {axis} drive failed")
+
+
+#: platform + mask + payload of the heavy family [kg]
+HEAVY_PLATFORM = 30.0
+#: the families of ``experiments/fourth_axis.py`` and ``visalign compare --family``
+FAMILIES: dict[str, Family] = {f.name: f for f in (
+    Family("payload", f"a {HEAVY_PLATFORM:g} kg platform, moves planned to the drives' force "
+           "limits: minimum-time move and tact, 4 vs 3 axes",
+           (Scenario(f"{HEAVY_PLATFORM:g} kg, force-limited plans",
+                     payload_mass=HEAVY_PLATFORM - PlantParams().platform_mass,
+                     plan_to_force_limits=True),
+            Scenario("8 kg, force-limited plans", plan_to_force_limits=True))),
+    Family("backlash", "backlash 1-3 µm per limb: the 4-axis QP with a 30 N preload that "
+           "takes up the play, without it, and the 3-axis stage that cannot preload",
+           tuple(Scenario(f"backlash {b:g} µm{', preload 30 N' if pre else ''}",
+                          backlash=b * 1e-6, qp_preload=30.0 if pre else 0.0)
+                 for b in (1.0, 2.0, 3.0) for pre in (True, False))),
+    Family("process force", "an unmodelled force on the platform during and after the move "
+           "(a drag or contact, a 50 Hz ripple): final residual and peak error in the hold",
+           (Scenario("20 N drag along x", process_force=(20.0, 0.0, 0.0)),
+            Scenario("20 N drag along y", process_force=(0.0, 20.0, 0.0)),
+            Scenario("2 N ripple along x, 50 Hz", process_force=(2.0, 0.0, 0.0),
+                     process_ripple_hz=50.0),
+            Scenario("20 N ripple along x, 50 Hz", process_force=(20.0, 0.0, 0.0),
+                     process_ripple_hz=50.0))),
+    Family("drive failure", "one drive fails between two panels of a sequence and reports its "
+           "fault: the 4-axis stage goes on with three, the 3-axis one has two left",
+           (Scenario("one drive failed"),),
+           ("qp4", _failed("qp4", "V", 3),
+            _failed("qp4", "U", 3), _failed("qp4", "X", 3), _failed("pid4", "V", 3),
+            _failed("qp3", "V", 2))),
+    Family("geometry", "geometric errors of the stage (base point, size): internal force "
+           "during the moves and after the hold",
+           (Scenario("U base +20 µm", base_offset_u=20e-6),
+            Scenario("U base +50 µm, h +0.3 %", base_offset_u=50e-6, h_scale=1.003),
+            Scenario("U base +100 µm", base_offset_u=100e-6),
+            Scenario("h +0.1 %", h_scale=1.001))),
+)}
+
+
+def family_worlds(family: Family, n_random: int, seed: int = 0) -> list[Scenario]:
+    """Every variant of ``family`` on the Fig. 14 start and ``n_random`` random misalignments.
+
+    The random worlds take their misalignment and camera seed from
+    :func:`~visalign_opt.scenarios.random_scenarios` (not its geometry or friction errors:
+    the variant says those); each world is named ``variant / world``.
+    """
+    if not isinstance(family, Family):
+        raise ParameterError(f"family must be a Family, got {type(family).__name__}",
+                             name="family")
+    draws = random_scenarios(n_random, seed)
+    out = []
+    for variant in family.variants:
+        out.append(replace(variant, name=f"{variant.name} / fig14"))
+        for d in draws:
+            out.append(replace(variant, name=f"{variant.name} / {d.name}", dx=d.dx, dy=d.dy,
+                               dphi=d.dphi, seed=d.seed))
+    return out
+
+
+__all__ = ["FAMILIES", "HEAVY_PLATFORM", "PAPER_CAMERA_SCALE", "PAPER_MARKS_OFFSET_Y", "Family",
+           "family_worlds", "paper_measurement", "paper_tolerance", "paper_world"]

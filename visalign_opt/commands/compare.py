@@ -1,15 +1,19 @@
 """``visalign compare``: 3-axis vs 4-axis control on the same simulated scenarios.
 
 Runs every controller of :data:`~visalign_opt.scenarios.CONTROLLERS` on the standard
-scenarios (nominal; geometry error; friction ×2; backlash 2 µm; camera noise ×2), prints a
-table, writes JSON and figures (joint references and errors per cycle, as the paper's
-Figs. 14-15, and internal-force traces). Also ``experiments/compare_axes.py``.
+scenarios (nominal; geometry error; friction ×2; backlash 2 µm; camera noise ×2) or, with
+``--family``, a family of :data:`~visalign_opt.worlds.FAMILIES` (payload, backlash, process
+force, drive failure, geometry) with its recipes; prints a table, writes JSON and figures
+(joint references and errors per cycle, as the paper's Figs. 14-15, and internal-force
+traces). Also ``experiments/compare_axes.py``; ``experiments/fourth_axis.py`` runs every
+family on many worlds and writes the summary.
 """
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from typing import Any
 
 from .._cli_errors import ArgumentParser, cli_main
 from ..reporting.tables import is_fast, markdown_table, write_json
@@ -32,6 +36,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plots", metavar="DIR", default="results/compare_axes",
                         type=output_dir,
                         help="folder for the figures (default results/compare_axes)")
+    from ..worlds import FAMILIES
+
+    parser.add_argument("--family", choices=list(FAMILIES), default=None,
+                        help="a family of worlds where a fourth axis may pay, instead of the "
+                             "standard scenarios")
     parser.add_argument("--fast", action="store_true", help="two scenarios only (smoke run)")
 
 
@@ -39,8 +48,17 @@ def run(args: argparse.Namespace) -> int:
     """Print the table, write JSON and figures."""
     from ..scenarios import compare_controllers
 
-    results = compare_controllers(fast=is_fast(args.fast), plots=args.plots)
+    options: dict[str, Any] = {}
+    if args.family is not None:
+        from ..worlds import FAMILIES
+
+        family = FAMILIES[args.family]
+        options = {"scenarios": family.variants, "controllers": family.recipes}
+    results = compare_controllers(fast=is_fast(args.fast), plots=args.plots, **options)
     print(markdown_table(results["rows"], COLUMNS, HEADERS))
+    for row in results["rows"]:
+        if "error" in row:
+            print(f"{row['scenario']}, {row['controller']}: cannot run — {row['error']}")
     write_json(args.json, results)
     return 0
 

@@ -1,4 +1,4 @@
-"""Simulated hardware: the 4PPR stage plant and the two-camera scene."""
+"""Simulated hardware: the 4PPR stage plant, its drives' delay, process forces, the cameras."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from ..params import PlantParams as PlantParams
 _LAZY = {
     "StagePlant": "plant",
     "CommandDelay": "delay",
+    "ProcessForce": "disturbance",
     "PlantState": "plant",
     "Scene": "scene",
     "Capture": "scene",

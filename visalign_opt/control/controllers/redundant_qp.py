@@ -34,7 +34,7 @@ from ...stage._kernels import COEF_AX, COEF_AY, FK_OK, jacobian_phi, paper_forwa
 from ..allocation import RedundantAllocator
 from ..reference import Reference
 from ..servo import DEFAULT_DT, ServoDesign, ServoTuning, design_servo, servo_step
-from ..servo.law import COEF_I_DEADBAND, ST_INT
+from ..servo.law import COEF_I_DEADBAND, COEF_KI, ST_INT
 from .base import ControllerBase
 from .relief import InternalForceRelief, Phase, ReliefOptions
 
@@ -67,6 +67,12 @@ RELIEF_DEADBAND = 3e-7
 #: past the goal: 30 random first moves converged 26 ms after the reference at 5 ms, 13 ms
 #: at 0.5 ms)
 INTEGRAL_BLEED = 5e-4
+#: how long after the move the integral may learn again [s]: an error beyond RELIEF_DEADBAND
+#: that lasts this long is a steady force (a process force on the platform), which
+#: the integral then takes up while the dither averages the friction out; earlier, the
+#: approach itself would wind it up and push the platform past the goal (a 1 µm step: 150 nm
+#: over). Steps settle within 13-24 ms at friction ×0.5-×1 (benchmarks/servo_steps.py)
+INTEGRAL_LEARN_AFTER = 20e-3
 
 #: velocity that smooths sign(v) in the kinetic-friction feed-forward [m/s]
 FRICTION_SMOOTHING = 1e-5
@@ -74,12 +80,16 @@ FRICTION_SMOOTHING = 1e-5
 
 @njit(cache=True)
 def _task_kernel(pose, enc, state, servo_coef, servo_state, ref_p, ref_v, ref_a, ref_qd, cfg,
-                 coef, null0, wrench, qd_out, integrate, bleed, rest_tol):  # pragma: no cover
+                 coef, null0, wrench, qd_out, integrate, bleed, int_base, rest_tol,
+                 hold_only):  # pragma: no cover
     """Joint-velocity estimate, rest anchor, servo law, wrench with feed-forward.
 
     state rows: 0 previous encoders (4), 1 filtered joint velocities (4), 2 rest anchor (4):
     reset to the encoders when one moved more than ``rest_tol`` from it. The servo's
-    integrals are multiplied by ``bleed`` first (1: kept). Writes wrench (3,) and qd_out (4,).
+    integrals first bleed toward ``int_base`` (n,): i ← base + (i − base)·``bleed`` (1: kept).
+    With ``hold_only`` the wrench is
+    the integrals' part alone (the steady force they have learned; no position or velocity
+    feedback). Writes wrench (3,) and qd_out (4,).
 
     Returns:
         (nᵀF̂, the internal part of the friction feed-forward [N]; anchor moved).
@@ -98,9 +108,12 @@ def _task_kernel(pose, enc, state, servo_coef, servo_state, ref_p, ref_v, ref_a,
         state[0, i] = enc[i]
         qd_out[i] = state[1, i]
     for k in range(servo_state.shape[0]):
-        servo_state[k, ST_INT] *= bleed
+        servo_state[k, ST_INT] = int_base[k] + (servo_state[k, ST_INT] - int_base[k]) * bleed
     acc = np.empty(3)
     servo_step(servo_coef, servo_state, pose, ref_p, ref_v, ref_a, integrate, acc)
+    if hold_only:
+        for k in range(servo_state.shape[0]):
+            acc[k] = servo_coef[k, COEF_KI] * servo_state[k, ST_INT]
     c, s = np.cos(pose[2]), np.sin(pose[2])
     jac = np.empty((4, 3))
     for i in range(4):
@@ -204,6 +217,9 @@ class RedundantQPController(ControllerBase):
             max(self.slip_force, 1e-12), enabled=not self.allocator.failed)
         self._relieve = self.relief  # this move ends with the relief proper
         self._bleed = math.exp(-self.dt / INTEGRAL_BLEED)
+        self._learned = False  # a steady force learned since the move ended
+        self._learn_periods = max(1, round(INTEGRAL_LEARN_AFTER / self.dt))
+        self._after_move = 0  # control periods since the move ended
         ff = 1.0 if friction_feedforward else 0.0
         self._cfg = np.array([self.dt, self._alpha, p.platform_mass, p.inertia, p.carriage_mass,
                               ff * p.friction_coulomb, ff * p.friction_viscous,
@@ -214,6 +230,7 @@ class RedundantQPController(ControllerBase):
         self._paper_h = stage.paper_h
         self._state = np.zeros((3, 4))
         self._servo_state = design.initial_state(np.zeros(3))
+        self._int_base = np.zeros(self._servo_state.shape[0])  # the integrals at reset
         self._started = False
         self._rest_tol = 1.5 * max(p.encoder_resolution, 1e-12)
         self._rest_window = positive(rest_window, "rest_window")
@@ -227,7 +244,7 @@ class RedundantQPController(ControllerBase):
         _task_kernel(self._pose, self._qd, self._state.copy(), self._servo_coef,
                      self._servo_state.copy(), self._pose, self._pose, self._pose, self._qd,
                      self._cfg, self._coef, self._null0, self._wrench, self._qd.copy(), True,
-                     1.0, 1.0)  # compile before the first real step
+                     1.0, self._int_base, 1.0, False)  # compile before the first real step
 
     @property
     def settle_budget(self) -> float:
@@ -294,6 +311,11 @@ class RedundantQPController(ControllerBase):
         self._rest_since = float(t)
         self.allocator.reset()
         self._relief.begin_move(t)
+        self._after_move = 0
+        self._learned = False
+        # what the integrals carry into this move is the steady force learned before (the
+        # friction part was released): the release after the move goes back to it
+        self._int_base[:] = self._servo_state[:, ST_INT]
         self.internal_command = self.preload
 
     def step(self, t: float, encoders: object) -> np.ndarray:
@@ -316,24 +338,36 @@ class RedundantQPController(ControllerBase):
         # integrator management: it runs during the move, where it takes up what the friction
         # feed-forward misses of the kinetic friction; once the dither makes the carriages
         # slide at the goal (settle) that friction averages out, so the integral is released
-        # (INTEGRAL_BLEED) instead of pushing the platform past the goal; after the dither
-        # they stick, and integrating through stiction would wind up and hunt, so it holds
-        integrate = self.integral and phase == Phase.MOVE and self._unsaturated()
-        bleed = 1.0 if phase == Phase.MOVE else self._bleed
+        # (INTEGRAL_BLEED) instead of pushing the platform past the goal. An error beyond
+        # RELIEF_DEADBAND that outlasts INTEGRAL_LEARN_AFTER in the settle is a steady force:
+        # the integral learns it while the dither is on, and from then on holds it (a smaller
+        # one the position loop holds within the dead band; learning it, or the relief's
+        # excursions, would learn friction and lock newtons in). After the dither the
+        # carriages stick, and integrating through stiction would wind up and hunt. In the
+        # relief proper, inside its dead band, the loop holds only the integral's force: the
+        # joints carry the sweep alone, so that no position feedback biases where each
+        # carriage slips (it leaves newtons locked)
+        if phase != Phase.MOVE:
+            self._after_move += 1
+        hold_only = bool(phase == Phase.RELIEF and self._relieve
+                         and error <= RELIEF_DEADBAND)
+        learning = (phase == Phase.SETTLE and error > RELIEF_DEADBAND
+                    and self._after_move > self._learn_periods)
+        self._learned = self._learned or learning
+        integrate = (self.integral and self._unsaturated() and not hold_only
+                     and (phase == Phase.MOVE or learning))
+        # released until a steady force is learned, then held
+        releasing = phase != Phase.MOVE and not self._learned
         fric_internal, moved = _task_kernel(
             self._pose, enc, self._state, self._servo_coef, self._servo_state, r[0], r[1],
             r[2], ref.qd, self._cfg, self._coef, self._null0, self._wrench, self._qd,
-            integrate, bleed, self._rest_tol)
+            integrate, self._bleed if releasing else 1.0, self._int_base, self._rest_tol,
+            hold_only)
         if moved:
             self._rest_since = t
         self._at_rest = t - self._rest_since >= self._rest_window
         target = self.preload + fric_internal + self._relief.dither(t)
         self.internal_command = target
-        if phase == Phase.RELIEF and self._relieve and error <= RELIEF_DEADBAND:
-            # the relief proper: the loop acts only beyond RELIEF_DEADBAND; inside it the
-            # joints carry the sweep alone, so that the small wrench the servo holds at rest
-            # does not bias where each carriage slips (it leaves newtons locked)
-            self._wrench[:] = 0.0
         res = self.allocator.allocate_fast(self._pose[2], self._wrench, target, enc, self._qd)
         self.last_allocation = res
         self._u = res.u
