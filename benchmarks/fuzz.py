@@ -389,8 +389,8 @@ def api_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
         check=lambda p: None if type(p.platform_mass) is float else "not stored as float")
 
     for section in (sim_cases(tmp, rng), vision_api_cases(tmp, rng), loop_cases(tmp),
-                    reporting_cases(tmp), allocator_cases(), controller_cases(),
-                    trajectory_cases(), loop_function_cases()):
+                    stick_slip_cases(), reporting_cases(tmp), allocator_cases(),
+                    controller_cases(), trajectory_cases(), loop_function_cases()):
         yield from _guarded(section)
 
 
@@ -451,6 +451,16 @@ def sim_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
                      {"t": 0.0}, {"t": bad_real()})
     yield from slots("sim", "Scene.true_misalignment", lambda p: scene.true_misalignment(p),
                      {"p": Pose2D()}, {"p": [None, [0, 0, 0], "x"]})
+    from visalign_opt.sim.disturbance import ProcessForce
+
+    yield from slots("sim", "ProcessForce", lambda **k: ProcessForce(plant, **k),
+                     {"force": [1.0, 0.0, 0.0]}, {
+                         "force": bad_array([1.0, 0.0, 0.0]) + [None, "20 N"],
+                         "frequency": bad_positive(allow_zero=True), "start": bad_real()})
+    yield from slots("sim", "ProcessForce.step", lambda **k: ProcessForce(plant, [1.0, 0, 0])
+                     .step(**k), {"u": u, "dt": 1e-3}, {
+                         "u": bad_array(u), "dt": bad_positive(),
+                         "disturbance": [np.zeros(3)]})
     yield from slots("sim", "build_mjcf", lambda **k: build_mjcf(**k), {}, {
         "timestep": bad_positive(), "params": ["p", 3]})
     yield Case("sim", "Scene.capture(marks far out of view)",
@@ -782,7 +792,15 @@ def loop_cases(tmp: Path) -> Iterator[Case]:
         "tolerance": ["1um", 1e-6, (1e-6, 5e-6)], "detector": [5, "x", [print]],
         "estimator": [5, "fk"], "plan": [None, 5], "plant": [None, "plant"],
         "scene": [None, 5], "controller": [None, "qp"], "strict": ["yes", None],
-        "keep_images": [1, "no"], "free_running": ["x"]}, optional=("dt",))
+        "keep_images": [1, "no"], "free_running": ["x"], "fit": ["midpoint", None, 3, ["paper"]]},
+        optional=("dt",))
+    from visalign_opt import paper_stage
+    from visalign_opt.loop import JointTolerance
+
+    yield from slots("loop", "JointTolerance", lambda **k: JointTolerance(**k),
+                     {"joint": 4e-6, "stage": paper_stage()}, {
+                         "joint": bad_positive(), "stage": [None, "stage", 1],
+                         "axes": [(), (7,), ("U",), (1.5,), None]})
     yield from slots("loop", "Tolerance", lambda **k: Tolerance(**k), {}, {
         "xy": bad_positive(), "phi": bad_positive(),
         "uncertainty_xy": bad_positive(allow_zero=True) + [1.0]})
@@ -791,7 +809,19 @@ def loop_cases(tmp: Path) -> Iterator[Case]:
         "dx": bad_real(), "dphi": bad_real(), "h_scale": bad_positive(),
         "friction_scale": bad_positive(), "backlash": bad_positive(allow_zero=True),
         "camera_noise_scale": bad_positive(allow_zero=True), "seed": bad_seed(),
-        "name": [None, 5]})
+        "name": [None, 5], "marks_offset": bad_array([0.0, 0.0]) + [None],
+        "camera_scale": bad_positive(), "payload_mass": bad_positive(allow_zero=True),
+        "process_force": bad_array([0.0, 0.0, 0.0]) + [None],
+        "process_ripple_hz": bad_positive(allow_zero=True), "process_start": bad_real(),
+        "plan_to_force_limits": [1, "yes", None]})
+    from visalign_opt.worlds import FAMILIES, family_worlds, paper_world
+
+    yield from slots("scenarios", "paper_world", lambda seed: paper_world(seed), {"seed": 0},
+                     {"seed": bad_seed()})
+    yield from slots("scenarios", "family_worlds", lambda **k: family_worlds(**k),
+                     {"family": FAMILIES["geometry"], "n_random": 1, "seed": 0},
+                     {"family": [None, "geometry", 1], "n_random": bad_int(0),
+                      "seed": bad_seed()})
     yield from slots("scenarios", "random_scenarios", lambda **k: random_scenarios(**k),
                      {"n": 2, "seed": 0}, {"n": bad_int(0), "seed": bad_seed()})
     yield from slots("scenarios", "recipe", lambda name: recipe(name), {"name": "qp4"},
@@ -856,6 +886,19 @@ def loop_cases(tmp: Path) -> Iterator[Case]:
 
 def _square(x: Any) -> dict[str, Any]:
     return {"x": x, "y": x * x}
+
+
+def stick_slip_cases() -> Iterator[Case]:
+    """The stick-slip counter."""
+    from visalign_opt.stick_slip import stick_slip
+
+    t = np.arange(20) * 1e-3
+    yield from slots("analysis", "stick_slip", lambda **k: stick_slip(**k),
+                     {"t": t, "reference": np.zeros(20), "encoder": np.zeros(20)}, {
+                         "t": bad_array(t) + [t[::-1], np.zeros(20), t[:1]],
+                         "reference": bad_array(np.zeros(20)) + [np.zeros(3)],
+                         "encoder": bad_array(np.zeros(20)) + [np.zeros(21)],
+                         "min_stick": bad_positive(), "count": bad_positive()})
 
 
 def reporting_cases(tmp: Path) -> Iterator[Case]:
@@ -1162,6 +1205,9 @@ def cli_cases(tmp: Path) -> Iterator[Case]:
     for v in dirs:
         yield cli(["compare", "--fast", "--plots", v])
         yield cli(["demo", "--out", v])
+    for v in ("mars", "", "Paper"):
+        yield cli(["demo", "--world", v])
+        yield cli(["compare", "--family", v])
     yield cli(["bench", "nope"])
     for v in files:
         yield cli(["bench", "kinematics", "--json", v])
@@ -1179,6 +1225,14 @@ def cli_cases(tmp: Path) -> Iterator[Case]:
             yield cli([flag, v], script=mc)
     for v in dirs:
         yield cli(["--plots", v], script="experiments/paper_fig14.py")
+    for flag, values in (("--seeds", ["0", "-1", "x", "1.5"]), ("--n-jobs", ["0", "x"])):
+        for v in values:
+            yield cli([flag, v], script="experiments/paper_fig14.py")
+    fourth = "experiments/fourth_axis.py"
+    for flag, values in (("--worlds", ["0", "-1", "x"]), ("--families", ["nope"]),
+                         ("--n-jobs", ["0", "x"]), ("--md", files)):
+        for v in values:
+            yield cli([flag, v], script=fourth)
     for path in sorted((ROOT / "benchmarks").glob("*.py")):  # every benchmark, this one too
         if path.name.startswith("_"):
             continue

@@ -102,38 +102,50 @@ def verdicts(summary):
     heavy = FAMILIES["payload"].variants[0].name
     q4, q3 = _row(summary, "payload", heavy, "qp4"), _row(summary, "payload", heavy, "qp3")
     p3 = _row(summary, "payload", heavy, "pid3")
-    if q4 and q3:
+    p4 = _row(summary, "payload", heavy, "pid4")
+    if q4 and q3 and p3 and p4:
         lines.append(
             f"**Payload.** {heavy}: the 4-axis QP's planned move takes "
             f"{_f(q4['motion_p50_ms'], '.1f', ' ms')} (median) against "
             f"{_f(q3['motion_p50_ms'], '.1f', ' ms')} on three axes, its tact "
             f"{_f(q4['tact_p50_s'], '.3f', ' s')} against {_f(q3['tact_p50_s'], '.3f', ' s')}; "
-            f"aligned in one move {q4['one_move']:.0%} vs {q3['one_move']:.0%}; the paper's "
-            f"3-axis recipe aligned {_f(p3 and p3['aligned'], '.0%')}.")
+            f"aligned in one move {q4['one_move']:.0%} vs {q3['one_move']:.0%}. The joint-PID "
+            f"baselines, at their tuning, do not carry the payload: the paper's 3-axis recipe "
+            f"aligned {p3['aligned']:.0%} (its joint loops oscillate: peak |nᵀf| "
+            f"{_f(p3['peak_internal_p50_N'], '.0f')} N), "
+            f"the naive 4-axis PID locks its internal mode into a force-limit cycle "
+            f"(|nᵀf| {_f(p4['peak_internal_p50_N'], '.0f')} N).")
     parts = []
     for b in (1, 2, 3):
         pre = _row(summary, "backlash", f"backlash {b} µm, preload 30 N", "qp4")
         none = _row(summary, "backlash", f"backlash {b} µm", "qp4")
         three = _row(summary, "backlash", f"backlash {b} µm", "qp3")
         if pre and none and three:
-            parts.append(f"{b} µm: one move {pre['one_move']:.0%} with preload, "
-                         f"{none['one_move']:.0%} without, {three['one_move']:.0%} on three "
-                         f"axes (tact p50 {_f(pre['tact_p50_s'], '.3f')} / "
-                         f"{_f(none['tact_p50_s'], '.3f')} / {_f(three['tact_p50_s'], '.3f')} s)")
+            parts.append(f"{b} µm: one move / true residual in tolerance after the hold "
+                         f"{pre['one_move']:.0%} / {pre['true_in_tol']:.0%} with the preload, "
+                         f"{none['one_move']:.0%} / {none['true_in_tol']:.0%} without, "
+                         f"{three['one_move']:.0%} / {three['true_in_tol']:.0%} on three axes")
     if parts:
         lines.append("**Backlash.** " + "; ".join(parts) + ". The preload is held as internal "
-                     "force, which a 3-axis stage has no way to hold.")
+                     "force, which a 3-axis stage has no way to hold; without it the 4-axis "
+                     "stage's relief moves the platform through the play in the hold.")
     parts = []
     for v in FAMILIES["process force"].variants:
-        q4 = _row(summary, "process force", v.name, "qp4")
-        q3 = _row(summary, "process force", v.name, "qp3")
-        if q4 and q3:
-            parts.append(f"{v.name}: true in tolerance {q4['true_in_tol']:.0%} (4 axes) vs "
-                         f"{q3['true_in_tol']:.0%} (3), hold peak error p90 "
-                         f"{_f(q4['hold_peak_error_p90_um'], '.2f')} vs "
-                         f"{_f(q3['hold_peak_error_p90_um'], '.2f')} µm")
+        cells = []
+        for name, label in (("qp4", "4-axis QP"), ("qp3", "3-axis QP"), ("pid4", "4-axis PID"),
+                            ("pid3", "paper's recipe")):
+            r = _row(summary, "process force", v.name, name)
+            if r:
+                cells.append(f"{label} {r['true_in_tol']:.0%}, "
+                             f"{_f(r['hold_peak_error_p90_um'], '.2f', ' µm')}")
+        if cells:
+            parts.append(f"{v.name} (true residual in tolerance after the hold, peak error in "
+                         f"the hold p90): " + "; ".join(cells))
     if parts:
-        lines.append("**Process force.** " + "; ".join(parts) + ".")
+        lines.append("**Process force.** " + ". ".join(parts) + ". Where the joint PIDs' "
+                     "carriages stick, friction holds the platform against a small ripple; "
+                     "the QP's dither and relief keep them sliding, so it moves more in the "
+                     "hold.")
     parts = []
     for r in FAMILIES["drive failure"].recipes:
         s = _row(summary, "drive failure", "one drive failed", recipe(r).name)
@@ -155,8 +167,9 @@ def verdicts(summary):
                          f"peak during the moves {_f(q4['peak_internal_p50_N'], '.0f')} vs "
                          f"{_f(p4['peak_internal_p50_N'], '.0f')} N")
     if parts:
-        lines.append("**Geometry errors.** " + "; ".join(parts) + ". A 3-axis stage has no "
-                     "internal force to manage (its X limb is passive).")
+        lines.append("**Geometry errors.** " + "; ".join(parts) + ". The QP's internal force "
+                     "during the moves is its stiction dither, the same on every variant; a "
+                     "3-axis stage has no internal force to manage (its X limb is passive).")
     return lines
 
 

@@ -135,6 +135,42 @@ def vision_timing(results: dict, repeats: int) -> dict:
     return out
 
 
+def calibration_check(world) -> dict:
+    """What a known-move calibration (``calibrate_cameras``) recovers of the world's lenses.
+
+    The stage visits a 3 × 3 × 3 grid (x, y ±0.4 mm, φ ±2 mrad); each pose is taken as the
+    encoders give it (the IK rounded to 0.1 µm counts, then the FK), the rings are detected
+    in the frames of the true cameras, and each camera's pitch, position and angle are fitted.
+    """
+    from visalign_opt.pose import Pose2D
+    from visalign_opt.scenarios import build_setup, scene_cameras
+    from visalign_opt.vision import calibrate_cameras, detect_marks
+
+    stage = paper_stage()
+    scene = build_setup(world, "pid3").scene  # pixels as the datasheet says
+    grid = [Pose2D(x, y, phi) for x in (-4e-4, 0.0, 4e-4) for y in (-4e-4, 0.0, 4e-4)
+            for phi in (-2e-3, 0.0, 2e-3)]
+    seen, pixels = [], [[], []]
+    for pose in grid:
+        counts = np.round(stage.inverse(pose) / 1e-7) * 1e-7
+        seen.append(stage.forward(counts))
+        for i, image in enumerate(scene.capture(pose).images):
+            det = detect_marks(image, scene.specs[i])
+            pixels[i].append(det.circle if det.circle is not None else (np.nan, np.nan))
+    _, truth = scene_cameras(world)
+    out = []
+    for cal, true in zip(calibrate_cameras(seen, [np.array(p) for p in pixels]), truth,
+                         strict=True):
+        out.append({"pitch_over_datasheet": cal.camera.pixel_pitch / 10e-6,
+                    "true": world.camera_scale,
+                    "scale_error_ppm": (cal.camera.pixel_pitch / true.pixel_pitch - 1) * 1e6,
+                    "position_error_um": float(np.hypot(
+                        *(np.subtract(cal.camera.position, true.position)))) * 1e6,
+                    "rotation_urad": cal.camera.rotation * 1e6,
+                    "residual_rms_um": cal.residual_rms * 1e6})
+    return {"poses": len(grid), "cameras": out}
+
+
 def seed_task(seed: int) -> dict:
     """Recipe (paper's and our tolerance) and ours on the paper world with camera seed ``seed``."""
     world = paper_world(seed)
@@ -241,6 +277,14 @@ def main(argv=None) -> int:
                          ["method", "here [ms]", "× paper flow", "paper [ms]",
                           "paper: × proposed"]))
 
+    calibration = calibration_check(world)
+    print("\n## The lenses' scale recovered by a known-move calibration (27 poses)")
+    print(markdown_table([{"camera": i + 1, **c} for i, c in enumerate(calibration["cameras"])],
+                         ["camera", "pitch_over_datasheet", "true", "scale_error_ppm",
+                          "position_error_um", "rotation_urad", "residual_rms_um"],
+                         ["camera", "fitted pitch / datasheet", "true", "scale error [ppm]",
+                          "position error [µm]", "rotation [µrad]", "fit RMS [µm]"]))
+
     # 4. the tact ratio over the world's camera noise
     from joblib import Parallel, delayed
 
@@ -275,7 +319,8 @@ def main(argv=None) -> int:
                              [j * 1e6 for j in v.jumps]} for k, v in sticks.items()},
         "variants": rows, "variant_recipes": {k: str(recipe(v)) for k, v in VARIANTS.items()},
         "ratio_recipe_paper_tolerance_vs_ours": paper_ratio,
-        "vision_ms_per_look": vision_rows, "seeds": seeds, "seed_rows": seed_rows,
+        "vision_ms_per_look": vision_rows, "calibration": calibration, "seeds": seeds,
+        "seed_rows": seed_rows,
         "paper_ik_start_um": PAPER_IK_START_UM, "paper_ik_after_cycle1_um": PAPER_IK_AFTER_1_UM,
         "fast": fast})
     return 0

@@ -67,12 +67,24 @@ RELIEF_DEADBAND = 3e-7
 #: past the goal: 30 random first moves converged 26 ms after the reference at 5 ms, 13 ms
 #: at 0.5 ms)
 INTEGRAL_BLEED = 5e-4
-#: how long after the move the integral may learn again [s]: an error beyond RELIEF_DEADBAND
-#: that lasts this long is a steady force (a process force on the platform), which
-#: the integral then takes up while the dither averages the friction out; earlier, the
-#: approach itself would wind it up and push the platform past the goal (a 1 µm step: 150 nm
-#: over). Steps settle within 13-24 ms at friction ×0.5-×1 (benchmarks/servo_steps.py)
+#: how long after the move the integral may learn again [s]: an error beyond
+#: INTEGRAL_LEARN_ERROR that lasts this long is a steady force (a process force on the
+#: platform), which the integral then takes up while the dither averages the friction out;
+#: earlier, the approach itself would wind it up and push the platform past the goal (a 1 µm
+#: step: 150 nm over). Steps settle within 13-24 ms at friction ×0.5-×1
+#: (benchmarks/servo_steps.py)
 INTEGRAL_LEARN_AFTER = 20e-3
+#: the error beyond which the settle learns a steady force [m]: 10 counts, the offset a ~1 N
+#: force leaves against the position loop (a 20 N drag leaves 18 µm). A settle slowed by
+#: friction (×1.5-2 of the model) lingers at a few counts; learning there learned friction,
+#: and on 1000 perturbed worlds took the true residual after the hold in tolerance from
+#: 99.4 % to 96.9 % at a 0.3 µm threshold
+INTEGRAL_LEARN_ERROR = 1e-6
+#: a learned force smaller than this is released after the settle like the move's [N]: what a
+#: friction-slowed settle learns is a fraction of a newton (and held, it cost 2.5 points of
+#: true residual in tolerance on 1000 perturbed worlds); a force above it would leave the
+#: platform beyond INTEGRAL_LEARN_ERROR against the position loop (≈ 1.1 N/µm)
+STEADY_FORCE_MIN = 1.0
 
 #: velocity that smooths sign(v) in the kinetic-friction feed-forward [m/s]
 FRICTION_SMOOTHING = 1e-5
@@ -196,6 +208,11 @@ class RedundantQPController(ControllerBase):
         jac0 = stage.jacobian(Pose2D())
         # length that turns a rotation error into a corner displacement: h for the paper stage
         self._phi_arm = 2.0 * float(np.max(np.abs(jac0[:, 2])))
+        # the task inertia at home (its diagonal), a moment as the force at a corner: turns an
+        # integral's acceleration into the force it holds [N]
+        inertia = (np.diag([p.platform_mass, p.platform_mass, p.inertia])
+                   + p.carriage_mass * jac0.T @ jac0)
+        self._force_scale = np.diag(inertia) / np.array([1.0, 1.0, 0.5 * self._phi_arm])
         # the integrator holds within half an encoder count (a corner's worth for φ)
         half_count = 0.5 * p.encoder_resolution
         self._servo_coef[:, COEF_I_DEADBAND] = (half_count, half_count,
@@ -339,10 +356,10 @@ class RedundantQPController(ControllerBase):
         # feed-forward misses of the kinetic friction; once the dither makes the carriages
         # slide at the goal (settle) that friction averages out, so the integral is released
         # (INTEGRAL_BLEED) instead of pushing the platform past the goal. An error beyond
-        # RELIEF_DEADBAND that outlasts INTEGRAL_LEARN_AFTER in the settle is a steady force:
-        # the integral learns it while the dither is on, and from then on holds it (a smaller
-        # one the position loop holds within the dead band; learning it, or the relief's
-        # excursions, would learn friction and lock newtons in). After the dither the
+        # INTEGRAL_LEARN_ERROR that outlasts INTEGRAL_LEARN_AFTER in the settle is a steady
+        # force: the integral learns it while the dither is on, and from then on holds it (a
+        # smaller one the position loop holds; learning it, or the relief's excursions,
+        # would learn friction and lock newtons in). After the dither the
         # carriages stick, and integrating through stiction would wind up and hunt. In the
         # relief proper, inside its dead band, the loop holds only the integral's force: the
         # joints carry the sweep alone, so that no position feedback biases where each
@@ -351,13 +368,14 @@ class RedundantQPController(ControllerBase):
             self._after_move += 1
         hold_only = bool(phase == Phase.RELIEF and self._relieve
                          and error <= RELIEF_DEADBAND)
-        learning = (phase == Phase.SETTLE and error > RELIEF_DEADBAND
+        learning = (phase == Phase.SETTLE and error > INTEGRAL_LEARN_ERROR
                     and self._after_move > self._learn_periods)
         self._learned = self._learned or learning
         integrate = (self.integral and self._unsaturated() and not hold_only
                      and (phase == Phase.MOVE or learning))
-        # released until a steady force is learned, then held
-        releasing = phase != Phase.MOVE and not self._learned
+        # released until a steady force is learned, then held (if it is one: STEADY_FORCE_MIN)
+        releasing = phase != Phase.MOVE and not (
+            self._learned and (learning or self._learned_force() >= STEADY_FORCE_MIN))
         fric_internal, moved = _task_kernel(
             self._pose, enc, self._state, self._servo_coef, self._servo_state, r[0], r[1],
             r[2], ref.qd, self._cfg, self._coef, self._null0, self._wrench, self._qd,
@@ -381,6 +399,12 @@ class RedundantQPController(ControllerBase):
     def _unsaturated(self) -> bool:
         res = self.last_allocation
         return res is None or (res.found and not res.limited)
+
+    def _learned_force(self) -> float:
+        """The largest force the integrals hold beyond what they carried into the move [N]."""
+        held = (self._servo_coef[:, COEF_KI] * (self._servo_state[:, ST_INT] - self._int_base)
+                * self._force_scale)
+        return float(np.max(np.abs(held)))
 
     def _error(self) -> float:
         """The measured pose error from the goal, largest of x, y and φ × arm [m]."""
