@@ -96,9 +96,9 @@ class JointTolerance(Tolerance):
         if not isinstance(self.stage, Stage):
             raise ParameterError(f"stage must be a Stage, got {type(self.stage).__name__}",
                                  name="stage")
-        axes = tuple(self.axes)
-        if not axes or not all(isinstance(i, int) and 0 <= i < self.stage.n_limbs
-                               for i in axes):
+        axes = tuple(self.axes) if isinstance(self.axes, tuple | list) else ()
+        if not axes or not all(isinstance(i, int) and not isinstance(i, bool)
+                               and 0 <= i < self.stage.n_limbs for i in axes):
             raise ParameterError(f"axes must be joint indices, got {self.axes!r}", name="axes")
         object.__setattr__(self, "axes", axes)
         object.__setattr__(self, "xy", float(self.joint))
