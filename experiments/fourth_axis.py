@@ -96,81 +96,89 @@ def _f(value, fmt=".3g", unit=""):
     return "n/a" if value is None else f"{value:{fmt}}{unit}"
 
 
-def verdicts(summary):
-    """One measured sentence per family: what the fourth axis changes, or that it does not."""
-    lines = []
+def _payload(summary):
     heavy = FAMILIES["payload"].variants[0].name
-    q4, q3 = _row(summary, "payload", heavy, "qp4"), _row(summary, "payload", heavy, "qp3")
-    p3 = _row(summary, "payload", heavy, "pid3")
-    p4 = _row(summary, "payload", heavy, "pid4")
-    if q4 and q3 and p3 and p4:
-        lines.append(
-            f"**Payload.** {heavy}: the 4-axis QP's planned move takes "
+    q4, q3, p4, p3 = (_row(summary, "payload", heavy, n) for n in ("qp4", "qp3", "pid4", "pid3"))
+    if not (q4 and q3 and p3 and p4):
+        return None
+    return (f"**Payload.** {heavy}: the 4-axis QP's planned move takes "
             f"{_f(q4['motion_p50_ms'], '.1f', ' ms')} (median) against "
             f"{_f(q3['motion_p50_ms'], '.1f', ' ms')} on three axes, its tact "
             f"{_f(q4['tact_p50_s'], '.3f', ' s')} against {_f(q3['tact_p50_s'], '.3f', ' s')}; "
             f"aligned in one move {q4['one_move']:.0%} vs {q3['one_move']:.0%}. The joint-PID "
             f"baselines, at their tuning, do not carry the payload: the paper's 3-axis recipe "
             f"aligned {p3['aligned']:.0%} (its joint loops oscillate: peak |nᵀf| "
-            f"{_f(p3['peak_internal_p50_N'], '.0f')} N), "
-            f"the naive 4-axis PID locks its internal mode into a force-limit cycle "
-            f"(|nᵀf| {_f(p4['peak_internal_p50_N'], '.0f')} N).")
+            f"{_f(p3['peak_internal_p50_N'], '.0f')} N), the naive 4-axis PID locks its "
+            f"internal mode into a force-limit cycle (|nᵀf| "
+            f"{_f(p4['peak_internal_p50_N'], '.0f')} N).")
+
+
+def _backlash(summary):
+    def shares(row):
+        return f"{row['one_move']:.0%} / {row['true_in_tol']:.0%}"
+
     parts = []
     for b in (1, 2, 3):
         pre = _row(summary, "backlash", f"backlash {b} µm, preload 30 N", "qp4")
         none = _row(summary, "backlash", f"backlash {b} µm", "qp4")
         three = _row(summary, "backlash", f"backlash {b} µm", "qp3")
         if pre and none and three:
-            parts.append(f"{b} µm: one move / true residual in tolerance after the hold "
-                         f"{pre['one_move']:.0%} / {pre['true_in_tol']:.0%} with the preload, "
-                         f"{none['one_move']:.0%} / {none['true_in_tol']:.0%} without, "
-                         f"{three['one_move']:.0%} / {three['true_in_tol']:.0%} on three axes")
-    if parts:
-        lines.append("**Backlash.** " + "; ".join(parts) + ". The preload is held as internal "
-                     "force, which a 3-axis stage has no way to hold; without it the 4-axis "
-                     "stage's relief moves the platform through the play in the hold.")
+            parts.append(f"{b} µm: {shares(pre)} with the preload, {shares(none)} without, "
+                         f"{shares(three)} on three axes")
+    return ("**Backlash** (one move / true residual in tolerance after the hold). "
+            + "; ".join(parts) + ". The preload is held as internal force, which a 3-axis "
+            "stage has no way to hold; without it the 4-axis stage's relief moves the platform "
+            "through the play in the hold.") if parts else None
+
+
+def _process_force(summary):
+    labels = {"qp4": "4-axis QP", "qp3": "3-axis QP", "pid4": "4-axis PID",
+              "pid3": "paper's recipe"}
     parts = []
     for v in FAMILIES["process force"].variants:
-        cells = []
-        for name, label in (("qp4", "4-axis QP"), ("qp3", "3-axis QP"), ("pid4", "4-axis PID"),
-                            ("pid3", "paper's recipe")):
-            r = _row(summary, "process force", v.name, name)
-            if r:
-                cells.append(f"{label} {r['true_in_tol']:.0%}, "
-                             f"{_f(r['hold_peak_error_p90_um'], '.2f', ' µm')}")
+        rows = {n: _row(summary, "process force", v.name, n) for n in labels}
+        cells = [f"{labels[n]} {r['true_in_tol']:.0%}, "
+                 f"{_f(r['hold_peak_error_p90_um'], '.2f', ' µm')}" for n, r in rows.items() if r]
         if cells:
-            parts.append(f"{v.name} (true residual in tolerance after the hold, peak error in "
-                         f"the hold p90): " + "; ".join(cells))
-    if parts:
-        lines.append("**Process force.** " + ". ".join(parts) + ". Where the joint PIDs' "
-                     "carriages stick, friction holds the platform against a small ripple; "
-                     "the QP's dither and relief keep them sliding, so it moves more in the "
-                     "hold.")
+            parts.append(f"{v.name}: " + "; ".join(cells))
+    return ("**Process force** (true residual in tolerance after the hold, peak error in the "
+            "hold p90). " + ". ".join(parts) + ". Where the joint PIDs' carriages stick, "
+            "friction holds the platform against a small ripple; the QP's dither and relief "
+            "keep them sliding, so it moves more in the hold.") if parts else None
+
+
+def _drive_failure(summary):
     parts = []
     for r in FAMILIES["drive failure"].recipes:
         s = _row(summary, "drive failure", "one drive failed", recipe(r).name)
-        if s:
-            parts.append(f"{s['recipe']}: " + (f"cannot run ({s['cannot_run']})"
-                                               if s["cannot_run"] else
-                                               f"aligned {s['aligned']:.0%}, tact p50 "
-                                               f"{_f(s['tact_p50_s'], '.3f')} s"))
-    if parts:
-        lines.append("**Drive failure.** " + "; ".join(parts) + ".")
+        if s and s["cannot_run"]:
+            parts.append(f"{s['recipe']}: cannot run ({s['cannot_run']})")
+        elif s:
+            parts.append(f"{s['recipe']}: aligned {s['aligned']:.0%}, tact p50 "
+                         f"{_f(s['tact_p50_s'], '.3f')} s")
+    return ("**Drive failure.** " + "; ".join(parts) + ".") if parts else None
+
+
+def _geometry(summary):
     parts = []
     for v in FAMILIES["geometry"].variants:
-        q4 = _row(summary, "geometry", v.name, "qp4")
-        p4 = _row(summary, "geometry", v.name, "pid4")
+        q4, p4 = (_row(summary, "geometry", v.name, n) for n in ("qp4", "pid4"))
         if q4 and p4:
             parts.append(f"{v.name}: |nᵀf| after the hold p90 "
                          f"{_f(q4['hold_internal_abs_p90_N'], '.2f')} N (4-axis QP) vs "
                          f"{_f(p4['hold_internal_abs_p90_N'], '.0f')} N (naive 4-axis PID), "
                          f"peak during the moves {_f(q4['peak_internal_p50_N'], '.0f')} vs "
                          f"{_f(p4['peak_internal_p50_N'], '.0f')} N")
-    if parts:
-        lines.append("**Geometry errors.** " + "; ".join(parts) + ". The QP's internal force "
-                     "during the moves is its stiction dither, the same on every variant; a "
-                     "3-axis stage has no internal force to manage (its X limb is passive).")
-    return lines
+    return ("**Geometry errors.** " + "; ".join(parts) + ". The QP's internal force during "
+            "the moves is its stiction dither, the same on every variant; a 3-axis stage has "
+            "no internal force to manage (its X limb is passive).") if parts else None
+
+
+def verdicts(summary):
+    """One measured sentence per family: what the fourth axis changes, or that it does not."""
+    lines = (f(summary) for f in (_payload, _backlash, _process_force, _drive_failure,
+                                  _geometry))
+    return [line for line in lines if line]
 
 
 def markdown_page(summary, n_worlds):
