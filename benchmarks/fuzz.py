@@ -1219,7 +1219,9 @@ def cli_cases(tmp: Path) -> Iterator[Case]:
     mc = "experiments/monte_carlo.py"
     for flag, values in (("--n", ["-5", "0", "x", "1.5", "nan"]),
                          ("--n-jobs", ["0", "x", "1.5", "-5000"]),
-                         ("--backend", ["nope", ""]), ("--seed", ["-1", "x", str(2**70)]),
+                         ("--backend", ["nope", "", "dask"]),
+                         ("--seed", ["-1", "x", str(2**70)]),
+                         ("--scheduler", ["", "tcp://127.0.0.1:9"]), ("--n-workers", ["0", "x"]),
                          ("--results", files), ("--controllers", ["qp9"])):
         for v in values:
             yield cli([flag, v], script=mc)

@@ -1,12 +1,16 @@
 """Monte-Carlo alignment sweep: success rate and tact-time percentiles per controller.
 
 Random worlds (misalignment ±1 mm, ±0.5°; base-point and h errors; friction spread) run
-through joblib (``--n-jobs``, ``--backend``: loky, threading, or dask/ray once registered).
-Every finished run is appended to ``--results`` (JSON lines) at once; rerunning the same
-command after an interruption resumes without redoing finished runs.
+through joblib on this machine (``--n-jobs``, ``--backend``) or on a Dask cluster
+(``--scheduler local --n-workers N`` starts one here; ``--scheduler tcp://HOST:8786`` joins a
+running scheduler whose workers have visalign_opt installed). Every finished run is appended
+to ``--results`` (JSON lines) at once, by this process only; rerunning the same command after
+an interruption resumes without redoing finished runs, and a run whose worker died is redone
+elsewhere and written once.
 """
 
 import sys
+import time
 
 from visalign_opt._cli_errors import (
     ArgumentParser,
@@ -35,6 +39,11 @@ def main(argv=None) -> int:
                         help="joblib workers (-1: all cores; not 0)")
     parser.add_argument("--backend", type=joblib_backend, default=None,
                         help="joblib backend (default loky)")
+    parser.add_argument("--scheduler", default=None, metavar="local|ADDRESS",
+                        help="run on Dask: 'local' starts a LocalCluster, an address "
+                             "(tcp://host:8786) joins a running scheduler")
+    parser.add_argument("--n-workers", type=positive_int, default=None,
+                        help="worker processes of --scheduler local (default: one per core)")
     parser.add_argument("--results", default="results/monte_carlo.jsonl", type=output_file,
                         help="JSON-lines file the runs are appended to")
     parser.add_argument("--json", default="results/monte_carlo.json", type=output_file,
@@ -49,8 +58,11 @@ def main(argv=None) -> int:
     scenarios = random_scenarios(n, args.seed, perturbed=args.perturbed)
     items = [(s.to_dict(), c) for s in scenarios for c in args.controllers]
     keys = [f"seed{args.seed}/{s.name}/{c}" for s in scenarios for c in args.controllers]
+    t0 = time.perf_counter()
     rows = run_sweep(sweep_task, items, keys, results_path=args.results, n_jobs=args.n_jobs,
-                     backend=args.backend, progress=not args.no_progress)
+                     backend=args.backend, scheduler=args.scheduler, n_workers=args.n_workers,
+                     progress=not args.no_progress)
+    wall = time.perf_counter() - t0
     summary = summarise(rows)
     print(markdown_table(summary, ["controller", "runs", "success_rate", "true_success_rate",
                                    "tact_p50_s",
@@ -61,8 +73,12 @@ def main(argv=None) -> int:
                           "tact p50 [s]", "tact p90 [s]",
                           "tact p99 [s]", "moves (mean)", "one move", "|nᵀf| after hold p90 [N]",
                           "|nᵀf| p99 [N]", "hold drift p99 [µm]"]))
+    print(f"\n{len(items)} runs in {wall:.1f} s of wall time (runs finished earlier and "
+          "resumed from the results file cost nothing)")
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
-                           "perturbed": args.perturbed,
+                           "perturbed": args.perturbed, "wall_s": wall,
+                           "engine": (f"dask:{args.scheduler}" if args.scheduler
+                                      else f"joblib:{args.backend or 'loky'}"),
                            "results_file": args.results})
     return 0
 

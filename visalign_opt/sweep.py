@@ -1,18 +1,24 @@
-"""Resumable parameter sweeps through joblib.
+"""Resumable parameter sweeps: joblib on one machine, ``dask.distributed`` beyond it.
 
 Each finished task is appended to a JSON-lines results file as soon as it completes (one line,
-flushed and fsynced), keyed by the task's ``key``. A sweep that is interrupted — killed, out of
-time, a crashed worker — resumes by running the same call again: tasks whose key is already in
-the file are skipped, and a half-written last line is ignored.
+flushed and fsynced), keyed by the task's ``key``; only this process writes it. A sweep that
+is interrupted — killed, out of time, a crashed worker — resumes by running the same call
+again: tasks whose key is already in the file are skipped, and a half-written last line is
+ignored.
 
-Any joblib backend works (``"loky"`` processes by default, ``"threading"``, or ``"dask"`` /
-``"ray"`` once their joblib integration is registered, which points a sweep at a cluster).
+On one machine the tasks run through joblib (``"loky"`` processes by default, or another
+registered backend). With ``scheduler`` they run on a Dask cluster: ``"local"`` starts a
+``LocalCluster`` of ``n_workers`` single-threaded worker processes, an address
+(``"tcp://host:8786"``) joins a running scheduler. A task whose worker dies is run again on
+another one by the scheduler; its row is still written once (a key already written is never
+written again). Dask comes with the ``cluster`` extra (``pip install visalign_opt[cluster]``).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import uuid
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -21,6 +27,30 @@ from joblib import Parallel, delayed, parallel_config
 
 from ._validate import choice, integer, output_path
 from .exceptions import InputError, ParameterError
+
+#: how long joining a scheduler may take before it is an error [s] (a scheduler that is up
+#: answers in milliseconds; Dask retries a refused connection until then)
+CONNECT_TIMEOUT = 5.0
+#: the configuration and environment of a ``"local"`` cluster's workers (give remote ones the
+#: environment): one thread per native pool, as joblib gives its process workers, and the
+#: worker's own
+#: bookkeeping on its event loop slowed down — the 20 ms tick, the 10 ms stack sampling and
+#: the 0.1-0.5 s monitors wake the loop thread, which then takes the GIL from the task: a
+#: simulated alignment ran 30-50 % slower on a worker than in a plain process (a 300-world
+#: sweep 38 % slower than joblib's)
+WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+WORKER_ENV = {
+    **{name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                              "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")},
+    # the same settings for a remote `dask worker` started with this environment
+    **{"DASK_" + key.upper().replace(".", "__").replace("-", "_"): str(value)
+       for key, value in WORKER_CONFIG.items()},
+}
 
 
 def load_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
@@ -83,6 +113,8 @@ def run_sweep(
     results_path: str | os.PathLike[str],
     n_jobs: int = 1,
     backend: str | None = None,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
     progress: bool = True,
 ) -> list[dict[str, Any]]:
     """Run ``task(item)`` for every item not yet in ``results_path``; return all results.
@@ -92,8 +124,11 @@ def run_sweep(
         items: the work items (e.g. (scenario, controller) pairs).
         keys: a unique string per item, stored as ``"key"`` in each result row.
         results_path: the JSON-lines file results are appended to (created if absent).
-        n_jobs: joblib workers (-1: all cores).
+        n_jobs: joblib workers (-1: all cores); not used with ``scheduler``.
         backend: joblib backend name; None uses joblib's default (loky processes).
+        scheduler: None (joblib), ``"local"`` (a Dask ``LocalCluster`` on this machine) or
+            the address of a running Dask scheduler (``"tcp://host:8786"``).
+        n_workers: worker processes of the ``"local"`` cluster (default: one per core).
         progress: show a tqdm progress bar.
 
     Returns:
@@ -101,8 +136,11 @@ def run_sweep(
 
     Raises:
         ParameterError: ``task`` not callable, ``keys`` not unique strings one per item,
-            ``n_jobs`` 0 or not an integer, an unknown ``backend``.
-        InputError: ``results_path`` cannot be written (checked before any task runs).
+            ``n_jobs`` 0 or not an integer, an unknown ``backend``, ``backend`` with
+            ``scheduler`` (or joblib's ``"dask"`` backend, which needs one), ``n_workers``
+            without ``scheduler="local"``, Dask not installed.
+        InputError: ``results_path`` cannot be written (checked before any task runs), or
+            the scheduler cannot be reached.
     """
     if not callable(task):
         raise ParameterError(f"task must be callable, got {type(task).__name__}", name="task")
@@ -118,6 +156,7 @@ def run_sweep(
     if n_jobs == 0:
         raise ParameterError("n_jobs must be >= 1, or negative for all cores but |n_jobs| - 1 "
                              "(-1: all cores), not 0", name="n_jobs", value=n_jobs)
+    _check_cluster(backend, scheduler, n_workers)
     if backend is not None:
         from joblib.parallel import BACKENDS
 
@@ -133,24 +172,120 @@ def run_sweep(
                          name="results_path") from err
     done = {row["key"]: row for row in load_results(path) if isinstance(row.get("key"), str)}
     todo = [(k, it) for k, it in zip(keys, items, strict=True) if k not in done]
-    if todo:
+    if todo and scheduler is not None:
+        with _dask_client(scheduler, n_workers) as client:
+            _collect(_dask_results(client, task, todo), len(todo), path, done, progress)
+    elif todo:
         config: dict[str, Any] = {"n_jobs": n_jobs}
         if backend is not None:
             config["backend"] = backend
         with parallel_config(**config):
             runner = Parallel(return_as="generator_unordered")
-            results: Iterable[dict[str, Any]] = runner(
-                delayed(_keyed)(task, k, it) for k, it in todo)
-            if progress:
-                from tqdm.auto import tqdm
-
-                results = tqdm(results, total=len(todo), desc="sweep", unit="task",
-                               initial=0, dynamic_ncols=True)
-            for row in results:
-                _append(path, row)
-                done[row["key"]] = row
+            _collect(runner(delayed(_keyed)(task, k, it) for k, it in todo), len(todo), path,
+                     done, progress)
     return [done[k] for k in keys if k in done]
+
+
+def _collect(results: Iterable[dict[str, Any]], total: int, path: Path,
+             done: dict[str, dict[str, Any]], progress: bool) -> None:
+    """Append each finished row once (a key already written is never written again)."""
+    if progress:
+        from tqdm.auto import tqdm
+
+        results = tqdm(results, total=total, desc="sweep", unit="task", dynamic_ncols=True)
+    for row in results:
+        if row["key"] in done:
+            continue
+        _append(path, row)
+        done[row["key"]] = row
+
+
+def _check_cluster(backend: str | None, scheduler: Any, n_workers: Any) -> None:
+    """Refuse inconsistent cluster options before any work starts."""
+    if scheduler is not None:
+        if not isinstance(scheduler, str) or not scheduler.strip():
+            raise ParameterError(f"scheduler must be 'local' or a scheduler address, got "
+                                 f"{scheduler!r}", name="scheduler")
+        if backend is not None:
+            raise ParameterError("give either a joblib backend or a Dask scheduler, not both",
+                                 name="backend")
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise ParameterError("a Dask scheduler needs dask.distributed: pip install "
+                                 "visalign_opt[cluster]", name="scheduler") from None
+    elif backend == "dask":
+        raise ParameterError("joblib's dask backend needs a Dask client: give scheduler='local' "
+                             "or a scheduler address (monte_carlo.py --scheduler)",
+                             name="backend")
+    if n_workers is not None:
+        integer(n_workers, "n_workers", minimum=1, maximum=1024)
+        if scheduler != "local":
+            raise ParameterError("n_workers applies to scheduler='local' only",
+                                 name="n_workers")
+
+
+def _dask_client(scheduler: str, n_workers: int | None) -> Any:
+    """A Dask client: on a new ``LocalCluster``, or joined to the scheduler at an address."""
+    from distributed import Client, LocalCluster
+
+    if scheduler == "local":
+        import dask
+
+        with dask.config.set(WORKER_CONFIG):  # the nannies pass it on to their workers
+            cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1,
+                                   threads_per_worker=1, processes=True,
+                                   dashboard_address=None, env=WORKER_ENV)
+        return _Owned(Client(cluster), cluster)
+    try:
+        return _Owned(Client(scheduler, timeout=CONNECT_TIMEOUT), None)
+    except (OSError, TimeoutError, ValueError) as err:
+        raise InputError(f"cannot reach the Dask scheduler at {scheduler!r}: {err}",
+                         name="scheduler") from None
+
+
+class _Owned:
+    """A client (and the cluster it started), closed together on exit."""
+
+    def __init__(self, client: Any, cluster: Any) -> None:
+        self.client, self.cluster = client, cluster
+
+    def __enter__(self) -> Any:
+        return self.client
+
+    def __exit__(self, *exc: Any) -> None:
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def _dask_results(client: Any, task: Callable[[Any], dict[str, Any]],
+                  todo: list[tuple[str, Any]]) -> Iterable[dict[str, Any]]:
+    """The rows of ``todo`` as the cluster finishes them (a lost worker's tasks rerun)."""
+    from distributed import as_completed
+
+    run = uuid.uuid4().hex[:12]  # this sweep's keys never meet another's on the scheduler
+    futures = client.map(_keyed_single_threaded, [task] * len(todo), [k for k, _ in todo],
+                         [it for _, it in todo], key=[f"sweep-{run}-{k}" for k, _ in todo],
+                         pure=False)
+    for future in as_completed(futures):
+        yield future.result()
 
 
 def _keyed(task: Callable[[Any], dict[str, Any]], key: str, item: Any) -> dict[str, Any]:
     return {"key": key, **task(item)}
+
+
+def _keyed_single_threaded(task: Callable[[Any], dict[str, Any]], key: str, item: Any
+                           ) -> dict[str, Any]:
+    """:func:`_keyed` on a Dask worker, OpenCV's thread pool limited to one thread.
+
+    A Dask worker process runs one task at a time here; OpenCV's pool (and, unless the
+    worker's environment limits them — :data:`WORKER_ENV`, which a ``"local"`` cluster
+    sets — the BLAS and OpenMP ones) would otherwise take every core of the host and fight
+    the other workers. joblib's process workers get the same limits from joblib.
+    """
+    import cv2
+
+    cv2.setNumThreads(1)
+    return _keyed(task, key, item)
