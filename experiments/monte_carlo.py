@@ -11,12 +11,14 @@ elsewhere and written once.
 
 import sys
 import time
+from pathlib import Path
 
 from visalign_opt._cli_errors import (
     ArgumentParser,
     cli_main,
     joblib_backend,
     n_jobs_int,
+    output_dir,
     output_file,
     positive_int,
     seed_int,
@@ -24,7 +26,7 @@ from visalign_opt._cli_errors import (
 from visalign_opt.metrics import summarise, sweep_task
 from visalign_opt.reporting import is_fast, markdown_table, write_json
 from visalign_opt.scenarios import CONTROLLERS, random_scenarios
-from visalign_opt.sweep import run_sweep
+from visalign_opt.sweep import run_sweep, write_parquet
 
 
 @cli_main("monte_carlo.py")
@@ -51,6 +53,11 @@ def main(argv=None) -> int:
     parser.add_argument("--perturbed", action="store_true",
                         help="each world's plant also off the model: limb stiffness and "
                              "friction x0.5-2, masses x0.7-1.3")
+    parser.add_argument("--parquet", default=None, type=output_file, metavar="PATH",
+                        help="also write the rows as a Parquet table (one row per world and "
+                             "controller; needs pyarrow)")
+    parser.add_argument("--plots", default=None, type=output_dir, metavar="DIR",
+                        help="also draw success, tact and internal force per controller")
     parser.add_argument("--fast", action="store_true", help="a handful of scenarios")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
@@ -73,6 +80,12 @@ def main(argv=None) -> int:
                           "tact p50 [s]", "tact p90 [s]",
                           "tact p99 [s]", "moves (mean)", "one move", "|nᵀf| after hold p90 [N]",
                           "|nᵀf| p99 [N]", "hold drift p99 [µm]"]))
+    if args.parquet:
+        print(f"table: {write_parquet(rows, args.parquet)}")
+    if args.plots:
+        from visalign_opt.reporting import plot_sweep
+
+        print(f"figure: {plot_sweep(rows, Path(args.plots) / 'sweep.png')}")
     print(f"\n{len(items)} runs in {wall:.1f} s of wall time (runs finished earlier and "
           "resumed from the results file cost nothing)")
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,

@@ -10,6 +10,9 @@ import sys
 import textwrap
 import time
 
+import pytest
+
+from visalign_opt.exceptions import InputError, ParameterError
 from visalign_opt.sweep import load_results, run_sweep
 
 
@@ -73,3 +76,36 @@ def test_killed_sweep_resumes_without_redoing_or_losing(tmp_path):
     keys = [r["key"] for r in rows]
     assert sorted(keys) == sorted(f"k{i}" for i in range(n))  # nothing lost, nothing twice
     assert set(keys[: len(first)]) == first  # finished rows were kept, not rewritten
+
+
+def test_rows_round_trip_through_parquet_and_draw(tmp_path):
+    """Sweep rows written as Parquet read back equal (nested values as JSON); the figure."""
+    from visalign_opt.reporting import plot_sweep
+    from visalign_opt.sweep import read_parquet, write_parquet
+
+    rows = [{"key": f"k{i}", "controller": ("qp4", "pid3")[i % 2], "success": i != 3,
+             "cycles": 1 + i % 3, "tact_s": 0.2 + 0.01 * i, "hold_final_internal_N": 0.5 - i,
+             "trace": [i, i + 1]} for i in range(8)]
+    rows[5].pop("hold_final_internal_N")  # a key a row lacks is null there
+    back = read_parquet(write_parquet(rows, tmp_path / "rows.parquet"))
+    assert [r["key"] for r in back] == [r["key"] for r in rows]
+    assert back[5]["hold_final_internal_N"] is None
+    assert back[2]["trace"] == "[2, 3]" and back[2]["tact_s"] == pytest.approx(0.22)
+    assert all(b["success"] == r["success"] and b["cycles"] == r["cycles"]
+               for b, r in zip(back, rows, strict=True))
+    assert plot_sweep(back, tmp_path / "sweep.png").stat().st_size > 1000
+
+
+def test_parquet_refuses_what_it_cannot_write_or_read(tmp_path):
+    from visalign_opt.sweep import read_parquet, write_parquet
+
+    with pytest.raises(ParameterError):
+        write_parquet("rows", tmp_path / "r.parquet")
+    with pytest.raises(InputError):
+        write_parquet([{"a": 1}], tmp_path / "r.csv")  # not a .parquet name
+    with pytest.raises(InputError):
+        write_parquet([{"a": 1}, {"a": "x"}], tmp_path / "r.parquet")  # mixed column
+    (tmp_path / "junk.parquet").write_bytes(b"not parquet")
+    for bad in (tmp_path / "missing.parquet", tmp_path / "junk.parquet"):
+        with pytest.raises(InputError):
+            read_parquet(bad)

@@ -84,6 +84,62 @@ def load_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     return rows
 
 
+def write_parquet(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str]) -> Path:
+    """Write sweep rows as a Parquet table, one row per task (needs ``pyarrow``).
+
+    Columns are the union of the rows' keys (a key a row lacks is null there); nested values
+    (lists, dicts) are stored as JSON text. Read it back with :func:`read_parquet`, pandas or
+    any Arrow reader.
+
+    Raises:
+        ParameterError: ``rows`` not a sequence of dicts, or ``pyarrow`` missing.
+        InputError: ``path`` cannot be written, or the rows cannot form a table.
+    """
+    if isinstance(rows, str | bytes | dict) or not isinstance(rows, Sequence) or not all(
+            isinstance(r, dict) for r in rows):
+        raise ParameterError("rows must be a sequence of dicts", name="rows")
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ParameterError("Parquet needs pyarrow: pip install visalign_opt[data]",
+                             name="pyarrow") from None
+    out = output_path(path, "path", suffixes=(".parquet",))
+    columns: dict[str, None] = {}
+    for row in rows:
+        columns.update(dict.fromkeys(row))
+    flat = [{k: (json.dumps(row[k], default=float) if isinstance(row.get(k), list | dict)
+                 else row.get(k)) for k in columns} for row in rows]
+    try:
+        table = pa.Table.from_pylist(flat)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(table, out)
+    except (pa.ArrowException, OSError) as err:
+        raise InputError(f"cannot write the rows to {out}: {err}", name="path") from err
+    return out
+
+
+def read_parquet(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The rows of a table :func:`write_parquet` wrote (nested values stay JSON text).
+
+    Raises:
+        ParameterError: ``pyarrow`` missing.
+        InputError: ``path`` missing or not a Parquet file.
+    """
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ParameterError("Parquet needs pyarrow: pip install visalign_opt[data]",
+                             name="pyarrow") from None
+    if not isinstance(path, str | os.PathLike) or not Path(path).is_file():
+        raise InputError(f"no Parquet file at {path!r}", name="path")
+    try:
+        return pq.read_table(path).to_pylist()
+    except (pa.ArrowException, OSError) as err:
+        raise InputError(f"cannot read {path}: {err}", name="path") from err
+
+
 def _drop_partial_tail(path: Path) -> None:
     """Cut a last line that an interruption left without its newline."""
     if not path.exists():

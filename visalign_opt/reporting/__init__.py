@@ -26,6 +26,7 @@ _LAZY = {
     "plot_joint_errors": "figures",
     "plot_joints": "figures",
     "plot_misalignment": "figures",
+    "plot_sweep": "figures",
     "write_report": "html",
 }
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -163,5 +163,45 @@ def plot_internal_force(results: Mapping[str, AlignmentResult], path: str | Path
     return _save(fig, path)
 
 
+def plot_sweep(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
+    """A sweep per controller: success and one-move shares, tact, internal force after the hold.
+
+    ``rows`` are metric rows (:func:`visalign_opt.sweep.read_parquet` of a sweep's table, or
+    the JSON lines): ``controller``, ``success``, ``cycles``, ``tact_s`` and
+    ``hold_final_internal_N``.
+    """
+    names = sorted({str(r.get("controller")) for r in rows})
+    fig = _figure(figsize=(12, 3.6))
+    share_ax, tact_ax, force_ax = fig.subplots(1, 3)
+    for k, name in enumerate(names):
+        mine = [r for r in rows if str(r.get("controller")) == name]
+        ok = [r for r in mine if r.get("success")]
+        share_ax.bar(k - 0.2, len(ok) / len(mine), 0.4, color="tab:blue",
+                     label="aligned" if k == 0 else None)
+        share_ax.bar(k + 0.2, sum(r.get("cycles") == 1 for r in ok) / len(mine), 0.4,
+                     color="tab:orange", label="in one move" if k == 0 else None)
+        tact = [float(r["tact_s"]) for r in ok if r.get("tact_s") is not None]
+        if tact:
+            tact_ax.hist(tact, bins=30, histtype="step", label=name)
+        force = [abs(float(r["hold_final_internal_N"])) for r in ok
+                 if r.get("hold_final_internal_N") is not None]
+        if force:
+            force_ax.hist(np.maximum(force, 1e-3), bins=np.logspace(-3, 3, 40),
+                          histtype="step", label=name)
+    share_ax.set_xticks(range(len(names)), names)
+    share_ax.set_ylim(0, 1.05)
+    share_ax.set_ylabel("share of the worlds")
+    share_ax.legend(fontsize=8)
+    tact_ax.set_xlabel("tact [s] (aligned runs)")
+    force_ax.set_xscale("log")
+    force_ax.set_xlabel("|nᵀf| after the hold [N]")
+    for ax in (tact_ax, force_ax):
+        ax.set_ylabel("worlds")
+        ax.legend(fontsize=8)
+    for ax in (share_ax, tact_ax, force_ax):
+        ax.grid(True, alpha=0.3)
+    return _save(fig, path)
+
+
 __all__ = ["plot_frames", "plot_internal_force", "plot_joint_errors", "plot_joints",
-           "plot_misalignment"]
+           "plot_misalignment", "plot_sweep"]
