@@ -872,8 +872,18 @@ def loop_cases(tmp: Path) -> Iterator[Case]:
         "task": _square, "items": [1, 2], "keys": ["a", "b"], "results_path": str(sweep_path),
         "n_jobs": 1, "progress": False}, {
         "task": [None, 5], "items": [None, 5, [1]], "keys": [["a", "a"], [1, 2], "ab", None],
-        "n_jobs": bad_int() + [0], "backend": ["nope", 5, ["loky"]],
-        "results_path": bad_paths(tmp), "progress": ["yes"]})
+        "n_jobs": bad_int() + [0], "backend": ["nope", 5, ["loky"], "dask"],
+        "results_path": bad_paths(tmp), "progress": ["yes"], "scheduler": ["", 5, ["local"]],
+        "n_workers": [0, -1, "2", 2.5]})
+    from visalign_opt.sweep import read_parquet, write_parquet
+
+    yield from slots("sweep", "write_parquet", lambda **k: write_parquet(**k),
+                     {"rows": [{"a": 1}], "path": str(tmp / "rows.parquet")}, {
+                         "rows": [None, "rows", [1, 2], {"a": 1}, [{"a": 1}, {"a": "x"}]],
+                         "path": bad_paths(tmp) + [str(tmp / "rows.csv")]})
+    yield from slots("sweep", "read_parquet", lambda p: read_parquet(p),
+                     {"p": str(tmp / "rows.parquet")}, {"p": [None, 5, str(tmp),
+                                                             str(tmp / "no.parquet")]})
     corrupt = tmp / "corrupt.jsonl"
     corrupt.write_bytes(b'{"key": "a", "y": 1}\n[1, 2]\n"text"\n\xff\xfe garbage\n{"key": [1]}\n'
                         b'{"key": "b"')
