@@ -389,7 +389,8 @@ def api_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
         check=lambda p: None if type(p.platform_mass) is float else "not stored as float")
 
     for section in (sim_cases(tmp, rng), vision_api_cases(tmp, rng), loop_cases(tmp),
-                    stick_slip_cases(), reporting_cases(tmp), allocator_cases(),
+                    stick_slip_cases(), source_cases(tmp), reporting_cases(tmp),
+                    allocator_cases(),
                     controller_cases(), trajectory_cases(), loop_function_cases()):
         yield from _guarded(section)
 
@@ -898,6 +899,22 @@ def _square(x: Any) -> dict[str, Any]:
     return {"x": x, "y": x * x}
 
 
+def source_cases(tmp: Path) -> Iterator[Case]:
+    """Frame sources: folders, videos, URLs and camera indices."""
+    from visalign_opt.vision.sources import detect_frames, frame_source
+
+    (tmp / "src_empty").mkdir(exist_ok=True)
+    (tmp / "src_junk.avi").write_bytes(os.urandom(500))
+    yield from slots("vision", "frame_source", lambda **k: frame_source(**k),
+                     {"source": str(tmp)}, {
+                         "source": [None, True, 3.5, [1], str(tmp / "src_empty"),
+                                    str(tmp / "src_junk.avi"), str(tmp / "none.mp4"), "97",
+                                    str(tmp / "x.txt")],
+                         "fps": bad_positive()})
+    yield from slots("vision", "detect_frames", lambda **k: list(detect_frames([], **k)), {},
+                     {"workers": bad_int(1, 256)}, optional=("workers",))
+
+
 def stick_slip_cases() -> Iterator[Case]:
     """The stick-slip counter."""
     from visalign_opt.stick_slip import stick_slip
@@ -1197,6 +1214,17 @@ def cli_cases(tmp: Path) -> Iterator[Case]:
         for v in values:
             yield cli(["detect", str(good), flag, v])
     yield cli(["detect", str(junk), "--debug"])
+    empty = tmp / "cli_empty_folder"
+    empty.mkdir(exist_ok=True)
+    frames_dir = tmp / "cli_frames"
+    frames_dir.mkdir(exist_ok=True)
+    write_image(frames_dir / "f0.png", img)
+    write_image(frames_dir / "f1.png", np.full((480, 640), 180, np.uint8))
+    (tmp / "cli_junk.avi").write_bytes(os.urandom(300))
+    for source in (str(empty), str(tmp / "cli_junk.avi"), str(tmp / "missing.mkv"), "99"):
+        yield cli(["detect", source])
+    yield cli(["detect", str(frames_dir), "--json"], (1,))  # one frame without marks
+    yield cli(["detect", str(frames_dir), "--overlay", str(tmp / "ov.png")])
     yield cli(["--debug", "detect", str(junk)])
     # align
     for flag, values in (("--dx-um", bad_numbers), ("--dphi-urad", ["nan", "x"]),

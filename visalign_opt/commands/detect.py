@@ -1,4 +1,9 @@
-"""``visalign detect IMAGE [--json] [--overlay OUT.png]``: find the marks in an image file."""
+"""``visalign detect IMAGE|FOLDER|VIDEO [--json] [--overlay OUT.png]``: find the marks.
+
+One image file gives one detection; a folder of frames, a video file, a stream URL or a
+camera index (:mod:`visalign_opt.vision.sources`) gives one per frame — a line each (a JSON
+object each with ``--json``), with a progress bar on stderr.
+"""
 
 from __future__ import annotations
 
@@ -13,7 +18,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     """Register the detect arguments."""
     from .._cli_errors import output_image, positive_float
 
-    parser.add_argument("image", help="PNG, TIFF or BMP file (8 or 16 bit; colour -> grey)")
+    parser.add_argument("image", help="PNG, TIFF or BMP file (8 or 16 bit; colour -> grey), or "
+                                      "a folder of them, a video file, a URL or a camera index")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.add_argument("--overlay", metavar="OUT.png", type=output_image,
                         help="write a picture with the detected ring, cross and angle")
@@ -25,13 +31,48 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="marks darker or brighter than the background (default dark)")
 
 
+def run_frames(args: argparse.Namespace, spec: object) -> int:
+    """One detection per frame of a folder, video, URL or camera; exit 0 only when all found."""
+    import sys
+
+    from tqdm.auto import tqdm
+
+    from ..exceptions import ParameterError
+    from ..vision.sources import detect_frames, frame_source
+
+    if args.overlay:
+        raise ParameterError("--overlay applies to one image, not to a folder or video",
+                             name="overlay")
+    frames = frame_source(args.image)
+    missed = 0
+    # a progress bar on a terminal only: piped or logged, stderr keeps to the one-line errors
+    bar = tqdm(total=len(frames) or None, unit="frame", file=sys.stderr, dynamic_ncols=True,
+               disable=None)
+    with bar:
+        for frame, det in detect_frames(frames, spec, method=args.method):
+            bar.update()
+            missed += not det.ok
+            if args.json:
+                print(json.dumps({"index": frame.index, "t_s": frame.t, "name": frame.name,
+                                  **det.to_dict()}))
+            else:
+                ring = "-" if det.circle is None else f"({det.circle[0]:.3f}, {det.circle[1]:.3f})"
+                cross = "-" if det.cross is None else f"({det.cross[0]:.3f}, {det.cross[1]:.3f})"
+                print(f"{frame.index:6d} {frame.t:9.3f} s  {det.status:10s} ring {ring} px  "
+                      f"cross {cross} px")
+    return 0 if missed == 0 else 1
+
+
 def run(args: argparse.Namespace) -> int:
     """Detect, print px and µm, optionally write the overlay; exit 0 only when found."""
     from .._cli_errors import native_stderr_silenced
     from ..vision import Camera, MarkSpec, detect_marks
     from ..vision.imageio import overlay, read_image, write_image
+    from ..vision.sources import is_frame_source
 
     spec = MarkSpec(polarity=args.polarity, pixel_pitch=args.pitch_um * 1e-6)
+    if is_frame_source(args.image):
+        return run_frames(args, spec)
     with native_stderr_silenced():  # a corrupt file is reported once, in one line
         image = read_image(args.image)
     det = detect_marks(image, spec, method=args.method)

@@ -1,0 +1,201 @@
+"""Frame sources beyond single image files: a folder of recorded frames, a video, a camera.
+
+:func:`frame_source` opens what a user points at — a folder of PNG/TIFF/BMP frames (sorted by
+name, 8 or 16 bit), a video file, a stream URL or a camera device index — as an iterable of
+:class:`Frame` (index, timestamp, grey image). :func:`detect_frames` runs the mark detector
+over one. A lossless codec keeps sub-pixel accuracy — raw 8-bit grey (``Y800``, the fastest
+to decode) or FFV1 (``benchmarks/video_detect.py`` measures both); a lossy one (MJPG, H.264)
+costs it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .._validate import integer, positive
+from ..exceptions import InputError
+from .imageio import SUFFIXES, _quiet_codecs, read_image
+
+#: file names taken as videos
+VIDEO_SUFFIXES = (".avi", ".mkv", ".mp4", ".mov", ".webm", ".mjpeg")
+#: prefixes taken as stream URLs
+STREAM_PREFIXES = ("rtsp://", "rtmp://", "http://", "https://", "udp://", "tcp://")
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One frame of a source.
+
+    Attributes:
+        index: position in the source, from 0.
+        t: timestamp [s]: the video's own, or ``index / fps`` for a folder.
+        image: the grey frame, 2-D, uint8 or uint16.
+        name: the file name (a folder) or ``"frame N"``.
+    """
+
+    index: int
+    t: float
+    image: np.ndarray
+    name: str
+
+
+class FolderFrames:
+    """The image files of a folder, in name order, as frames ``fps`` apart.
+
+    Raises:
+        InputError: not a folder, or no PNG/TIFF/BMP file in it.
+    """
+
+    def __init__(self, folder: str | os.PathLike[str], *, fps: float = 15.0) -> None:
+        self.folder = Path(folder)
+        if not self.folder.is_dir():
+            raise InputError(f"no such folder: {self.folder}", name="source")
+        self.fps = positive(fps, "fps")
+        self.files = sorted(p for p in self.folder.iterdir()
+                            if p.is_file() and p.suffix.lower() in SUFFIXES)
+        if not self.files:
+            raise InputError(f"no {'/'.join(SUFFIXES)} frames in {self.folder}", name="source")
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def __iter__(self) -> Iterator[Frame]:
+        for i, path in enumerate(self.files):
+            yield Frame(i, i / self.fps, read_image(path), path.name)
+
+
+class VideoFrames:
+    """The frames of a video file, a stream or a camera, through ``cv2.VideoCapture``.
+
+    Colour frames are converted to grey. The timestamp is the capture's own position
+    (``CAP_PROP_POS_MSEC``) where it has one, else ``index / fps``.
+
+    Raises:
+        InputError: the source cannot be opened.
+    """
+
+    def __init__(self, source: str | int, *, fps: float = 15.0) -> None:
+        self.source = source
+        self.fps = positive(fps, "fps")
+        with _quiet_codecs():
+            capture = cv2.VideoCapture(source)
+            opened = capture.isOpened()
+            ok = opened and capture.grab()  # a file OpenCV cannot decode opens but gives none
+        capture.release()
+        if not ok:
+            raise InputError(f"cannot open the video source {source!r} (missing, not a video, "
+                             "or no codec for it)", name="source")
+
+    def __len__(self) -> int:
+        capture = cv2.VideoCapture(self.source)
+        n = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+        capture.release()
+        return max(n, 0)  # a stream or camera does not know: 0
+
+    def __iter__(self) -> Iterator[Frame]:
+        capture = cv2.VideoCapture(self.source)
+        try:
+            index = 0
+            while True:
+                with _quiet_codecs():
+                    ok, image = capture.read()
+                if not ok:
+                    return
+                if image.ndim == 3:
+                    image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+                msec = capture.get(cv2.CAP_PROP_POS_MSEC)
+                t = msec * 1e-3 if msec > 0 or index == 0 else index / self.fps
+                yield Frame(index, float(t), np.ascontiguousarray(image), f"frame {index}")
+                index += 1
+        finally:
+            capture.release()
+
+
+def frame_source(source: Any, *, fps: float = 15.0) -> FolderFrames | VideoFrames:
+    """Open a folder of frames, a video file, a stream URL or a camera index.
+
+    Args:
+        source: a folder path, a video file (``VIDEO_SUFFIXES``), a URL
+            (``STREAM_PREFIXES``), or a camera device index (an int or a string of digits).
+        fps: frame rate for the timestamps of a folder (and of a video without its own).
+
+    Raises:
+        InputError: the source does not exist or cannot be opened.
+    """
+    if isinstance(source, bool) or not isinstance(source, str | int | os.PathLike):
+        raise InputError(f"source must be a folder, a video, a URL or a camera index, got "
+                         f"{source!r}", name="source")
+    if isinstance(source, int) or (isinstance(source, str) and source.isdigit()):
+        return VideoFrames(int(source), fps=fps)
+    text = os.fspath(source)
+    if text.startswith(STREAM_PREFIXES):
+        return VideoFrames(text, fps=fps)
+    path = Path(text)
+    if path.is_dir():
+        return FolderFrames(path, fps=fps)
+    if path.suffix.lower() in VIDEO_SUFFIXES:
+        if not path.is_file():
+            raise InputError(f"no such video file: {path}", name="source")
+        return VideoFrames(text, fps=fps)
+    raise InputError(f"{text!r} is not a folder, a video ({', '.join(VIDEO_SUFFIXES)}), a URL "
+                     "or a camera index", name="source")
+
+
+def is_frame_source(source: Any) -> bool:
+    """Whether ``source`` names a folder, a video, a URL or a camera index (not one image)."""
+    if isinstance(source, int) and not isinstance(source, bool):
+        return True
+    if not isinstance(source, str | os.PathLike):
+        return False
+    text = os.fspath(source)
+    return (text.isdigit() or text.startswith(STREAM_PREFIXES) or Path(text).is_dir()
+            or Path(text).suffix.lower() in VIDEO_SUFFIXES)
+
+
+def detect_frames(frames: Any, spec: Any = None, *, method: str = "subpixel",
+                  workers: int | None = None) -> Iterator[tuple[Frame, Any]]:
+    """(frame, :class:`~visalign_opt.vision.MarkDetection`) for every frame, in order.
+
+    Frames are decoded here and detected by ``workers`` processes (default: one per core;
+    forked where the platform can, so they start at once with the detector already loaded;
+    threads elsewhere), at most two frames per worker in flight, so a long video never sits
+    in memory. ``workers=1`` detects in this process.
+    """
+    import multiprocessing
+    from collections import deque
+    from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
+
+    from .detect import detect_marks
+
+    n = integer(os.cpu_count() or 1 if workers is None else workers, "workers", minimum=1,
+                maximum=256)
+    if n == 1:
+        for frame in frames:
+            yield frame, detect_marks(frame.image, spec, method=method)
+        return
+    pool: Executor
+    if "fork" in multiprocessing.get_all_start_methods():
+        pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("fork"))
+    else:  # pragma: no cover - platforms without fork
+        pool = ThreadPoolExecutor(max_workers=n)
+    with pool:
+        pending: deque[tuple[Frame, Any]] = deque()
+        for frame in frames:
+            pending.append((frame, pool.submit(detect_marks, frame.image, spec, method=method)))
+            if len(pending) >= 2 * n:
+                done, future = pending.popleft()
+                yield done, future.result()
+        while pending:
+            done, future = pending.popleft()
+            yield done, future.result()
+
+
+__all__ = ["STREAM_PREFIXES", "VIDEO_SUFFIXES", "FolderFrames", "Frame", "VideoFrames",
+           "detect_frames", "frame_source", "is_frame_source"]
