@@ -21,6 +21,7 @@ import numpy as np
 
 from .._validate import integer, positive
 from ..exceptions import InputError
+from .detect import detect_marks
 from .imageio import SUFFIXES, _quiet_codecs, read_image
 
 #: file names taken as videos
@@ -171,8 +172,6 @@ def detect_frames(frames: Any, spec: Any = None, *, method: str = "subpixel",
     import multiprocessing
     from collections import deque
     from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
-
-    from .detect import detect_marks
 
     n = integer(os.cpu_count() or 1 if workers is None else workers, "workers", minimum=1,
                 maximum=256)
