@@ -121,11 +121,11 @@ def vision_timing(results: dict, repeats: int) -> dict:
 
     from visalign_opt.vision import detect_marks
 
-    looks = [(c.images, res) for res in results.values() for c in res.cycles if c.images]
+    looks = [c.images for res in results.values() for c in res.cycles if c.images]
     out = {}
     for method in ("paper", "ncc", "pc", "subpixel"):
         times = []
-        for images, _ in looks:
+        for images in looks:
             for _ in range(repeats):
                 t0 = time.perf_counter()
                 for image in images:

@@ -31,6 +31,14 @@ from .stage import Stage, paper_stage
 #: the paper's Fig. 14 rotation: h(cos φ + sin φ − 1)/2 = −617.6 µm at h = 0.15 m
 FIG14_PHI = math.asin((1.0 - 2.0 * 617.6e-6 / 0.15) / math.sqrt(2.0)) - math.pi / 4.0
 
+def _vector(value: Any, name: str, size: int) -> tuple[float, ...]:
+    """A finite vector of ``size`` floats, as a tuple; a :class:`ParameterError` otherwise."""
+    try:
+        return tuple(float(v) for v in as_array(value, name, (size,)))
+    except InputError as err:
+        raise ParameterError(str(err), name=name) from None
+
+
 @dataclass(frozen=True)
 class LoopTuning:
     """The look-and-move loop's tuned constants, in one place.
@@ -93,11 +101,8 @@ class LoopTuning:
         object.__setattr__(self, "backlash_preload",
                            positive(self.backlash_preload, "backlash_preload", allow_zero=True))
         for name in ("fast_limits", "force_limits"):
-            try:
-                limits = as_array(getattr(self, name), name, (3,))
-            except InputError as err:
-                raise ParameterError(str(err), name=name) from None
-            object.__setattr__(self, name, tuple(positive(float(v), name) for v in limits))
+            object.__setattr__(self, name, tuple(positive(v, name)
+                                                 for v in _vector(getattr(self, name), name, 3)))
 
     @property
     def qp_options(self) -> dict[str, Any]:
@@ -130,7 +135,7 @@ class Scenario:
             centre (x, y) [m]: the mark pairs sit at ``DEFAULT_MARKS + marks_offset`` and the
             cameras are centred on them.
         camera_scale: true object-side pixel pitch of the cameras relative to the datasheet
-            value (1.0056: the lenses magnify 0.56 % less than specified). Recipes that
+            value (1.0059: every offset the lenses show is 0.59 % smaller). Recipes that
             calibrate their cameras measure with the true pitch; the paper's recipe
             (``nominal_cameras``) with the datasheet one.
         payload_mass: a known payload on the platform [kg] (the controllers' model carries it
@@ -175,11 +180,7 @@ class Scenario:
         for name in ("dx", "dy", "dphi", "base_offset_u", "qp_preload"):
             object.__setattr__(self, name, finite(getattr(self, name), name))
         for name, size in (("marks_offset", 2), ("process_force", 3)):
-            try:
-                vector = as_array(getattr(self, name), name, (size,))
-            except InputError as err:
-                raise ParameterError(str(err), name=name) from None
-            object.__setattr__(self, name, tuple(float(v) for v in vector))
+            object.__setattr__(self, name, _vector(getattr(self, name), name, size))
         object.__setattr__(self, "process_start", finite(self.process_start, "process_start"))
         if not isinstance(self.plan_to_force_limits, bool):
             raise ParameterError(f"plan_to_force_limits must be a bool, got "

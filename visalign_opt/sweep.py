@@ -16,10 +16,11 @@ written again). Dask comes with the ``cluster`` extra (``pip install visalign_op
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import uuid
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +85,17 @@ def load_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     return rows
 
 
+def _pyarrow() -> tuple[Any, Any]:
+    """``pyarrow`` and ``pyarrow.parquet``; a :class:`ParameterError` when not installed."""
+    try:
+        import pyarrow
+        import pyarrow.parquet
+    except ImportError:
+        raise ParameterError("Parquet needs pyarrow: pip install visalign_opt[data]",
+                             name="pyarrow") from None
+    return pyarrow, pyarrow.parquet
+
+
 def write_parquet(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str]) -> Path:
     """Write sweep rows as a Parquet table, one row per task (needs ``pyarrow``).
 
@@ -98,12 +110,7 @@ def write_parquet(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str]) 
     if isinstance(rows, str | bytes | dict) or not isinstance(rows, Sequence) or not all(
             isinstance(r, dict) for r in rows):
         raise ParameterError("rows must be a sequence of dicts", name="rows")
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:
-        raise ParameterError("Parquet needs pyarrow: pip install visalign_opt[data]",
-                             name="pyarrow") from None
+    pa, pq = _pyarrow()
     out = output_path(path, "path", suffixes=(".parquet",))
     columns: dict[str, None] = {}
     for row in rows:
@@ -126,12 +133,7 @@ def read_parquet(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
         ParameterError: ``pyarrow`` missing.
         InputError: ``path`` missing or not a Parquet file.
     """
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:
-        raise ParameterError("Parquet needs pyarrow: pip install visalign_opt[data]",
-                             name="pyarrow") from None
+    pa, pq = _pyarrow()
     if not isinstance(path, str | os.PathLike) or not Path(path).is_file():
         raise InputError(f"no Parquet file at {path!r}", name="path")
     try:
@@ -281,8 +283,12 @@ def _check_cluster(backend: str | None, scheduler: Any, n_workers: Any) -> None:
                                  name="n_workers")
 
 
-def _dask_client(scheduler: str, n_workers: int | None) -> Any:
-    """A Dask client: on a new ``LocalCluster``, or joined to the scheduler at an address."""
+@contextlib.contextmanager
+def _dask_client(scheduler: str, n_workers: int | None) -> Iterator[Any]:
+    """A Dask client, closed on exit (with the ``LocalCluster`` it started, if any).
+
+    ``scheduler`` ``"local"`` starts a cluster here; an address joins a running scheduler.
+    """
     from distributed import Client, LocalCluster
 
     if scheduler == "local":
@@ -292,27 +298,16 @@ def _dask_client(scheduler: str, n_workers: int | None) -> Any:
             cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1,
                                    threads_per_worker=1, processes=True,
                                    dashboard_address=None, env=WORKER_ENV)
-        return _Owned(Client(cluster), cluster)
+        with cluster, Client(cluster) as client:
+            yield client
+        return
     try:
-        return _Owned(Client(scheduler, timeout=CONNECT_TIMEOUT), None)
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT)
     except (OSError, TimeoutError, ValueError) as err:
         raise InputError(f"cannot reach the Dask scheduler at {scheduler!r}: {err}",
                          name="scheduler") from None
-
-
-class _Owned:
-    """A client (and the cluster it started), closed together on exit."""
-
-    def __init__(self, client: Any, cluster: Any) -> None:
-        self.client, self.cluster = client, cluster
-
-    def __enter__(self) -> Any:
-        return self.client
-
-    def __exit__(self, *exc: Any) -> None:
-        self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+    with client:
+        yield client
 
 
 def _dask_results(client: Any, task: Callable[[Any], dict[str, Any]],

@@ -115,11 +115,11 @@ class Family:
     recipes: tuple[str | ControllerRecipe, ...] = tuple(CONTROLLERS)
 
 
-def _failed(base: str, axis: str, axes: int) -> ControllerRecipe:
+def _failed(base: str, axis: str) -> ControllerRecipe:
     """``base``'s recipe with the drive of ``axis`` failed (reported: the controller knows)."""
     chosen = CONTROLLERS[base]
-    lost = ((*chosen.unpowered, axis) if chosen.unpowered else (axis,))
-    return replace(chosen, name=f"{base} {axis} failed", axes=axes, unpowered=lost,
+    lost = (*(chosen.unpowered or ()), axis)
+    return replace(chosen, name=f"{base} {axis} failed", axes=4 - len(lost), unpowered=lost,
                    description=f"{chosen.description}; the {axis} drive failed")
 
 
@@ -149,9 +149,8 @@ FAMILIES: dict[str, Family] = {f.name: f for f in (
     Family("drive failure", "one drive fails between two panels of a sequence and reports its "
            "fault: the 4-axis stage goes on with three, the 3-axis one has two left",
            (Scenario("one drive failed"),),
-           ("qp4", _failed("qp4", "V", 3),
-            _failed("qp4", "U", 3), _failed("qp4", "X", 3), _failed("pid4", "V", 3),
-            _failed("qp3", "V", 2))),
+           ("qp4", _failed("qp4", "V"), _failed("qp4", "U"), _failed("qp4", "X"),
+            _failed("pid4", "V"), _failed("qp3", "V"))),
     Family("geometry", "geometric errors of the stage (base point, size): internal force "
            "during the moves and after the hold",
            (Scenario("U base +20 µm", base_offset_u=20e-6),

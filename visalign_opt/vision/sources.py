@@ -119,6 +119,22 @@ class VideoFrames:
             capture.release()
 
 
+def _kind(source: Any) -> str | None:
+    """What ``source`` names: ``"camera"``, ``"stream"``, ``"folder"``, ``"video"`` or None."""
+    if isinstance(source, int) and not isinstance(source, bool):
+        return "camera"
+    if not isinstance(source, str | os.PathLike):
+        return None
+    text = os.fspath(source)
+    if text.isdigit():
+        return "camera"
+    if text.startswith(STREAM_PREFIXES):
+        return "stream"
+    if Path(text).is_dir():
+        return "folder"
+    return "video" if Path(text).suffix.lower() in VIDEO_SUFFIXES else None
+
+
 def frame_source(source: Any, *, fps: float = 15.0) -> FolderFrames | VideoFrames:
     """Open a folder of frames, a video file, a stream URL or a camera index.
 
@@ -130,34 +146,25 @@ def frame_source(source: Any, *, fps: float = 15.0) -> FolderFrames | VideoFrame
     Raises:
         InputError: the source does not exist or cannot be opened.
     """
+    kind = _kind(source)
+    if kind == "camera":
+        return VideoFrames(int(source), fps=fps)
+    if kind == "folder":
+        return FolderFrames(source, fps=fps)
+    if kind == "video" and not Path(source).is_file():
+        raise InputError(f"no such video file: {os.fspath(source)}", name="source")
+    if kind in ("video", "stream"):
+        return VideoFrames(os.fspath(source), fps=fps)
     if isinstance(source, bool) or not isinstance(source, str | int | os.PathLike):
         raise InputError(f"source must be a folder, a video, a URL or a camera index, got "
                          f"{source!r}", name="source")
-    if isinstance(source, int) or (isinstance(source, str) and source.isdigit()):
-        return VideoFrames(int(source), fps=fps)
-    text = os.fspath(source)
-    if text.startswith(STREAM_PREFIXES):
-        return VideoFrames(text, fps=fps)
-    path = Path(text)
-    if path.is_dir():
-        return FolderFrames(path, fps=fps)
-    if path.suffix.lower() in VIDEO_SUFFIXES:
-        if not path.is_file():
-            raise InputError(f"no such video file: {path}", name="source")
-        return VideoFrames(text, fps=fps)
-    raise InputError(f"{text!r} is not a folder, a video ({', '.join(VIDEO_SUFFIXES)}), a URL "
-                     "or a camera index", name="source")
+    raise InputError(f"{str(source)!r} is not a folder, a video "
+                     f"({', '.join(VIDEO_SUFFIXES)}), a URL or a camera index", name="source")
 
 
 def is_frame_source(source: Any) -> bool:
     """Whether ``source`` names a folder, a video, a URL or a camera index (not one image)."""
-    if isinstance(source, int) and not isinstance(source, bool):
-        return True
-    if not isinstance(source, str | os.PathLike):
-        return False
-    text = os.fspath(source)
-    return (text.isdigit() or text.startswith(STREAM_PREFIXES) or Path(text).is_dir()
-            or Path(text).suffix.lower() in VIDEO_SUFFIXES)
+    return _kind(source) is not None
 
 
 def detect_frames(frames: Any, spec: Any = None, *, method: str = "subpixel",
