@@ -389,8 +389,8 @@ def api_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
         check=lambda p: None if type(p.platform_mass) is float else "not stored as float")
 
     for section in (sim_cases(tmp, rng), vision_api_cases(tmp, rng), loop_cases(tmp),
-                    stick_slip_cases(), source_cases(tmp), reporting_cases(tmp),
-                    allocator_cases(),
+                    stick_slip_cases(), source_cases(tmp), record_cases(tmp),
+                    reporting_cases(tmp), allocator_cases(),
                     controller_cases(), trajectory_cases(), loop_function_cases()):
         yield from _guarded(section)
 
@@ -915,6 +915,48 @@ def source_cases(tmp: Path) -> Iterator[Case]:
                      {"workers": bad_int(1, 256)}, optional=("workers",))
 
 
+def record_cases(tmp: Path) -> Iterator[Case]:
+    """Recorded runs (align's record=, load_run, replay_run) and the SourceRig."""
+    import json
+
+    from visalign_opt.loop import align, load_run, replay_run
+    from visalign_opt.scenarios import Scenario, build_setup
+    from visalign_opt.vision import SourceRig
+
+    setup = build_setup(Scenario(), "pid4")
+    valid = {"plant": setup.plant, "scene": setup.scene, "controller": setup.controller,
+             "plan": setup.plan, "max_cycles": 1}
+    (tmp / "rec_full").mkdir(exist_ok=True)
+    (tmp / "rec_full" / "x").write_text("x")
+    yield from slots("loop", "align[record]", lambda **k: align(**k), valid, {
+        "record": [p for p in bad_paths(tmp, kind="dir") if p is not None]
+        + [str(tmp / "rec_full"), 5, b"x"]})
+    run = tmp / "rec_run"
+    if not run.exists():
+        align(**{**valid, "plant": build_setup(Scenario(), "pid4").plant}, record=run)
+    broken = []
+    for k, text in enumerate(("", "[]", "{not json", json.dumps({"format": "visalign-run"}),
+                              json.dumps({"format": "visalign-run", "version": 1}),
+                              (run / "run.json").read_text().replace('"cameras"', '"camz"'))):
+        (tmp / f"rec_bad{k}").mkdir(exist_ok=True)
+        (tmp / f"rec_bad{k}" / "run.json").write_text(text)
+        broken.append(str(tmp / f"rec_bad{k}"))
+    yield from slots("loop", "load_run", lambda **k: load_run(**k), {"path": str(run)},
+                     {"path": [None, 5, str(tmp / "nothing"), str(tmp), *broken]})
+    yield from slots("loop", "replay_run", lambda **k: replay_run(**k), {"run": str(run)},
+                     {"run": [None, 5, *broken], "tolerance": bad_positive(allow_zero=True),
+                      "detector": [5, "x", [print], [print] * 3]}, optional=("detector",))
+    scene = setup.scene
+    folders = [str(run / "frames" / "camera-1"), str(run / "frames" / "camera-2")]
+    yield from slots("vision", "SourceRig", lambda **k: SourceRig(**k),
+                     {"cameras": scene.cameras, "specs": scene.specs, "sources": folders}, {
+                         "cameras": [None, [1, 2], "cam", scene.cameras[:1]],
+                         "specs": [None, [1, 2], scene.specs[:1]],
+                         "sources": [None, "ab", folders[:1], [str(tmp / "none"), folders[1]],
+                                     [3.5, 4.5], [[1], [2]]],
+                         "truth": [5, "x"], "fps": bad_positive()}, optional=("truth",))
+
+
 def stick_slip_cases() -> Iterator[Case]:
     """The stick-slip counter."""
     from visalign_opt.stick_slip import stick_slip
@@ -1236,6 +1278,12 @@ def cli_cases(tmp: Path) -> Iterator[Case]:
         for v in values:
             yield cli(["align", flag, v])
     yield cli(["align", "--dx-um", "1e9"], (1,))
+    for v in dirs:  # a new folder under a file, or the file itself
+        yield cli(["align", "--max-cycles", "1", "--record", v])
+    for v in ("", str(tmp), str(tmp / "missing"), str(good)):
+        yield cli(["replay", v])
+    for v in bad_numbers + ["-1"]:
+        yield cli(["replay", str(tmp), "--tolerance", v])
     yield cli(["align", "--dx-um", "2500", "--dphi-urad", "7000"], (1,))
     # compare, demo, bench
     for v in files:

@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "detect": "find the ring and cross centres in an image file",
     "align": "run one look-and-move alignment on the simulated stage",
     "compare": "compare 3-axis and 4-axis control on the same scenarios",
+    "replay": "detect and measure again on a recorded run's frames; report any difference",
     "bench": "run a benchmark of a source checkout: kinematics, vision, plant, qp, trajectory, "
              "servo_margins, servo_steps or fuzz",
 }

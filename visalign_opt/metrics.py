@@ -22,7 +22,8 @@ def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
     """The comparison metrics of one run (SI units, with µm/µrad copies for reports).
 
     Raises:
-        ParameterError: ``result`` is not an AlignmentResult or ``setup`` not a Setup.
+        ParameterError: ``result`` is not an AlignmentResult or ``setup`` not a Setup, or the
+            run has no true misalignment (a rig that does not know it).
     """
     if not isinstance(result, AlignmentResult):
         raise ParameterError(f"result must be an AlignmentResult, got {type(result).__name__}",
@@ -31,6 +32,9 @@ def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
         raise ParameterError(f"setup must be a Setup, got {type(setup).__name__}", name="setup")
     traces = result.traces()
     final = result.final_true
+    if final is None:
+        raise ParameterError("metrics need the true misalignment, which this run's rig did not "
+                             "know (real cameras)", name="result")
     out: dict[str, Any] = {
         "success": bool(result.success), "reason": str(result.reason), "cycles": result.n_moves,
         # the true residual the user is left with: after the hold, measured by a final look

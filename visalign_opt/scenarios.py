@@ -12,6 +12,7 @@ tuned constants are one documented object, :data:`TUNING`.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
@@ -597,10 +598,12 @@ def _warm_up_detector(scene: Any) -> None:
 def run_scenario(scenario: Scenario, controller: str | ControllerRecipe, *,
                  tolerance: Tolerance | None = None,
                  max_cycles: int = 5, keep_images: bool = False,
-                 final_hold: float | None = None) -> tuple[AlignmentResult, dict[str, Any]]:
+                 final_hold: float | None = None, record: str | os.PathLike[str] | None = None
+                 ) -> tuple[AlignmentResult, dict[str, Any]]:
     """Align one scenario with one controller; return the result and its metrics.
 
-    ``tolerance`` and ``final_hold`` [s] default to ``TUNING``'s.
+    ``tolerance`` and ``final_hold`` [s] default to ``TUNING``'s; ``record``: a new folder to
+    write the run to (see :func:`~visalign_opt.loop.align`; it keeps the images).
 
     Raises:
         ParameterError: a bad scenario, controller name or loop argument (see
@@ -621,8 +624,8 @@ def run_scenario(scenario: Scenario, controller: str | ControllerRecipe, *,
     result = align(setup.plant, setup.scene, setup.controller, setup.plan,
                    estimator=setup.estimator, fit=setup.fit,
                    tolerance=TUNING.tolerance if tolerance is None else tolerance,
-                   max_cycles=max_cycles, keep_images=keep_images, final_hold=final_hold,
-                   coarse_fraction=TUNING.coarse_fraction)
+                   max_cycles=max_cycles, keep_images=keep_images or record is not None,
+                   final_hold=final_hold, coarse_fraction=TUNING.coarse_fraction, record=record)
     return result, metrics(result, setup)
 
 

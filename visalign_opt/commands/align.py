@@ -41,6 +41,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=seed_int, default=0, help="seed of the camera noise")
     parser.add_argument("--json", metavar="PATH", type=output_file,
                         help="write the metrics as JSON")
+    parser.add_argument("--record", metavar="FOLDER",
+                        help="write the run (frames, detections, commands, encoder traces) to "
+                             "this new folder; visalign replay FOLDER re-runs its vision")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,7 +55,8 @@ def run(args: argparse.Namespace) -> int:
                         dphi=args.dphi_urad * 1e-6, base_offset_u=args.base_offset_um * 1e-6,
                         friction_scale=args.friction_scale, backlash=args.backlash_um * 1e-6,
                         qp_preload=args.preload, seed=args.seed)
-    result, metrics = run_scenario(scenario, args.controller, max_cycles=args.max_cycles)
+    result, metrics = run_scenario(scenario, args.controller, max_cycles=args.max_cycles,
+                                   record=args.record)
     print(result.report())
     if args.json:
         write_text(Path(args.json), json.dumps({"scenario": scenario.to_dict(),

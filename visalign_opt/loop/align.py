@@ -14,9 +14,10 @@ machine), planning (wall time of the planner), motion (the trajectory's duration
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,7 +34,11 @@ from ..exceptions import (
 from ..pose import Pose2D
 from ..stage import Stage, misalignment, misalignment_paper
 from .protocols import CameraRig, Controller, Plant
+from .record import new_run_folder, write_run
 from .results import AlignmentResult, Cycle, Reason, RunSummary, Tolerance, Traces, TrackResult
+
+if TYPE_CHECKING:
+    from ..vision.camera import Camera
 
 #: longest control period a simulation loop accepts [s]
 MAX_PERIOD = 1e-2
@@ -73,30 +78,55 @@ def measure_misalignment(rig: CameraRig, images: Sequence[np.ndarray],
         fit: one of :data:`FITS`.
 
     Returns:
-        (correction, detections): with ``fit="rigid"`` the rigid move of the mask marks onto
-        the panel marks about the platform's current centre (``pose_estimate``'s
-        translation); with ``"paper"`` the paper's midpoint misalignment, which is that move
-        only when the marks' midpoint is the rotation centre.
+        (correction, detections): see :func:`fit_misalignment`.
 
     Raises:
         MarkNotFound: a camera's frame does not give both marks.
         MisalignmentError: the marks cannot define a correction.
     """
-    detections, mask, panel = [], [], []
-    for camera, image, detector in zip(rig.cameras, images, detectors, strict=True):
-        det = detector(image)
-        detections.append(det)
+    detections = detect_all(images, detectors)
+    return fit_misalignment(rig.cameras, detections, pose_estimate, fit=fit), detections
+
+
+def detect_all(images: Sequence[np.ndarray], detectors: Sequence[Detector]) -> tuple[Any, ...]:
+    """Each camera's detection: ``detectors[k](images[k])`` (same number of each)."""
+    if len(images) != len(detectors):
+        raise ParameterError(f"need one detector per frame, got {len(detectors)} for "
+                             f"{len(images)} frames", name="detectors")
+    return tuple(detector(image) for detector, image in zip(detectors, images, strict=True))
+
+
+def fit_misalignment(cameras: Sequence[Camera], detections: Sequence[Any],
+                     pose_estimate: Pose2D, *, fit: str = "rigid") -> Pose2D:
+    """The correction from each camera's detected ring and cross centres.
+
+    Args:
+        cameras: the calibrated cameras (a rig's ``cameras``), one per detection.
+        detections: one :class:`~visalign_opt.vision.MarkDetection` per camera.
+        pose_estimate: the platform pose from the encoders when the frames were taken.
+        fit: one of :data:`FITS`.
+
+    Returns:
+        With ``fit="rigid"`` the rigid move of the mask marks onto the panel marks about the
+        platform's current centre (``pose_estimate``'s translation); with ``"paper"`` the
+        paper's midpoint misalignment, which is that move only when the marks' midpoint is
+        the rotation centre.
+
+    Raises:
+        MarkNotFound: a camera's detection lacks a mark (the first such camera).
+        MisalignmentError: the marks cannot define a correction.
+    """
+    mask, panel = [], []
+    for camera, det in zip(cameras, detections, strict=True):
         if not det.ok or det.circle is None or det.cross is None:
             raise MarkNotFound(f"camera at {camera.position}: marks not found ({det.status})",
                                status=det.status, detection=det)
         mask.append(camera.to_stage(det.circle))
         panel.append(camera.to_stage(det.cross))
     if fit == "paper":
-        correction = misalignment_paper(np.array(panel), np.array(mask))
-    else:
-        correction = misalignment(np.array(panel), np.array(mask),
-                                  center=(pose_estimate.x, pose_estimate.y))
-    return correction, tuple(detections)
+        return misalignment_paper(np.array(panel), np.array(mask))
+    return misalignment(np.array(panel), np.array(mask),
+                        center=(pose_estimate.x, pose_estimate.y))
 
 
 def align(
@@ -117,6 +147,7 @@ def align(
     free_running: bool = False,
     strict: bool = False,
     keep_images: bool = True,
+    record: str | os.PathLike[str] | None = None,
 ) -> AlignmentResult:
     """Align the mask to the panel by look-and-move cycles.
 
@@ -151,6 +182,10 @@ def align(
             frame start); default triggered cameras (exposure starts on request).
         strict: raise :class:`AlignmentFailed` (with the result) instead of returning a failure.
         keep_images: keep the camera frames in the result.
+        record: a new (or empty) folder to write the run to — every frame, detection,
+            command and encoder trace (:mod:`visalign_opt.loop.record`; replay it with
+            :func:`~visalign_opt.loop.replay.replay_run` or ``visalign replay``); needs
+            ``keep_images``. Written before a strict failure is raised.
 
     Returns:
         The :class:`AlignmentResult`; ``success`` tells whether the tolerance was met.
@@ -159,6 +194,7 @@ def align(
         ParameterError: an argument of the wrong type or out of its range (checked before
             the first capture).
         AlignmentFailed: ``strict`` and the tolerance was not met.
+        InputError: ``record`` is not an empty folder or cannot be written.
     """
     # -- arguments (all checked before the first capture) --------------------------------
     for name, obj, kind in (("plant", plant, Plant), ("scene", scene, CameraRig),
@@ -191,6 +227,11 @@ def align(
                        ("keep_images", keep_images)):
         if not isinstance(flag, bool | np.bool_):
             raise ParameterError(f"{name} must be a bool, got {flag!r}", name=name)
+    if record is not None:
+        if not keep_images:
+            raise ParameterError("record needs keep_images=True (a recorded run keeps its "
+                                 "frames)", name="record")
+        new_run_folder(record)  # refused before the first capture, not after the run
     if detector is None:
         detectors = default_detectors(scene)
     elif callable(detector):
@@ -261,6 +302,8 @@ def align(
                               keep_images=keep_images, t=None)
     result = AlignmentResult(reason == Reason.ALIGNED, reason, message, cycles, tolerance,
                              type(controller).__name__, hold, final_look)
+    if record is not None:
+        write_run(result, record, scene, fit=fit, custom_detector=detector is not None)
     if strict and not result.success:
         raise AlignmentFailed(f"alignment failed: {reason}. {message}".strip(), result=result,
                               reason=str(reason))
@@ -280,13 +323,12 @@ def _look(plant: Plant, scene: CameraRig, detectors: Sequence[Detector],
     images = tuple(capture.images)
     timing = {"capture": float(capture.t_frame)}
     t0 = time.perf_counter()
+    detections = detect_all(images, detectors)  # every camera's, kept when marks are lost
     measured: Pose2D | None
     try:
-        measured, detections = measure_misalignment(scene, images, detectors, pose_est,
-                                                    fit=fit)
-        lost = None
+        measured, lost = fit_misalignment(scene.cameras, detections, pose_est, fit=fit), None
     except (MarkNotFound, MisalignmentError) as err:
-        measured, detections, lost = None, (), str(err)
+        measured, lost = None, str(err)
     timing["vision"] = time.perf_counter() - t0
     return Cycle(index, images if keep_images else (), detections, measured,
                  scene.true_misalignment(state.pose), pose_est, timing=timing), lost
@@ -403,5 +445,5 @@ def hold_pose(plant: Plant, controller: Controller, pose: Pose2D, *, dt: float,
                  relief=True).traces
 
 
-__all__ = ["FITS", "Detector", "PlanFn", "align", "default_detectors", "hold_pose",
-           "measure_misalignment", "run_from_rest", "track"]
+__all__ = ["FITS", "Detector", "PlanFn", "align", "default_detectors", "detect_all",
+           "fit_misalignment", "hold_pose", "measure_misalignment", "run_from_rest", "track"]

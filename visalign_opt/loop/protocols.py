@@ -102,8 +102,8 @@ class CameraRig(Protocol):
         """Frames showing the platform at ``pose`` (a capture request at tact time ``t``)."""
         ...
 
-    def true_misalignment(self, pose: Pose2D) -> Pose2D:
-        """Ground-truth correction at ``pose`` (a real rig returns its best knowledge)."""
+    def true_misalignment(self, pose: Pose2D) -> Pose2D | None:
+        """Ground-truth correction at ``pose`` (None where a real rig does not know it)."""
         ...
 
 

@@ -199,7 +199,8 @@ class Cycle:
         images: the two camera frames.
         detections: the detector's result per camera.
         measured: misalignment measured from the images (the correction to apply).
-        true: true misalignment at the same instant (from the scene's ground truth).
+        true: true misalignment at the same instant (from the scene's ground truth), or
+            None where the rig does not know it (real cameras).
         pose_estimate: platform pose from the encoders when the images were taken.
         target: commanded platform pose, or None when aligned or failed.
         q_target: target joint positions [m], (4,), or None.
@@ -214,7 +215,7 @@ class Cycle:
     images: tuple[np.ndarray, ...]
     detections: tuple[MarkDetection, ...]
     measured: Pose2D | None
-    true: Pose2D
+    true: Pose2D | None
     pose_estimate: Pose2D
     target: Pose2D | None = None
     q_target: np.ndarray | None = None
@@ -256,8 +257,8 @@ class AlignmentResult:
         return sum(c.traces is not None for c in self.cycles)
 
     @property
-    def final_true(self) -> Pose2D:
-        """True misalignment the user is left with: after the hold, if there was one."""
+    def final_true(self) -> Pose2D | None:
+        """True misalignment the user is left with (after the hold, if any; None: unknown)."""
         return (self.final_look if self.final_look is not None else self.cycles[-1]).true
 
     @property
@@ -300,11 +301,9 @@ class AlignmentResult:
             looks.append(("hold", self.final_look))
         for label, c in looks:
             m = c.measured
-            meas = (f"{m.x * 1e6:9.3f} {m.y * 1e6:9.3f} {m.phi * 1e6:9.2f}" if m is not None
-                    else f"{'—':>9} {'—':>9} {'—':>9}")
+            meas = _um_urad(m)
             parts = " ".join(f"{k} {v * 1e3:.1f}" for k, v in c.timing.items())
-            lines.append(f"{label:>5} {meas} {c.true.x * 1e6:9.3f} {c.true.y * 1e6:9.3f} "
-                         f"{c.true.phi * 1e6:9.2f}   {parts}")
+            lines.append(f"{label:>5} {meas} {_um_urad(c.true)}   {parts}")
         tact = self.tact
         lines.append(f"{'ok' if self.success else 'FAILED'} ({self.reason}) after "
                      f"{self.n_moves} move(s); tact time {tact['total'] * 1e3:.1f} ms "
@@ -313,6 +312,13 @@ class AlignmentResult:
         if self.message:
             lines.append(self.message)
         return "\n".join(lines)
+
+
+def _um_urad(d: Pose2D | None) -> str:
+    """``d`` as three report columns (µm, µm, µrad), dashes when unknown."""
+    if d is None:
+        return f"{'—':>9} {'—':>9} {'—':>9}"
+    return f"{d.x * 1e6:9.3f} {d.y * 1e6:9.3f} {d.phi * 1e6:9.2f}"
 
 
 __all__ = ["AlignmentResult", "Cycle", "JointTolerance", "Reason", "RunSummary", "Tolerance",

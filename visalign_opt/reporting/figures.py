@@ -82,9 +82,10 @@ def plot_misalignment(results: Mapping[str, AlignmentResult], path: str | Path) 
     fig = _figure(figsize=(12, 3.6))
     axes = fig.subplots(1, 3)
     for name, res in results.items():
-        looks = [c.index for c in res.cycles]
+        known = [c for c in res.cycles if c.true is not None]  # a real rig's are unknown
+        looks = [c.index for c in known]
         for ax, attr, scale in zip(axes, ("x", "y", "phi"), (1e6, 1e6, 1e6), strict=True):
-            vals = [max(abs(getattr(c.true, attr)) * scale, 1e-3) for c in res.cycles]
+            vals = [max(abs(getattr(c.true, attr)) * scale, 1e-3) for c in known]
             ax.semilogy(looks, vals, "o-", label=name)
     for ax, label, tol in zip(axes, ("|Δx| [µm]", "|Δy| [µm]", "|Δφ| [µrad]"), (1, 1, 5),
                               strict=True):

@@ -50,10 +50,11 @@ def write_report(results: Mapping[str, AlignmentResult], out_dir: str | Path, *,
     for label, res in results.items():
         tact = res.tact
         f = res.final_true
+        true = ("<td>—</td>" * 3 if f is None else
+                f"<td>{f.x * 1e6:.3f}</td><td>{f.y * 1e6:.3f}</td><td>{f.phi * 1e6:.2f}</td>")
         rows.append(
             f"<tr><td>{html.escape(label)}</td><td>{'yes' if res.success else 'no'}</td>"
-            f"<td>{res.n_moves}</td><td>{tact['total'] * 1e3:.1f}</td>"
-            f"<td>{f.x * 1e6:.3f}</td><td>{f.y * 1e6:.3f}</td><td>{f.phi * 1e6:.2f}</td></tr>")
+            f"<td>{res.n_moves}</td><td>{tact['total'] * 1e3:.1f}</td>{true}</tr>")
     reports = "".join(f"<h3>{html.escape(label)}</h3><pre>{html.escape(res.report())}</pre>"
                       for label, res in results.items())
     imgs = "".join(f"<figure><img src='{p.name}' alt='{html.escape(cap)}'>"

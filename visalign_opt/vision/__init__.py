@@ -33,7 +33,15 @@ _LAZY = {
     "STATUSES": "result",
     "Status": "result",
     "read_image": "imageio",
+    "write_image": "imageio",
     "overlay": "imageio",
+    "SourceRig": "rig",
+    "SourceCapture": "rig",
+    "Frame": "sources",
+    "FolderFrames": "sources",
+    "VideoFrames": "sources",
+    "frame_source": "sources",
+    "detect_frames": "sources",
 }
 
 __getattr__ = lazy_getattr(__name__, _LAZY)
