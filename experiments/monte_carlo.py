@@ -1,12 +1,12 @@
 """Monte-Carlo alignment sweep: success rate and tact-time percentiles per controller.
 
 Random worlds (misalignment ±1 mm, ±0.5°; base-point and h errors; friction spread) run
-through joblib on this machine (``--n-jobs``, ``--backend``) or on a Dask cluster
-(``--scheduler local --n-workers N`` starts one here; ``--scheduler tcp://HOST:8786`` joins a
-running scheduler whose workers have visalign_opt installed). Every finished run is appended
-to ``--results`` (JSON lines) at once, by this process only; rerunning the same command after
-an interruption resumes without redoing finished runs, and a run whose worker died is redone
-elsewhere and written once.
+through joblib on this machine (``--n-jobs``, ``--backend``), on Ray (``--backend ray``) or on
+a Dask cluster (``--scheduler local --n-workers N`` starts one here; ``--scheduler
+tcp://HOST:8786`` joins a running scheduler whose workers have visalign_opt installed). Every
+finished run is appended to ``--results`` (JSON lines) at once, by this process only;
+rerunning the same command after an interruption resumes without redoing finished runs, and
+a run whose worker died is redone elsewhere and written once.
 """
 
 import sys
@@ -40,7 +40,8 @@ def main(argv=None) -> int:
     parser.add_argument("--n-jobs", type=n_jobs_int, default=-1,
                         help="joblib workers (-1: all cores; not 0)")
     parser.add_argument("--backend", type=joblib_backend, default=None,
-                        help="joblib backend (default loky)")
+                        help="joblib backend (default loky), or ray (Ray tasks: the cluster at "
+                             "RAY_ADDRESS, or a local instance of --n-jobs CPUs)")
     parser.add_argument("--scheduler", default=None, metavar="local|ADDRESS",
                         help="run on Dask: 'local' starts a LocalCluster, an address "
                              "(tcp://host:8786) joins a running scheduler")
@@ -91,6 +92,7 @@ def main(argv=None) -> int:
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
                            "perturbed": args.perturbed, "wall_s": wall,
                            "engine": (f"dask:{args.scheduler}" if args.scheduler
+                                      else "ray" if args.backend == "ray"
                                       else f"joblib:{args.backend or 'loky'}"),
                            "results_file": args.results})
     return 0

@@ -227,14 +227,14 @@ def n_jobs_int(text: str) -> int:
 
 @_wrap
 def joblib_backend(text: str) -> str:
-    """A registered joblib backend name (loky, threading, ...); Dask goes by --scheduler."""
+    """A registered joblib backend name (loky, threading, ..., ray); Dask goes by --scheduler."""
     from joblib.parallel import BACKENDS
 
     if text == "dask":
         raise ValueError("for Dask give --scheduler local or --scheduler ADDRESS")
-    if text not in BACKENDS:
-        raise ValueError(f"must be one of {', '.join(sorted(BACKENDS))} (for Dask: "
-                         "--scheduler)")
+    if text not in {*BACKENDS, "ray"}:
+        raise ValueError(f"must be one of {', '.join(sorted({*BACKENDS, 'ray'}))} (for "
+                         "Dask: --scheduler)")
     return text
 
 

@@ -11,7 +11,11 @@ registered backend). With ``scheduler`` they run on a Dask cluster: ``"local"`` 
 ``LocalCluster`` of ``n_workers`` single-threaded worker processes, an address
 (``"tcp://host:8786"``) joins a running scheduler. A task whose worker dies is run again on
 another one by the scheduler; its row is still written once (a key already written is never
-written again). Dask comes with the ``cluster`` extra (``pip install visalign_opt[cluster]``).
+written again). ``backend="ray"`` runs them through Ray's joblib backend instead: on the Ray
+cluster at ``RAY_ADDRESS`` if that is set, else on a local Ray instance started (and stopped)
+here (Ray's own tasks, not its joblib backend, which cannot hand rows back as they finish;
+a task whose worker dies is run again by Ray, its row still written once). Dask and Ray come
+with the ``cluster`` extra (``pip install visalign_opt[cluster]``).
 """
 
 from __future__ import annotations
@@ -45,6 +49,8 @@ WORKER_CONFIG = {
     "distributed.admin.system-monitor.interval": "1s",
     "distributed.worker.memory.monitor-interval": "1s",
 }
+#: the joblib backend name of Ray (registered by :func:`run_sweep` when asked for)
+RAY_BACKEND = "ray"
 WORKER_ENV = {
     **{name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")},
@@ -183,7 +189,9 @@ def run_sweep(
         keys: a unique string per item, stored as ``"key"`` in each result row.
         results_path: the JSON-lines file results are appended to (created if absent).
         n_jobs: joblib workers (-1: all cores); not used with ``scheduler``.
-        backend: joblib backend name; None uses joblib's default (loky processes).
+        backend: joblib backend name; None uses joblib's default (loky processes);
+            ``"ray"`` Ray (the cluster at ``RAY_ADDRESS``, or a local instance of ``n_jobs``
+            CPUs).
         scheduler: None (joblib), ``"local"`` (a Dask ``LocalCluster`` on this machine) or
             the address of a running Dask scheduler (``"tcp://host:8786"``).
         n_workers: worker processes of the ``"local"`` cluster (default: one per core).
@@ -196,7 +204,7 @@ def run_sweep(
         ParameterError: ``task`` not callable, ``keys`` not unique strings one per item,
             ``n_jobs`` 0 or not an integer, an unknown ``backend``, ``backend`` with
             ``scheduler`` (or joblib's ``"dask"`` backend, which needs one), ``n_workers``
-            without ``scheduler="local"``, Dask not installed.
+            without ``scheduler="local"``, Dask (or, for ``"ray"``, Ray) not installed.
         InputError: ``results_path`` cannot be written (checked before any task runs), or
             the scheduler cannot be reached.
     """
@@ -215,10 +223,12 @@ def run_sweep(
         raise ParameterError("n_jobs must be >= 1, or negative for all cores but |n_jobs| - 1 "
                              "(-1: all cores), not 0", name="n_jobs", value=n_jobs)
     _check_cluster(backend, scheduler, n_workers)
-    if backend is not None:
+    if backend == RAY_BACKEND:
+        _check_ray()
+    elif backend is not None:
         from joblib.parallel import BACKENDS
 
-        choice(backend, "backend", sorted(BACKENDS))
+        choice(backend, "backend", sorted({*BACKENDS, RAY_BACKEND}))
     if not isinstance(progress, bool):
         raise ParameterError(f"progress must be a bool, got {progress!r}", name="progress")
     path = output_path(results_path, "results_path")
@@ -233,6 +243,9 @@ def run_sweep(
     if todo and scheduler is not None:
         with _dask_client(scheduler, n_workers) as client:
             _collect(_dask_results(client, task, todo), len(todo), path, done, progress)
+    elif todo and backend == RAY_BACKEND:
+        with _ray_session(n_jobs):
+            _collect(_ray_results(task, todo), len(todo), path, done, progress)
     elif todo:
         config: dict[str, Any] = {"n_jobs": n_jobs}
         if backend is not None:
@@ -283,6 +296,39 @@ def _check_cluster(backend: str | None, scheduler: Any, n_workers: Any) -> None:
                                  name="n_workers")
 
 
+def _check_ray() -> None:
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        raise ParameterError("the ray backend needs Ray: pip install visalign_opt[cluster]",
+                             name="backend") from None
+
+
+@contextlib.contextmanager
+def _ray_session(n_jobs: int) -> Iterator[None]:
+    """Ray joined at ``RAY_ADDRESS``, or a local instance; closed on exit if started here.
+
+    A local instance (``n_jobs`` CPUs if positive, else all) is started here and shut down on
+    exit; a cluster that was already joined (``ray.init`` by the caller) is used as it is.
+    """
+    import ray
+
+    started = not ray.is_initialized()
+    if started:
+        if os.environ.get("RAY_ADDRESS"):
+            ray.init(address=os.environ["RAY_ADDRESS"], log_to_driver=False)
+        else:  # one thread per native pool in each worker, as joblib's processes have
+            ray.init(num_cpus=n_jobs if n_jobs > 0 else None, include_dashboard=False,
+                     log_to_driver=False,
+                     runtime_env={"env_vars": {k: v for k, v in WORKER_ENV.items()
+                                               if not k.startswith("DASK_")}})
+    try:
+        yield
+    finally:
+        if started:
+            ray.shutdown()
+
+
 @contextlib.contextmanager
 def _dask_client(scheduler: str, n_workers: int | None) -> Iterator[Any]:
     """A Dask client, closed on exit (with the ``LocalCluster`` it started, if any).
@@ -321,6 +367,18 @@ def _dask_results(client: Any, task: Callable[[Any], dict[str, Any]],
                          pure=False)
     for future in as_completed(futures):
         yield future.result()
+
+
+def _ray_results(task: Callable[[Any], dict[str, Any]],
+                 todo: list[tuple[str, Any]]) -> Iterable[dict[str, Any]]:
+    """The rows of ``todo`` as Ray finishes them (one CPU each; a lost worker's rerun)."""
+    import ray
+
+    remote = ray.remote(num_cpus=1, max_retries=3)(_keyed)
+    pending = [remote.remote(task, key, item) for key, item in todo]
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        yield ray.get(ready[0])
 
 
 def _keyed(task: Callable[[Any], dict[str, Any]], key: str, item: Any) -> dict[str, Any]:
