@@ -814,7 +814,19 @@ def loop_cases(tmp: Path) -> Iterator[Case]:
         "camera_scale": bad_positive(), "payload_mass": bad_positive(allow_zero=True),
         "process_force": bad_array([0.0, 0.0, 0.0]) + [None],
         "process_ripple_hz": bad_positive(allow_zero=True), "process_start": bad_real(),
-        "plan_to_force_limits": [1, "yes", None]})
+        "plan_to_force_limits": [1, "yes", None], "commissioned": [1, "yes", None]})
+    from visalign_opt.loop.commissioning import calibrate_stage_size
+    from visalign_opt.scenarios import commission
+
+    plate = build_setup(Scenario(dx=0.0, dy=0.0, dphi=0.0), "qp4")
+    yield from slots("loop", "calibrate_stage_size", lambda **k: calibrate_stage_size(**k),
+                     {"plant": plate.plant, "rig": plate.scene, "controller": plate.controller,
+                      "plan": plate.plan, "looks": 1}, {
+                         "rotation": bad_positive() + [0.06], "looks": bad_int(1, 100),
+                         "plan": [None, 5], "dt": bad_positive(), "settle_timeout": ["x"]},
+                     optional=("dt",))
+    yield from slots("scenarios", "commission", lambda s: commission(s), {"s": Scenario()},
+                     {"s": [None, "nominal", Scenario().to_dict()]})
     from visalign_opt.worlds import FAMILIES, family_worlds, paper_world
 
     yield from slots("scenarios", "paper_world", lambda seed: paper_world(seed), {"seed": 0},

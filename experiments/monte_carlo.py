@@ -11,6 +11,7 @@ a run whose worker died is redone elsewhere and written once.
 
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from visalign_opt._cli_errors import (
@@ -54,6 +55,10 @@ def main(argv=None) -> int:
     parser.add_argument("--perturbed", action="store_true",
                         help="each world's plant also off the model: limb stiffness and "
                              "friction x0.5-2, masses x0.7-1.3")
+    parser.add_argument("--commissioned", action="store_true",
+                        help="every machine commissioned first: the controllers position by "
+                             "the stage size a known rotation measured on it "
+                             "(visalign_opt.scenarios.commission)")
     parser.add_argument("--parquet", default=None, type=output_file, metavar="PATH",
                         help="also write the rows as a Parquet table (one row per world and "
                              "controller; needs pyarrow)")
@@ -64,6 +69,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     n = 3 if is_fast(args.fast) else args.n
     scenarios = random_scenarios(n, args.seed, perturbed=args.perturbed)
+    if args.commissioned:
+        scenarios = [replace(s, name=f"{s.name}c", commissioned=True) for s in scenarios]
     items = [(s.to_dict(), c) for s in scenarios for c in args.controllers]
     keys = [f"seed{args.seed}/{s.name}/{c}" for s in scenarios for c in args.controllers]
     t0 = time.perf_counter()
@@ -90,7 +97,8 @@ def main(argv=None) -> int:
     print(f"\n{len(items)} runs in {wall:.1f} s of wall time (runs finished earlier and "
           "resumed from the results file cost nothing)")
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
-                           "perturbed": args.perturbed, "wall_s": wall,
+                           "perturbed": args.perturbed, "commissioned": args.commissioned,
+                           "wall_s": wall,
                            "engine": (f"dask:{args.scheduler}" if args.scheduler
                                       else "ray" if args.backend == "ray"
                                       else f"joblib:{args.backend or 'loky'}"),

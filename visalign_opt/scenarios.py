@@ -151,6 +151,10 @@ class Scenario:
         qp_preload: internal-force preload the QP controllers hold [N]; a stage known to
             have backlash is run with one (it takes up the play).
         seed: seed of the scenario's randomness (camera noise).
+        commissioned: the machine was commissioned: the stage size every controller
+            positions by is the one a known rotation measured on this machine
+            (:func:`commission`, :func:`~visalign_opt.loop.commissioning.calibrate_stage_size`)
+            instead of the drawing's.
     """
 
     name: str = "nominal"
@@ -174,6 +178,7 @@ class Scenario:
     plan_to_force_limits: bool = False
     qp_preload: float = 0.0
     seed: int = 0
+    commissioned: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
@@ -183,9 +188,10 @@ class Scenario:
         for name, size in (("marks_offset", 2), ("process_force", 3)):
             object.__setattr__(self, name, _vector(getattr(self, name), name, size))
         object.__setattr__(self, "process_start", finite(self.process_start, "process_start"))
-        if not isinstance(self.plan_to_force_limits, bool):
-            raise ParameterError(f"plan_to_force_limits must be a bool, got "
-                                 f"{self.plan_to_force_limits!r}", name="plan_to_force_limits")
+        for name in ("plan_to_force_limits", "commissioned"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{name} must be a bool, got {getattr(self, name)!r}",
+                                     name=name)
         for name in ("h_scale", "friction_scale", "stiffness_scale", "platform_mass_scale",
                      "carriage_mass_scale", "camera_scale"):
             object.__setattr__(self, name, positive(getattr(self, name), name))
@@ -529,10 +535,12 @@ def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
     _scenario(scenario)
     chosen = recipe(controller)
     dt = TUNING.dt if dt is None else _period(dt)
-    stage = paper_stage()
+    drawing = paper_stage()
+    # the model every controller positions by: the drawing's, or this machine's calibration
+    stage = paper_stage(h=PAPER_H * commission(scenario)) if scenario.commissioned else drawing
     nominal, true = plant_params(scenario, controller)
-    true_stage = stage.perturbed(axis_offsets=[scenario.base_offset_u, 0.0, 0.0, 0.0],
-                                 h_scale=scenario.h_scale)
+    true_stage = drawing.perturbed(axis_offsets=[scenario.base_offset_u, 0.0, 0.0, 0.0],
+                                   h_scale=scenario.h_scale)
     rng = np.random.default_rng(scenario.seed)
     plant: Any = StagePlant(stage, true, true_stage=true_stage, rng=rng)
     if any(scenario.process_force):
@@ -552,6 +560,39 @@ def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
                  make_plan(chosen, nominal if scenario.plan_to_force_limits else None),
                  nominal, estimator,
                  "paper" if chosen.paper_misalignment else "rigid")
+
+
+#: the drawing's stage size h [m] (``paper_stage()``'s)
+PAPER_H = 0.15
+#: the rotation and the looks per end of a commissioning (:func:`commission`)
+COMMISSION_ROTATION, COMMISSION_LOOKS = 20e-3, 6
+
+
+def commission(scenario: Scenario) -> float:
+    """The stage size a known rotation measures on ``scenario``'s machine, over the drawing's.
+
+    The commissioning runs on its own copy of the machine (same stage, drives, friction and
+    cameras; the marks of a panel at home; no process force; camera noise of its own seed)
+    with the 4-axis QP servo: ±``COMMISSION_ROTATION`` with ``COMMISSION_LOOKS`` looks at
+    each end (:func:`~visalign_opt.loop.commissioning.calibrate_stage_size`). Cached per
+    scenario.
+
+    Raises:
+        CalibrationError: the marks were lost during the commissioning.
+    """
+    return _commission(_scenario(scenario))
+
+
+@lru_cache(maxsize=256)
+def _commission(scenario: Scenario) -> float:
+    from .loop.commissioning import calibrate_stage_size
+
+    plate = replace(scenario, dx=0.0, dy=0.0, dphi=0.0, process_force=(0.0, 0.0, 0.0),
+                    commissioned=False, seed=(scenario.seed + 1) % (2**31))
+    setup = build_setup(plate, "qp4")
+    result = calibrate_stage_size(setup.plant, setup.scene, setup.controller, setup.plan,
+                                  rotation=COMMISSION_ROTATION, looks=COMMISSION_LOOKS)
+    return result.h_scale
 
 
 def _scenario(scenario: Any) -> Scenario:
@@ -679,7 +720,8 @@ def compare_controllers(*, fast: bool = False, plots: str | Path | None = None,
             "scenarios": [s.to_dict() for s in scenarios], "fast": fast}
 
 
-__all__ = ["CONTROLLERS", "FIG14_PHI", "STANDARD_SCENARIOS", "TUNING", "ControllerRecipe",
-           "LoopTuning", "Scenario", "Setup", "build_setup", "compare_controllers",
+__all__ = ["COMMISSION_LOOKS", "COMMISSION_ROTATION", "CONTROLLERS", "FIG14_PHI", "PAPER_H",
+           "STANDARD_SCENARIOS", "TUNING", "ControllerRecipe", "LoopTuning", "Scenario", "Setup",
+           "build_setup", "commission", "compare_controllers",
            "make_controller", "make_plan", "marks_in_view", "plant_params", "random_scenarios",
            "recipe", "run_scenario", "scene_cameras"]
