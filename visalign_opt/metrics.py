@@ -84,7 +84,7 @@ def sweep_task(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
 
 
 def _abs_percentile(values: list[Any], q: float) -> float | None:
-    """``q``-th percentile of |v| over the values that exist (None if none)."""
+    """``q``-th percentile of ``|v|`` over the values that exist (None if none)."""
     present = [abs(v) for v in values if v is not None]
     return float(np.percentile(present, q)) if present else None
 
@@ -94,7 +94,7 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
     Per controller: success rate, the share whose true residual after the hold is within the
     tolerance, the share aligned in one move, tact-time percentiles of the successful runs,
-    the 90th and 99th percentiles of |nᵀf| after the post-alignment hold and the 99th of the
+    the 90th and 99th percentiles of ``|nᵀf|`` after the post-alignment hold and the 99th of the
     platform's drift during it (aligned runs only). A figure with no run to take it from (no
     successful run, no hold) is None, not NaN.
 

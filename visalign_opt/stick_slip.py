@@ -29,7 +29,7 @@ class StickSlip:
     Attributes:
         sticks: the stick intervals (start, end) [s], in time order.
         jumps: the encoder change of each slip [m] (signed), one per slip.
-        peak_error: largest |reference − encoder| over the trace [m].
+        peak_error: largest ``|reference − encoder|`` over the trace [m].
         duration: length of the trace [s].
     """
 
@@ -50,7 +50,7 @@ class StickSlip:
 
     @property
     def largest_jump(self) -> float:
-        """The largest |slip jump| [m] (0 if none)."""
+        """The largest ``|slip jump|`` [m] (0 if none)."""
         return max((abs(j) for j in self.jumps), default=0.0)
 
     def summary(self) -> dict[str, float | int]:

@@ -38,7 +38,7 @@ class Reason(str, Enum):
 
 @dataclass(frozen=True)
 class Tolerance:
-    """Alignment tolerance |Δx|, |Δy| ≤ ``xy`` [m] and |Δφ| ≤ ``phi`` [rad], guard-banded.
+    """Alignment tolerance ``|Δx|``, ``|Δy|`` ≤ ``xy`` [m], ``|Δφ|`` ≤ ``phi`` [rad], guard-banded.
 
     A measured misalignment is accepted only inside the tolerance less the measurement
     uncertainty (``uncertainty_xy`` [m], ``uncertainty_phi`` [rad]), so that the true one is
@@ -73,7 +73,7 @@ class Tolerance:
 class JointTolerance(Tolerance):
     """The paper's kind of tolerance: each active joint's stroke to the correction.
 
-    A misalignment d is within tolerance when |qᵢ| ≤ ``joint`` for every joint i in ``axes``,
+    A misalignment d is within tolerance when ``|qᵢ|`` ≤ ``joint`` for every joint i in ``axes``,
     q = ``stage.inverse(d)`` (the IK of the correction from home, the figures the paper
     prints in Fig. 14; about the pose too, since the moves are small). Its ``xy`` and ``phi``
     are set to the task-space equivalents (``joint``, and the rotation whose largest judged
@@ -173,11 +173,11 @@ class RunSummary:
 
     Attributes:
         final_internal: true internal force nᵀf at the end [N].
-        peak_hold_internal: largest |nᵀf| from the hold's start on [N].
+        peak_hold_internal: largest ``|nᵀf|`` from the hold's start on [N].
         finished_at: time the controller first reported finished [s], or None.
         error: true end pose minus the reference's end pose (x, y, φ) [m, m, rad], (3,).
         stop_hit: a carriage touched its end stop.
-        max_encoder: largest |encoder| reading [m] (within a count of the carriage stroke).
+        max_encoder: largest ``|encoder|`` reading [m] (within a count of the carriage stroke).
         run: the whole run.
     """
 

@@ -78,7 +78,7 @@ def plot_frames(result: AlignmentResult, path: str | Path) -> Path:
 
 
 def plot_misalignment(results: Mapping[str, AlignmentResult], path: str | Path) -> Path:
-    """True |Δx|, |Δy| [µm] and |Δφ| [µrad] at each look, one line per controller (log scale)."""
+    """True ``|Δx|``, ``|Δy|`` [µm], ``|Δφ|`` [µrad] at each look; a line per controller, log y."""
     fig = _figure(figsize=(12, 3.6))
     axes = fig.subplots(1, 3)
     for name, res in results.items():

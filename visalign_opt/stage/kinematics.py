@@ -65,7 +65,7 @@ class Stage:
 
     Args:
         limbs: the limb geometry.
-        stroke: symmetric active-joint stroke limit |qᵢ| ≤ stroke [m].
+        stroke: symmetric active-joint stroke limit ``|qᵢ|`` ≤ stroke [m].
         q0: joint offsets [m], shape (L,); default makes q = 0 at the home pose. A perturbed
             "true" stage keeps its nominal stage's q0 (the encoders were zeroed by the
             nominal model), so base errors along an axis show up as joint errors.
@@ -268,7 +268,7 @@ class Stage:
             q: joint readings [m], shape (L,).
             return_report: return a :class:`ForwardResult` with residual and closure.
             max_inconsistency: if set, raise :class:`KinematicsError` when the readings'
-                closure |closure| exceeds it [m] (finite, >= 0).
+                closure ``|closure|`` exceeds it [m] (finite, >= 0).
 
         Raises:
             InputError: ``q`` not a finite array of shape (L,).
@@ -324,7 +324,7 @@ class Stage:
 
     def _gauss_newton(self, q: np.ndarray, rows: np.ndarray, *, tol: float = 1e-14,
                       max_iter: int = 30) -> tuple[Pose2D, int]:
-        """Least-squares pose from the joints ``rows`` of ``q``; stops when |Δp| < tol."""
+        """Least-squares pose from the joints ``rows`` of ``q``; stops when ``|Δp|`` < tol."""
         p = np.zeros(3)
         for it in range(1, max_iter + 1):
             r = q - self.inverse(p, check=False)[rows]

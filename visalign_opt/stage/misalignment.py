@@ -81,7 +81,7 @@ def misalignment(panel_marks: object, mask_marks: object, *,
                  center: object = (0.0, 0.0)) -> Pose2D:
     """Exact rigid correction that brings the mask marks onto the panel marks.
 
-    Finds (x, y, φ) minimising Σ |R(φ)(Lᵢ − c) + c + (x, y) − Cᵢ|² (2-D Procrustes), i.e. the
+    Finds (x, y, φ) minimising ``Σ |R(φ)(Lᵢ − c) + c + (x, y) − Cᵢ|²`` (2-D Procrustes), i.e. the
     platform move about its real rotation centre ``c`` [m], from two or more mark pairs.
 
     Args:

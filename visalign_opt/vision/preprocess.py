@@ -155,7 +155,7 @@ def min_contrast(img: np.ndarray) -> float:
         img: the (float) image that is segmented.
 
     Returns:
-        max(6 σ, 4 % of the median |grey level|, 1e-12), σ from :func:`noise_level`.
+        max(6 σ, 4 % of the median ``|grey level|``, 1e-12), σ from :func:`noise_level`.
     """
     sigma = noise_level(img)
     sample = np.abs(img.ravel()[:: max(1, img.size // 4000)])

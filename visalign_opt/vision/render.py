@@ -69,7 +69,7 @@ class RenderTruth:
 
 @numba.njit(cache=True)
 def _prim(u: float, r: float) -> float:
-    """∫_0^u sqrt(r² - t²) dt for |u| <= r."""
+    """∫_0^u sqrt(r² - t²) dt for ``|u|`` <= r."""
     s = math.sqrt(max(r * r - u * u, 0.0))
     return 0.5 * (u * s + r * r * math.asin(min(max(u / r, -1.0), 1.0)))
 
@@ -286,7 +286,7 @@ def illumination(shape: tuple[int, int], gradient: float | tuple[float, float] =
         float32 array of shape ``shape``.
 
     Raises:
-        ParameterError: a gradient with |gx| + |gy| >= 2 (the field would turn negative at a
+        ParameterError: a gradient with ``|gx|`` + ``|gy|`` >= 2 (the field would turn negative at a
             corner) or not finite, or ``vignetting`` outside [0, 1).
         InputError: a ``shape`` that is not two positive integers up to :data:`MAX_SIDE`.
     """
@@ -296,7 +296,7 @@ def illumination(shape: tuple[int, int], gradient: float | tuple[float, float] =
 
 
 def _gradient(gradient: Any) -> tuple[float, float]:
-    """(gx, gy) of a scalar or pair gradient, with |gx| + |gy| < 2."""
+    """(gx, gy) of a scalar or pair gradient, with ``|gx|`` + ``|gy|`` < 2."""
     if isinstance(gradient, list | tuple | np.ndarray) and np.ndim(gradient) != 0:
         try:
             g = as_array(gradient, "gradient", (2,))
@@ -373,7 +373,7 @@ def render_marks(
             mark centre or ``cross_angle``.
         ParameterError: an option outside its range: ``blur_sigma`` in [0, :data:`MAX_BLUR`],
             ``noise_sigma`` in [0, :data:`MAX_NOISE`], ``vignetting`` in [0, 1), ``gradient``
-            with |gx| + |gy| < 2, ``dust`` an integer in [0, :data:`MAX_DUST`], levels in
+            with ``|gx|`` + ``|gy|`` < 2, ``dust`` an integer in [0, :data:`MAX_DUST`], levels in
             [0, :data:`MAX_LEVEL`], ``rng`` a Generator or a seed >= 0.
     """
     spec = _spec(spec)

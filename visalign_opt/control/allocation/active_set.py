@@ -30,7 +30,7 @@ def gi_kernel(hinv, lin, G, bl, bu, x, tol):  # pragma: no cover - compiled
 
     min ½uᵀHu + cᵀu s.t. bl ≤ (u, G u) ≤ bu. Each two-sided bound k gives two one-sided
     constraints 2k (nᵀu ≥ bl[k]) and 2k + 1 (−nᵀu ≥ −bu[k]); bounds with bl = bu are
-    equalities (added first, never dropped); |bound| ≥ 1e19 is absent.
+    equalities (added first, never dropped); ``|bound|`` ≥ 1e19 is absent.
 
     Args:
         hinv: H⁻¹, shape (4, 4).

@@ -2,7 +2,7 @@
 
 Every backend takes the data in DAQP's convention, ``bl ≤ (u, G u) ≤ bu`` with ``bl`` and
 ``bu`` of length n + m (the first n entries simple bounds on u, the rest bounds on the rows of
-G; |bound| ≥ 1e19 means absent), keeps whatever it can between calls and returns the minimiser
+G; ``|bound|`` ≥ 1e19 means absent), keeps whatever it can between calls and returns the minimiser
 or None, with the reason in ``last_status`` (:data:`SOLVED` ... :data:`FAILED`). A solver's
 own exception is re-raised as :class:`BackendError`, the only exception a solve may raise.
 Names (:data:`BACKENDS`, :class:`Backend`):

@@ -99,7 +99,8 @@ class AllocationResult:
 
     ``found`` is True only for a *verified* solution: the backend reported success and the
     returned u was checked (finite; within the force bounds to 1 mN + 1e-6 relative, then
-    clipped onto them; every stroke / velocity row within 1 mN + 1e-6 of max(|G u|, |bound|)).
+    clipped onto them; every stroke / velocity row within 1 mN + 1e-6 of
+    max(``|G u|``, ``|bound|``)).
     Otherwise ``u`` is the safe command named by ``safe_command`` and ``status`` says why.
 
     Attributes:

@@ -101,7 +101,7 @@ class ControllerBase:
 
     Fault state: encoder readings that are not finite, or beyond the stroke by more than the
     end stops' compliance (the force limit over the stop stiffness, plus ten counts), or whose
-    closure residual |nᵀq| (U + W − V − X over 2 on the paper stage) is far beyond what the
+    closure residual ``|nᵀq|`` (U + W − V − X over 2 on the paper stage) is far beyond what the
     limbs' compliance can explain (``closure_limit``: four times the force limit over the limb
     stiffness, plus :data:`GEOMETRY_ALLOWANCE` for calibration errors), or a non-finite time,
     put the controller into a fault. Its documented safe stop is zero force on
@@ -137,7 +137,7 @@ class ControllerBase:
         self._reading_limit = (stage.stroke + p.force_limit / p.hard_stop_stiffness
                                + 10.0 * p.encoder_resolution)  # [m]
         self._closure_mode = np.ascontiguousarray(stage.internal_mode(Pose2D()))
-        #: largest closure residual |nᵀq| the readings may show before a fault [m]
+        #: largest closure residual ``|nᵀq|`` the readings may show before a fault [m]
         self.closure_limit = 4.0 * p.force_limit / p.limb_stiffness + GEOMETRY_ALLOWANCE
 
     @property

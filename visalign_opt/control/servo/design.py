@@ -25,7 +25,7 @@ computation delay of 0 or 1 period:
    (the three gains meet in one scalar signal, so the feedback is rank one), so the three
    conditions are three linear equations.
 5. **Integrator management.** The integral of the measured error is an explicit, clamped
-   state: |k_i I| ≤ ``integral_share`` × the axis's acceleration capacity (force limit over
+   state: ``|k_i I|`` ≤ ``integral_share`` × the axis's acceleration capacity (force limit over
    the nominal mass); the caller can freeze it or give it a dead band (see :mod:`.law`).
 
 The free parameters of steps 2–4 (W, ζ, α, ω_o/W, ζ_o and the filter's) are the

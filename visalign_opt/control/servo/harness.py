@@ -35,15 +35,15 @@ from .model import task_axis_plants
 def envelope_decay(err: np.ndarray, *, start: float = 0.3, floor: float = 1e-6) -> float:
     """Per-sample decay factor of a (possibly oscillating) decaying error [-].
 
-    The fit uses the *record* points of the tail — samples whose |error| is at least every
-    later |error| (the peaks of an oscillation, every sample of a monotone decay) — from the
+    The fit uses the *record* points of the tail — samples whose ``|error|`` is at least every
+    later ``|error|`` (the peaks of an oscillation, every sample of a monotone decay) — from the
     first one below ``start`` × max|err| (past the step's transient) down to ``floor`` ×
     max|err|, and fits log|err| against the sample index by least squares.
 
     Args:
         err: error samples, shape (n,), one per control period.
-        start: upper end of the fitted range, relative to the largest |err| [-].
-        floor: lower end of the fitted range, relative to the largest |err| [-].
+        start: upper end of the fitted range, relative to the largest ``|err|`` [-].
+        floor: lower end of the fitted range, relative to the largest ``|err|`` [-].
 
     Returns:
         exp(fitted slope per sample): < 1 decays, > 1 grows; nan with fewer than 3 points.
@@ -73,7 +73,7 @@ class StepDecay:
         measured_per_ms: envelope decay of the simulator's error, per ms [-].
         model_fit_per_ms: the same fit on the sampled model's error trajectory, per ms [-].
         model_rho_per_ms: spectral radius of the model's closed loop, per ms [-].
-        trajectory_mismatch: max |e_sim − e_model| / step over the run [-].
+        trajectory_mismatch: max ``|e_sim − e_model|`` / step over the run [-].
         errors: simulator's error (FK of the encoders − reference), shape (n,) [m] or [rad].
         model_errors: the model's error trajectory, shape (n,).
     """
@@ -89,7 +89,7 @@ class StepDecay:
 
     @property
     def relative_error(self) -> float:
-        """|measured − model ρ| / model ρ, per ms [-]."""
+        """``|measured − model ρ|`` / model ρ, per ms [-]."""
         return abs(self.measured_per_ms - self.model_rho_per_ms) / self.model_rho_per_ms
 
 

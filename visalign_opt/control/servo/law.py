@@ -65,8 +65,8 @@ COEF_B1 = 8  #: filter numerator b₁ [-]
 COEF_B2 = 9  #: filter numerator b₂ [-]
 COEF_A1 = 10  #: filter denominator a₁ [-] (a₀ = 1)
 COEF_A2 = 11  #: filter denominator a₂ [-]
-COEF_I_LIMIT = 12  #: clamp on |∫e dt| [m·s] or [rad·s] (anti-windup)
-COEF_I_DEADBAND = 13  #: |e| at or below which the integrator holds [m] or [rad] (0: none)
+COEF_I_LIMIT = 12  #: clamp on ``|∫e dt|`` [m·s] or [rad·s] (anti-windup)
+COEF_I_DEADBAND = 13  #: ``|e|`` at or below which the integrator holds [m] or [rad] (0: none)
 N_COEF = 14
 
 

@@ -10,12 +10,12 @@ The two-mass plant can cross 0 dB and −180° more than once (the limb resonanc
 phase of the integrator + double integrator below crossover). All crossings are found on a
 dense logarithmic grid and refined by root finding, and the reported margins are the worst:
 
-* phase margin: the smallest 180° − |∠L| over **all** gain crossovers (|L| = 1);
+* phase margin: the smallest 180° − ``|∠L|`` over **all** gain crossovers (``|L|`` = 1);
 * gain margin: the smallest −20 log₁₀|L| over the phase crossovers (∠L = −180° mod 360°,
-  i.e. Im L = 0 with Re L < 0, Nyquist frequency included) where |L| < 1 — how much more gain
+  i.e. Im L = 0 with Re L < 0, Nyquist frequency included) where ``|L|`` < 1 — how much more gain
   the loop takes;
 * gain-reduction margin: the largest (least negative) −20 log₁₀|L| over the phase crossovers
-  where |L| > 1 — how much less gain it takes (a type-3 loop is conditionally stable: the
+  where ``|L|`` > 1 — how much less gain it takes (a type-3 loop is conditionally stable: the
   phase starts at −270°);
 * closed-loop stability and error decay: the spectral radius ρ of the closed-loop state
   matrix (plant, delay register and law), per period and as ρ^(1 ms / dt) per millisecond.
@@ -176,7 +176,7 @@ def margins(coef: np.ndarray, model: SampledModel, *, f_min: float = 1.0,
 
 
 def high_frequency_gain(coef: np.ndarray, *, f_min: float = 50.0, n_grid: int = 800) -> float:
-    """Largest |K| above ``f_min`` [Hz] up to Nyquist [1/s²]: the command per metre of noise.
+    """Largest ``|K|`` above ``f_min`` [Hz] up to Nyquist [1/s²]: the command per metre of noise.
 
     Times the nominal mass and the encoder quantum it is the force one count of encoder
     noise can cause at high frequency (quantisation noise gain).
@@ -193,7 +193,7 @@ def noise_force_per_count(design: ServoDesign, stage: Stage, resolution: float =
     For a task design: a count on joint j moves the FK estimate of axis i by
     ((JᵀJ)⁻¹Jᵀ)_ij · q; the law answers with up to ``high_frequency_gain`` times that, the
     wrench is M_nom times it and the pseudo-inverse spreads it over the motors; the worst
-    joint and motor are reported. For a joint design: m_j · |K|_hf · q.
+    joint and motor are reported. For a joint design: m_j · ``|K|_hf`` · q.
 
     Args:
         design: the design.

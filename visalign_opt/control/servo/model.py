@@ -291,7 +291,7 @@ class TaskAxes:
 
     Attributes:
         axes: (x, y, φ) :class:`AxisPlant` models.
-        coupling: largest |G_ij| / √(G_ii G_jj), i ≠ j, of G = JᵀJ [-]: 0 means the axes
+        coupling: largest ``|G_ij|`` / √(G_ii G_jj), i ≠ j, of G = JᵀJ [-]: 0 means the axes
             decouple exactly; the models ignore it otherwise.
         jacobian: the nominal Jacobian used, shape (4, 3).
     """

@@ -4,7 +4,7 @@ Objective: the largest closed-loop error decay per ms, ρ^(1 ms/dt), over the se
 limb stiffness 10, 15, 20, 30, 40 N/µm × platform and carriage mass factors {0.7, 1, 1.3}² ×
 delay {0, 1} × axes x and φ (y is x's twin) — with each design made for its plant's delay.
 Constraints, as penalties: on the nominal plant, for delay 0 and 1 and both axes, phase
-margin ≥ ``pm_min`` and gain margin ≥ ``gm_min``; the controller's high-frequency gain |K|
+margin ≥ ``pm_min`` and gain margin ≥ ``gm_min``; the controller's high-frequency gain ``|K|``
 above 50 Hz at most ``hf_max`` [1/s²] (encoder quantisation noise: one count of 0.1 µm then
 moves a motor force by at most 14 kg × 1e-7 m × hf_max / 4, 0.5 N for 1.5e6); and, because
 the limb damping ratio (0.05) is an assumption, the same family with the limb damping ratio

@@ -61,7 +61,7 @@ def quintic_trajectory(stage: Stage, p0: Pose2D, p1: Pose2D, duration: float = 0
 
 def force_capacity(stage: Stage, dyn: PlantParams, usable: np.ndarray, q0: np.ndarray,
                    q1: np.ndarray, p0: Pose2D, p1: Pose2D) -> float:
-    """Largest |s̈| [1/s²] the motors allow along the line (ṡ² terms neglected), both ends."""
+    """Largest ``|s̈|`` [1/s²] the motors allow along the line (ṡ² terms neglected), both ends."""
     h = float(stage.paper_h)  # type: ignore[arg-type]
     best = np.inf
     for pose in (p0, p1):
@@ -73,7 +73,7 @@ def force_capacity(stage: Stage, dyn: PlantParams, usable: np.ndarray, q0: np.nd
 
 
 def _max_scale(a: np.ndarray, n: np.ndarray, usable: np.ndarray, powered: np.ndarray) -> float:
-    """Largest λ such that some σ gives |λ aᵢ + σ nᵢ| ≤ usableᵢ (= 0 where unpowered)."""
+    """Largest λ such that some σ gives ``|λ aᵢ + σ nᵢ|`` ≤ usableᵢ (= 0 where unpowered)."""
     if not powered.all():  # σ fixed by the unpowered row: λ a_k + σ n_k = 0
         (k,) = np.flatnonzero(~powered)
         eff = np.abs(a - n * a[k] / n[k])[powered]
@@ -100,7 +100,7 @@ def fastest_quintic(stage: Stage, p0: Pose2D, p1: Pose2D, limits: KinematicLimit
                     dynamics: PlantParams | None = None) -> Trajectory:
     """The shortest joint-space quintic (as :func:`quintic_trajectory`) within ``limits``.
 
-    Its duration is the largest of 15/8·D/v, √(10/√3·D/a), ∛(60·D/j) over the joints (D = |Δqᵢ|)
+    Its duration is the largest of 15/8·D/v, √(10/√3·D/a), ∛(60·D/j) over the joints (D = ``|Δqᵢ|``)
     and, with ``dynamics``, √(10/√3 / s̈_max) for the motor-force capacity s̈_max at the ends.
     """
     q0, q1 = move_ends(stage, p0, p1)
@@ -138,7 +138,7 @@ def force_coefficients(stage: Stage, dyn: PlantParams, dq: np.ndarray, pose: np.
 
 
 def min_time_1d(distance: float, velocity: float, acceleration: float, jerk: float) -> float:
-    """Exact minimum time [s] of a rest-to-rest 1-D move under |v|, |a|, |j| limits.
+    """Exact minimum time [s] of a rest-to-rest 1-D move under ``|v|``, ``|a|``, ``|j|`` limits.
 
     The classic 7-phase jerk-limited profile (some phases of zero length): a cruise phase if
     ``distance`` allows reaching ``velocity``, a constant-acceleration phase if the peak

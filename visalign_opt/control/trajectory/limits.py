@@ -47,9 +47,9 @@ class KinematicLimits:
     """Per-joint limits for planning (DESIGN §5 defaults: 50 mm/s, 2 m/s², 100 m/s³).
 
     Attributes:
-        velocity: |q̇ᵢ| limit [m/s], scalar or shape (4,).
-        acceleration: |q̈ᵢ| limit [m/s²], scalar or shape (4,).
-        jerk: |q⃛ᵢ| limit [m/s³], scalar or shape (4,).
+        velocity: ``|q̇ᵢ|`` limit [m/s], scalar or shape (4,).
+        acceleration: ``|q̈ᵢ|`` limit [m/s²], scalar or shape (4,).
+        jerk: ``|q⃛ᵢ|`` limit [m/s³], scalar or shape (4,).
     """
 
     velocity: Any = 0.05

@@ -194,7 +194,7 @@ class Trajectory:
         return replace(self, dynamics=check_dynamics(dynamics))
 
     def closure_drift(self, n_samples: int = 1001) -> float:
-        """Largest |U + W − V − X| over ``n_samples`` instants [m]."""
+        """Largest ``|U + W − V − X|`` over ``n_samples`` instants [m]."""
         q = self.sample_many(np.linspace(0.0, self.duration, n_samples)).q
         return float(np.max(np.abs(q[:, 0] + q[:, 2] - q[:, 1] - q[:, 3])))
 
