@@ -38,8 +38,8 @@ class LookReplay:
             (0.0 when identical; inf when one of the two found no mark).
         recorded: the misalignment the machine measured, or None.
         replayed: the misalignment measured again, or None.
-        misalignment_diff: largest of |Δx|, |Δy| [m] and |Δφ| [rad] between the two (0.0
-            when both are None; inf when only one is).
+        misalignment_diff: largest of ``|Δx|``, ``|Δy|`` [m] and ``|Δφ|`` [rad] between the
+            two (0.0 when both are None; inf when only one is).
     """
 
     index: int
