@@ -205,7 +205,7 @@ def load_run(path: str | os.PathLike[str]) -> RecordedRun:
     try:
         cameras = tuple(Camera(**c) for c in meta["cameras"])
         specs = tuple(MarkSpec(**s) for s in meta["specs"])
-        looks = tuple(_look(entry) for entry in meta["looks"])
+        looks = tuple(_read_look(entry) for entry in meta["looks"])
         fit, detector = str(meta["fit"]), str(meta["detector"])
     except (KeyError, TypeError, ValueError) as err:  # the library's own errors are ValueErrors
         raise InputError(f"{root / RUN_FILE} is malformed: {err}", name="path") from err
@@ -272,7 +272,7 @@ def _read_pose(value: Any) -> Pose2D | None:
     return None if value is None else Pose2D(*(float(v) for v in value))
 
 
-def _look(entry: dict[str, Any]) -> RecordedLook:
+def _read_look(entry: dict[str, Any]) -> RecordedLook:
     pose_estimate = _read_pose(entry["pose_estimate"])
     if pose_estimate is None:
         raise ValueError("a look without its pose estimate")
