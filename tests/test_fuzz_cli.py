@@ -70,7 +70,8 @@ BAD_FLAGS = [
         lambda s: s not in ("subpixel", "paper", "ncc", "ncc_rot", "pc", "hough"))),
     ("bench", "name", st.text(min_size=1, max_size=6).filter(
         lambda s: s not in ("kinematics", "vision", "plant", "qp", "trajectory",
-                            "servo_margins", "servo_steps", "fuzz") and not s.startswith("-"))),
+                            "servo_margins", "servo_steps", "fuzz", "serve")
+        and not s.startswith("-"))),
 ]
 
 

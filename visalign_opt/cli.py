@@ -25,8 +25,9 @@ COMMANDS: dict[str, str] = {
     "detect": "find the ring and cross centres in an image file",
     "align": "run one look-and-move alignment on the simulated stage",
     "compare": "compare 3-axis and 4-axis control on the same scenarios",
+    "serve": "the operator station: a live web view of the alignment and its JSON API",
     "bench": "run a benchmark of a source checkout: kinematics, vision, plant, qp, trajectory, "
-             "servo_margins, servo_steps or fuzz",
+             "servo_margins, servo_steps, fuzz or serve",
 }
 
 

@@ -149,3 +149,23 @@ class AlignmentFailed(VisalignError):
         super().__init__(message)
         self.result = result
         self.reason = reason
+
+
+class StationError(VisalignError):
+    """The operator station cannot do what was asked (:mod:`visalign_opt.station`)."""
+
+
+class StationBusy(StationError):
+    """A run is already in progress: the station runs one alignment at a time.
+
+    Attributes:
+        run_id: the id of the run in progress.
+    """
+
+    def __init__(self, message: str, *, run_id: str = "") -> None:
+        super().__init__(message)
+        self.run_id = run_id
+
+
+class RunNotFound(StationError, LookupError):
+    """No run of the operator station has this id."""

@@ -617,13 +617,30 @@ def run_scenario(scenario: Scenario, controller: str | ControllerRecipe, *,
     if final_hold is not None:
         final_hold = in_range(final_hold, "final_hold", 0.0, 60.0)
     setup = build_setup(scenario, controller)
-    final_hold = TUNING.final_hold if final_hold is None else final_hold
-    result = align(setup.plant, setup.scene, setup.controller, setup.plan,
-                   estimator=setup.estimator, fit=setup.fit,
-                   tolerance=TUNING.tolerance if tolerance is None else tolerance,
-                   max_cycles=max_cycles, keep_images=keep_images, final_hold=final_hold,
-                   coarse_fraction=TUNING.coarse_fraction)
+    result = align_setup(setup, tolerance=tolerance, max_cycles=max_cycles,
+                         keep_images=keep_images, final_hold=final_hold)
     return result, metrics(result, setup)
+
+
+def align_setup(setup: Setup, *, tolerance: Tolerance | None = None, max_cycles: int = 5,
+                keep_images: bool = False, final_hold: float | None = None,
+                **options: Any) -> AlignmentResult:
+    """Align one :class:`Setup` with the loop settings of :func:`run_scenario`.
+
+    The one place that turns a set-up into :func:`~visalign_opt.loop.align`'s arguments
+    (``TUNING``'s tolerance, hold and coarse settling): :func:`run_scenario` and the
+    operator station (:mod:`visalign_opt.station`, which passes observed wrappers of the
+    set-up's plant and controller) run the same alignment. ``options`` go to ``align``
+    (e.g. ``on_look``).
+    """
+    if not isinstance(setup, Setup):
+        raise ParameterError(f"setup must be a Setup, got {type(setup).__name__}", name="setup")
+    return align(setup.plant, setup.scene, setup.controller, setup.plan,
+                 estimator=setup.estimator, fit=setup.fit,
+                 tolerance=TUNING.tolerance if tolerance is None else tolerance,
+                 max_cycles=max_cycles, keep_images=keep_images,
+                 final_hold=TUNING.final_hold if final_hold is None else final_hold,
+                 coarse_fraction=TUNING.coarse_fraction, **options)
 
 
 def compare_controllers(*, fast: bool = False, plots: str | Path | None = None,
@@ -677,6 +694,6 @@ def compare_controllers(*, fast: bool = False, plots: str | Path | None = None,
 
 
 __all__ = ["CONTROLLERS", "FIG14_PHI", "STANDARD_SCENARIOS", "TUNING", "ControllerRecipe",
-           "LoopTuning", "Scenario", "Setup", "build_setup", "compare_controllers",
+           "LoopTuning", "Scenario", "Setup", "align_setup", "build_setup", "compare_controllers",
            "make_controller", "make_plan", "marks_in_view", "plant_params", "random_scenarios",
            "recipe", "run_scenario", "scene_cameras"]

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 BENCHMARKS = ("kinematics", "vision", "video_detect", "plant", "qp", "trajectory",
-              "servo_margins", "servo_steps", "fuzz")
+              "servo_margins", "servo_steps", "fuzz", "serve")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -117,6 +117,7 @@ def align(
     free_running: bool = False,
     strict: bool = False,
     keep_images: bool = True,
+    on_look: Callable[[Cycle], None] | None = None,
 ) -> AlignmentResult:
     """Align the mask to the panel by look-and-move cycles.
 
@@ -151,6 +152,10 @@ def align(
             frame start); default triggered cameras (exposure starts on request).
         strict: raise :class:`AlignmentFailed` (with the result) instead of returning a failure.
         keep_images: keep the camera frames in the result.
+        on_look: called with each :class:`Cycle` right after its look (frames, detections,
+            measured and true misalignment, capture and vision times), the look after the
+            hold included; the loop fills in the rest of the same object (target, traces,
+            planning, motion and settling times) as the cycle goes on. For live displays.
 
     Returns:
         The :class:`AlignmentResult`; ``success`` tells whether the tolerance was met.
@@ -168,6 +173,9 @@ def align(
                                  f"{type(obj).__name__}", name=name)
     if not callable(plan):
         raise ParameterError(f"plan must be callable, got {type(plan).__name__}", name="plan")
+    if on_look is not None and not callable(on_look):
+        raise ParameterError(f"on_look must be callable or None, got "
+                             f"{type(on_look).__name__}", name="on_look")
     if estimator is not None and not callable(estimator):
         raise ParameterError(f"estimator must be callable or None, got "
                              f"{type(estimator).__name__}", name="estimator")
@@ -212,6 +220,8 @@ def align(
         cycle, lost = _look(plant, scene, detectors, estimate, fit, index,
                             keep_images=keep_images, t=clock if free_running else None)
         cycles.append(cycle)
+        if on_look is not None:
+            on_look(cycle)
         measured, pose_est = cycle.measured, cycle.pose_estimate
         if lost is not None or measured is None:
             reason, message = Reason.LOST_MARKS, lost or ""
@@ -259,6 +269,8 @@ def align(
                          duration=final_hold)
         final_look, _ = _look(plant, scene, detectors, estimate, fit, len(cycles),
                               keep_images=keep_images, t=None)
+        if on_look is not None:
+            on_look(final_look)
     result = AlignmentResult(reason == Reason.ALIGNED, reason, message, cycles, tolerance,
                              type(controller).__name__, hold, final_look)
     if strict and not result.success:
