@@ -148,6 +148,7 @@ def align(
     strict: bool = False,
     keep_images: bool = True,
     record: str | os.PathLike[str] | None = None,
+    on_look: Callable[[Cycle], None] | None = None,
 ) -> AlignmentResult:
     """Align the mask to the panel by look-and-move cycles.
 
@@ -186,6 +187,10 @@ def align(
             command and encoder trace (:mod:`visalign_opt.loop.record`; replay it with
             :func:`~visalign_opt.loop.replay.replay_run` or ``visalign replay``); needs
             ``keep_images``. Written before a strict failure is raised.
+        on_look: called with each :class:`Cycle` right after its look (frames, detections,
+            measured and true misalignment, capture and vision times), the look after the
+            hold included; the loop fills in the rest of the same object (target, traces,
+            planning, motion and settling times) as the cycle goes on. For live displays.
 
     Returns:
         The :class:`AlignmentResult`; ``success`` tells whether the tolerance was met.
@@ -204,6 +209,9 @@ def align(
                                  f"{type(obj).__name__}", name=name)
     if not callable(plan):
         raise ParameterError(f"plan must be callable, got {type(plan).__name__}", name="plan")
+    if on_look is not None and not callable(on_look):
+        raise ParameterError(f"on_look must be callable or None, got "
+                             f"{type(on_look).__name__}", name="on_look")
     if estimator is not None and not callable(estimator):
         raise ParameterError(f"estimator must be callable or None, got "
                              f"{type(estimator).__name__}", name="estimator")
@@ -253,6 +261,8 @@ def align(
         cycle, lost = _look(plant, scene, detectors, estimate, fit, index,
                             keep_images=keep_images, t=clock if free_running else None)
         cycles.append(cycle)
+        if on_look is not None:
+            on_look(cycle)
         measured, pose_est = cycle.measured, cycle.pose_estimate
         if lost is not None or measured is None:
             reason, message = Reason.LOST_MARKS, lost or ""
@@ -300,6 +310,8 @@ def align(
                          duration=final_hold)
         final_look, _ = _look(plant, scene, detectors, estimate, fit, len(cycles),
                               keep_images=keep_images, t=None)
+        if on_look is not None:
+            on_look(final_look)
     result = AlignmentResult(reason == Reason.ALIGNED, reason, message, cycles, tolerance,
                              type(controller).__name__, hold, final_look)
     if record is not None:
