@@ -18,13 +18,14 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from _common import cli_main, parse_args
 
-from visalign_opt.loop import align, replay_run
+from visalign_opt.loop import replay_run
 from visalign_opt.reporting import markdown_table, write_json
-from visalign_opt.scenarios import TUNING, build_setup
+from visalign_opt.scenarios import align_setup, build_setup
 from visalign_opt.vision import SourceRig
 from visalign_opt.worlds import paper_world
 
@@ -32,18 +33,12 @@ DEFAULT_JSON = "results/record_replay_benchmark.json"
 FAST_JSON = "results/record_replay_benchmark_fast.json"
 
 
-def _align(setup, rig, **kwargs):  # noqa: ANN001, ANN202 - the scenario setup's loop
-    return align(setup.plant, rig, setup.controller, setup.plan, estimator=setup.estimator,
-                 fit=setup.fit, tolerance=TUNING.tolerance, final_hold=TUNING.final_hold,
-                 coarse_fraction=TUNING.coarse_fraction, **kwargs)
-
-
 def one_seed(seed: int, folder: Path) -> dict:
     """Record, replay and re-run one seed's paper-world alignment."""
     world = paper_world(seed)
     setup = build_setup(world, "qp4")
     t0 = time.perf_counter()
-    result = _align(setup, setup.scene, record=folder)
+    result = align_setup(setup, keep_images=True, record=folder)
     recorded_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     report = replay_run(folder)
@@ -51,7 +46,7 @@ def one_seed(seed: int, folder: Path) -> dict:
     again_setup = build_setup(world, "qp4")
     rig = SourceRig(again_setup.scene.cameras, again_setup.scene.specs,
                     [folder / "frames" / f"camera-{k + 1}" for k in range(2)])
-    again = _align(again_setup, rig)
+    again = align_setup(replace(again_setup, scene=rig))
     pairs = zip([*result.cycles, result.final_look], [*again.cycles, again.final_look],
                 strict=True)
     rig_same = all(a is not None and b is not None and a.measured == b.measured

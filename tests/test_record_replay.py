@@ -7,6 +7,7 @@ detector; the recorded frames drive align again through a SourceRig.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -14,17 +15,15 @@ import pytest
 
 from visalign_opt.cli import main
 from visalign_opt.exceptions import InputError, ParameterError
-from visalign_opt.loop import align, load_run, replay_run
-from visalign_opt.scenarios import TUNING, build_setup
+from visalign_opt.loop import load_run, replay_run
+from visalign_opt.scenarios import align_setup, build_setup
 from visalign_opt.vision import SourceRig, detect_marks, write_image
 from visalign_opt.vision.sources import Frame
 from visalign_opt.worlds import paper_world
 
 
 def _align(setup, **kwargs):
-    return align(setup.plant, setup.scene, setup.controller, setup.plan,
-                 estimator=setup.estimator, fit=setup.fit, tolerance=TUNING.tolerance,
-                 coarse_fraction=TUNING.coarse_fraction, **kwargs)
+    return align_setup(setup, **{"keep_images": True, **kwargs})
 
 
 @pytest.fixture(scope="module")
@@ -102,9 +101,7 @@ def test_recorded_frames_drive_align_again_through_a_source_rig(recorded):
     setup = build_setup(scenario, "qp4")
     rig = SourceRig(setup.scene.cameras, setup.scene.specs,
                     [path / "frames" / "camera-1", path / "frames" / "camera-2"])
-    again = align(setup.plant, rig, setup.controller, setup.plan, estimator=setup.estimator,
-                  fit=setup.fit, tolerance=TUNING.tolerance,
-                  coarse_fraction=TUNING.coarse_fraction, final_hold=0.3)
+    again = _align(replace(setup, scene=rig), final_hold=0.3)
     assert again.success and again.n_moves == result.n_moves
     for a, b in zip([*again.cycles, again.final_look], [*result.cycles, result.final_look],
                     strict=True):
