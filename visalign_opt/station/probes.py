@@ -26,11 +26,12 @@ import numpy as np
 
 from .._validate import in_range, positive
 from ..exceptions import ParameterError
+from ..loop.protocols import PlantState
 
 if TYPE_CHECKING:
     from ..control.allocation import AllocationResult
     from ..control.reference import Reference
-    from ..loop.protocols import CameraRig, Controller, Plant, PlantState
+    from ..loop.protocols import CameraRig, Controller, Plant
     from ..stage import Stage
 
 #: why an aborted controller reports a fault (the loop ends its run with reason "fault")
