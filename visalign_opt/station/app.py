@@ -29,7 +29,9 @@ from .._cli_errors import one_line
 from .._version import __version__
 from ..exceptions import RunNotFound, StationBusy, VisalignError
 from .frames import LIVE_SCALE
-from .session import CONTROLLER_LABELS, WORLDS, Run, RunRequest, Station
+from .request import CONTROLLER_LABELS, WORLDS, RunRequest
+from .run import Run
+from .session import Station
 
 #: event-stream updates per second
 STREAM_HZ = 20.0
