@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -238,6 +239,30 @@ def test_a_broken_setup_is_an_error_not_a_crash():
     assert run.lanes[0].message == ("internal error: RuntimeError: the rig is unplugged "
                                     "second line")
     assert run.result() == {"error": f"qp4: {run.lanes[0].message}"}
+
+
+def test_a_rig_without_ground_truth_aligns():
+    """A rig that does not know the true misalignment (real cameras) aligns all the same."""
+    class NoTruth:  # the simulated scene, but its looks carry no ground truth
+        def __init__(self, scene):
+            self._scene = scene
+
+        def __getattr__(self, name):
+            return getattr(self._scene, name)
+
+        def true_misalignment(self, pose):
+            return None
+
+    def factory(scenario, controller):
+        setup = build_setup(scenario, controller)
+        return dataclasses.replace(setup, scene=NoTruth(setup.scene))
+
+    run = Station(setup_factory=factory, live_view_factory=None).start(RunRequest(speed=100))
+    assert run.wait(120)
+    assert run.status == "aligned", run.lanes[0].message
+    assert all(c["true"] is None for c in run.lanes[0].to_dict()["cycles"])
+    assert not any("true" in line["text"] for line in run.log)
+    assert set(run.result()["metrics"]) == {"success", "reason", "cycles", "tact_s"}
 
 
 def test_to_uint8_scales_other_dtypes():

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .._cli_errors import one_line
-from ..exceptions import VisalignError
+from ..exceptions import ParameterError, VisalignError
 from ..scenarios import Scenario, Setup, align_setup, build_setup
 from .frames import live_view
 from .probes import AbortableController, Brake, ObservedPlant, Pacer, StopReport, safe_stop
@@ -247,11 +247,12 @@ class Run:
             tel.after_hold.add(cycle.index)
         tel.look(cycle, t)
         tel.phase = f"look {cycle.index}"
-        m = cycle.measured
+        m, true = cycle.measured, cycle.true  # true is None on a rig without ground truth
         self._say(f"look {cycle.index}: " + (
             f"measured Δx {m.x * 1e6:.2f} µm, Δy {m.y * 1e6:.2f} µm, Δφ {m.phi * 1e6:.1f} µrad"
-            if m is not None else "marks lost") + f" (true Δx {cycle.true.x * 1e6:.2f} µm, "
-            f"Δy {cycle.true.y * 1e6:.2f} µm, Δφ {cycle.true.phi * 1e6:.1f} µrad)", t)
+            if m is not None else "marks lost") + ("" if true is None else
+            f" (true Δx {true.x * 1e6:.2f} µm, Δy {true.y * 1e6:.2f} µm, "
+            f"Δφ {true.phi * 1e6:.1f} µrad)"), t)
         pacer.advance(cycle.timing.get("capture", 0.0) + cycle.timing.get("vision", 0.0))
 
     # -- what the server reads -------------------------------------------------------------
@@ -327,7 +328,7 @@ def _metrics(metrics: Callable[..., dict[str, Any]], result: Any, setup: Setup
     """The CLI's metrics of a run; a rig without a simulated scene gets those it can."""
     try:
         return metrics(result, setup)
-    except AttributeError:  # a real rig has no scene ground truth for the hold's error
+    except (AttributeError, ParameterError):  # a real rig: no scene, no ground truth
         return {"success": bool(result.success), "reason": str(result.reason),
                 "cycles": result.n_moves, "tact_s": result.tact["total"]}
 
