@@ -129,7 +129,9 @@ class Telemetry:
             cycles = list(self.cycles)
         return [{"index": c.index, "measured": _pose_dict(c.measured), "true": _pose_dict(c.true),
                  "moved": c.traces is not None, "after_hold": c.index in self.after_hold,
-                 "timing_ms": {k: v * 1e3 for k, v in c.timing.items()},
+                 # a copy first: the loop adds a cycle's tact parts while a handler reads it
+                 # (dict.copy runs under the GIL in one piece; iterating the live dict would not)
+                 "timing_ms": {k: v * 1e3 for k, v in c.timing.copy().items()},
                  "detections": [detection_dict(d) for d in c.detections]} for c in cycles]
 
 
