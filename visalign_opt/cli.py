@@ -27,8 +27,7 @@ COMMANDS: dict[str, str] = {
     "compare": "compare 3-axis and 4-axis control on the same scenarios",
     "replay": "detect and measure again on a recorded run's frames; report any difference",
     "serve": "the operator station: a live web view of the alignment and its JSON API",
-    "bench": "run a benchmark of a source checkout: kinematics, vision, plant, qp, trajectory, "
-             "servo_margins, servo_steps, fuzz or serve",
+    "bench": "run a benchmark of a source checkout (visalign bench --help lists them)",
 }
 
 

@@ -13,8 +13,8 @@ import runpy
 import sys
 from pathlib import Path
 
-BENCHMARKS = ("kinematics", "vision", "video_detect", "record_replay", "plant", "qp",
-              "trajectory", "servo_margins", "servo_steps", "fuzz", "serve")
+BENCHMARKS = ("kinematics", "vision", "video_detect", "record_replay", "commissioning", "plant",
+              "qp", "trajectory", "servo_margins", "servo_steps", "fuzz", "serve")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
