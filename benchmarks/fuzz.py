@@ -954,7 +954,8 @@ def record_cases(tmp: Path) -> Iterator[Case]:
         (tmp / f"rec_bad{k}" / "run.json").write_text(text)
         broken.append(str(tmp / f"rec_bad{k}"))
     yield from slots("loop", "load_run", lambda **k: load_run(**k), {"path": str(run)},
-                     {"path": [None, 5, str(tmp / "nothing"), str(tmp), *broken]})
+                     {"path": [None, 5, b"run", "", "bad\0name", str(tmp / "nothing"), str(tmp),
+                               *broken]})
     yield from slots("loop", "replay_run", lambda **k: replay_run(**k), {"run": str(run)},
                      {"run": [None, 5, *broken], "tolerance": bad_positive(allow_zero=True),
                       "detector": [5, "x", [print], [print] * 3]}, optional=("detector",))

@@ -188,9 +188,7 @@ def load_run(path: str | os.PathLike[str]) -> RecordedRun:
     """
     from ..vision import Camera, MarkSpec
 
-    if not isinstance(path, str | os.PathLike):
-        raise InputError(f"path must be a folder name, got {path!r}", name="path")
-    root = Path(path)
+    root = _folder(path, "path")
     try:
         meta = json.loads((root / RUN_FILE).read_text())
     except FileNotFoundError:
@@ -216,12 +214,18 @@ def load_run(path: str | os.PathLike[str]) -> RecordedRun:
     return RecordedRun(root, meta, cameras, specs, fit, detector, looks)
 
 
+def _folder(path: Any, name: str) -> Path:
+    """``path`` as a Path, if it can name a folder (a :class:`InputError` otherwise)."""
+    text = os.fspath(path) if isinstance(path, str | os.PathLike) else None
+    if not isinstance(text, str) or not text or "\0" in text:
+        raise InputError(f"{name} must be a folder name, got {path!r}", name=name)
+    return Path(text)
+
+
 # -- writing ------------------------------------------------------------------------------
 def new_run_folder(path: Any) -> Path:
     """``path`` as a new or empty folder."""
-    if not isinstance(path, str | os.PathLike) or not os.fspath(path):
-        raise InputError(f"record must be a folder name, got {path!r}", name="record")
-    root = Path(path)
+    root = _folder(path, "record")
     if root.exists() and (not root.is_dir() or any(root.iterdir())):
         raise InputError(f"record: {root} exists and is not an empty folder", name="record")
     try:
