@@ -265,6 +265,40 @@ def test_a_rig_without_ground_truth_aligns():
     assert set(run.result()["metrics"]) == {"success", "reason", "cycles", "tact_s"}
 
 
+def test_an_error_mid_move_brakes_the_stage_to_rest():
+    """A drive fault while the stage moves fast: the lane reports it, and the stage brakes."""
+    from visalign_opt.exceptions import SimulationError
+
+    class FaultyDrive:  # the simulated plant; one period in the first move fails
+        def __init__(self, plant):
+            self._plant, self.steps, self.speed = plant, 0, None
+
+        def __getattr__(self, name):
+            return getattr(self._plant, name)
+
+        def step(self, u, dt):
+            self.steps += 1
+            if self.steps == 60:  # 15 ms into the first move
+                self.speed = float(np.max(np.abs(self._plant.state.carriage_velocity)))
+                raise SimulationError("drive X: communication lost")
+            return self._plant.step(u, dt)
+
+    drives = []
+
+    def factory(scenario, controller):
+        setup = build_setup(scenario, controller)
+        drives.append(FaultyDrive(setup.plant))
+        return dataclasses.replace(setup, plant=drives[-1])
+
+    run = Station(setup_factory=factory, live_view_factory=None).start(RunRequest(speed=100))
+    assert run.wait(120)
+    lane = run.lanes[0]
+    assert lane.status == "error" and "communication lost" in lane.message
+    assert drives[0].speed > 1e-3  # it was moving (> 1 mm/s) when the fault came
+    assert lane.stop is not None and lane.stop.true_state and lane.stop.stop_time <= 0.05
+    assert true_at_rest(drives[0].state)  # the simulator's true state
+
+
 def test_to_uint8_scales_other_dtypes():
     """Frames of uint16 and float are scaled to 8-bit grey for display."""
     assert to_uint8(np.full((2, 2), 65535, np.uint16)).max() == 255

@@ -176,6 +176,8 @@ class Run:
         lane.status = "preparing"
         self._say(f"{label}: building the stage, cameras and planner")
         wall0 = time.perf_counter()
+        controller: AbortableController | None = None
+        plant: ObservedPlant | None = None
         try:
             setup = self._setup_factory(self.scenario, lane.controller)
             params = setup.params
@@ -222,10 +224,12 @@ class Run:
         except VisalignError as err:
             lane.status, lane.message = "error", one_line(err)
             self._say(f"{label}: error: {lane.message}")
+            lane.stop = _brake_after_error(plant, controller)
         except Exception as err:  # noqa: BLE001 - a bug must not take the server down
             lane.status = "error"
             lane.message = f"internal error: {type(err).__name__}: {one_line(err)}"
             self._say(f"{label}: {lane.message}")
+            lane.stop = _brake_after_error(plant, controller)
         finally:
             with self._lock:
                 self._controller = None
@@ -321,6 +325,22 @@ class Run:
             out["log"] = log
             cur["log"] += len(log)
         return out, cur
+
+
+def _brake_after_error(plant: ObservedPlant | None,
+                       controller: AbortableController | None) -> StopReport | None:
+    """After an error mid-run, brake the stage to rest (a stage is never left moving).
+
+    Returns the stop's report, or None when nothing had started or the brake itself failed
+    (the lane already reports the error).
+    """
+    if plant is None or controller is None:
+        return None
+    try:
+        controller.abort()
+        return safe_stop(plant, controller)
+    except Exception:  # noqa: BLE001 - the first error is the one the lane reports
+        return None
 
 
 def _metrics(metrics: Callable[..., dict[str, Any]], result: Any, setup: Setup
