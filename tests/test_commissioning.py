@@ -14,7 +14,9 @@ import pytest
 from visalign_opt import paper_stage
 from visalign_opt.exceptions import CalibrationError, ParameterError
 from visalign_opt.loop.commissioning import StageSizeCalibration, calibrate_stage_size
-from visalign_opt.scenarios import PAPER_H, Scenario, build_setup, commission, run_scenario
+from visalign_opt.scenarios import Scenario, build_setup, commission, run_scenario
+
+PAPER_H = paper_stage().paper_h  # the drawing's size [m]
 
 #: a machine 0.2 % larger than its drawing, with a base-point error and more friction
 MACHINE = Scenario("big", dx=300e-6, dy=-200e-6, dphi=8.5e-3, h_scale=1.002,

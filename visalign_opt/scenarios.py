@@ -25,6 +25,7 @@ from ._validate import as_array, finite, in_range, integer, positive
 from ._validate import seed as _seed
 from .exceptions import InputError, ParameterError
 from .loop import AlignmentResult, Tolerance, align
+from .loop.commissioning import calibrate_stage_size, scaled_stage
 from .params import PlantParams
 from .pose import Pose2D
 from .stage import Stage, paper_stage
@@ -537,7 +538,7 @@ def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
     dt = TUNING.dt if dt is None else _period(dt)
     drawing = paper_stage()
     # the model every controller positions by: the drawing's, or this machine's calibration
-    stage = paper_stage(h=PAPER_H * commission(scenario)) if scenario.commissioned else drawing
+    stage = scaled_stage(drawing, commission(scenario)) if scenario.commissioned else drawing
     nominal, true = plant_params(scenario, controller)
     true_stage = drawing.perturbed(axis_offsets=[scenario.base_offset_u, 0.0, 0.0, 0.0],
                                    h_scale=scenario.h_scale)
@@ -562,20 +563,13 @@ def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
                  "paper" if chosen.paper_misalignment else "rigid")
 
 
-#: the drawing's stage size h [m] (``paper_stage()``'s)
-PAPER_H = 0.15
-#: the rotation and the looks per end of a commissioning (:func:`commission`)
-COMMISSION_ROTATION, COMMISSION_LOOKS = 20e-3, 6
-
-
 def commission(scenario: Scenario) -> float:
     """The stage size a known rotation measures on ``scenario``'s machine, over the drawing's.
 
     The commissioning runs on its own copy of the machine (same stage, drives, friction and
     cameras; the marks of a panel at home; no process force; camera noise of its own seed)
-    with the 4-axis QP servo: ±``COMMISSION_ROTATION`` with ``COMMISSION_LOOKS`` looks at
-    each end (:func:`~visalign_opt.loop.commissioning.calibrate_stage_size`). Cached per
-    scenario.
+    with the 4-axis QP servo, by :func:`~visalign_opt.loop.commissioning.calibrate_stage_size`
+    with its defaults (±20 mrad, six looks at each end). Cached per scenario.
 
     Raises:
         CalibrationError: the marks were lost during the commissioning.
@@ -585,13 +579,10 @@ def commission(scenario: Scenario) -> float:
 
 @lru_cache(maxsize=256)
 def _commission(scenario: Scenario) -> float:
-    from .loop.commissioning import calibrate_stage_size
-
     plate = replace(scenario, dx=0.0, dy=0.0, dphi=0.0, process_force=(0.0, 0.0, 0.0),
                     commissioned=False, seed=(scenario.seed + 1) % (2**31))
     setup = build_setup(plate, "qp4")
-    result = calibrate_stage_size(setup.plant, setup.scene, setup.controller, setup.plan,
-                                  rotation=COMMISSION_ROTATION, looks=COMMISSION_LOOKS)
+    result = calibrate_stage_size(setup.plant, setup.scene, setup.controller, setup.plan)
     return result.h_scale
 
 
@@ -738,7 +729,7 @@ def compare_controllers(*, fast: bool = False, plots: str | Path | None = None,
             "scenarios": [s.to_dict() for s in scenarios], "fast": fast}
 
 
-__all__ = ["COMMISSION_LOOKS", "COMMISSION_ROTATION", "CONTROLLERS", "FIG14_PHI", "PAPER_H",
+__all__ = ["CONTROLLERS", "FIG14_PHI",
            "STANDARD_SCENARIOS", "TUNING", "ControllerRecipe", "LoopTuning", "Scenario", "Setup",
            "align_setup", "build_setup", "commission", "compare_controllers",
            "make_controller", "make_plan", "marks_in_view", "plant_params", "random_scenarios",

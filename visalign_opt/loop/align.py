@@ -65,6 +65,24 @@ def default_detectors(rig: CameraRig) -> tuple[Detector, ...]:
     return tuple(make(spec) for spec in rig.specs)
 
 
+def per_camera(detector: Detector | Sequence[Detector] | None,
+               n: int) -> tuple[Detector, ...] | None:
+    """``detector`` as one detector per camera (``n``), or None when it is None.
+
+    Raises:
+        ParameterError: neither None, a callable, nor ``n`` callables.
+    """
+    if detector is None:
+        return None
+    if callable(detector):
+        return (detector,) * n
+    if isinstance(detector, Sequence) and not isinstance(detector, str | bytes) and len(
+            detector) == n and all(callable(d) for d in detector):
+        return tuple(detector)
+    raise ParameterError(f"detector must be None, a callable or one callable per camera "
+                         f"({n}), got {detector!r}", name="detector")
+
+
 def measure_misalignment(rig: CameraRig, images: Sequence[np.ndarray],
                          detectors: Sequence[Detector], pose_estimate: Pose2D, *,
                          fit: str = "rigid") -> tuple[Pose2D, tuple[Any, ...]]:
@@ -240,16 +258,7 @@ def align(
             raise ParameterError("record needs keep_images=True (a recorded run keeps its "
                                  "frames)", name="record")
         new_run_folder(record)  # refused before the first capture, not after the run
-    if detector is None:
-        detectors = default_detectors(scene)
-    elif callable(detector):
-        detectors = tuple(detector for _ in scene.cameras)
-    elif isinstance(detector, Sequence) and not isinstance(detector, str | bytes) and len(
-            detector) == len(scene.cameras) and all(callable(d) for d in detector):
-        detectors = tuple(detector)
-    else:
-        raise ParameterError(f"detector must be None, a callable or one callable per camera "
-                             f"({len(scene.cameras)}), got {detector!r}", name="detector")
+    detectors = per_camera(detector, len(scene.cameras)) or default_detectors(scene)
     stage = controller.stage
     estimate = stage.forward if estimator is None else estimator
     cycles: list[Cycle] = []
@@ -458,4 +467,5 @@ def hold_pose(plant: Plant, controller: Controller, pose: Pose2D, *, dt: float,
 
 
 __all__ = ["FITS", "Detector", "PlanFn", "align", "default_detectors", "detect_all",
-           "fit_misalignment", "hold_pose", "measure_misalignment", "run_from_rest", "track"]
+           "fit_misalignment", "hold_pose", "measure_misalignment", "per_camera",
+           "run_from_rest", "track"]

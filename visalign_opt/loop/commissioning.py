@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -28,8 +27,11 @@ from .._validate import in_range, integer
 from ..exceptions import CalibrationError, ParameterError
 from ..pose import Pose2D
 from ..stage import Stage, paper_stage
-from .align import PlanFn, _look, default_detectors, track
+from .align import Detector, PlanFn, _look, default_detectors, per_camera, track
 from .protocols import CameraRig, Controller, Plant
+
+#: half the rotation span [rad] and the looks at each end of a calibration by default
+ROTATION, LOOKS = 20e-3, 6
 
 
 @dataclass(frozen=True)
@@ -57,16 +59,22 @@ class StageSizeCalibration:
         return math.sqrt(2.0 / self.looks) * self.look_spread / abs(self.rotation_measured)
 
     def calibrated(self, stage: Stage) -> Stage:
-        """``stage`` with its size scaled by ``h_scale`` (the paper's stays closed form)."""
-        if stage.paper_h is not None:
-            return paper_stage(h=stage.paper_h * self.h_scale, stroke=stage.stroke)
-        return stage.perturbed(h_scale=self.h_scale)
+        """``stage`` with its size scaled by ``h_scale`` (:func:`scaled_stage`)."""
+        return scaled_stage(stage, self.h_scale)
+
+
+def scaled_stage(stage: Stage, h_scale: float) -> Stage:
+    """``stage`` with its size scaled by ``h_scale`` (the paper's geometry stays closed form)."""
+    if stage.paper_h is not None:
+        return paper_stage(h=stage.paper_h * h_scale, stroke=stage.stroke)
+    return stage.perturbed(h_scale=h_scale)
 
 
 def calibrate_stage_size(plant: Plant, rig: CameraRig, controller: Controller, plan: PlanFn, *,
-                         rotation: float = 12e-3, looks: int = 4,
+                         rotation: float = ROTATION, looks: int = LOOKS,
                          estimator: Callable[[np.ndarray], Pose2D] | None = None,
-                         detector: Any = None, dt: float | None = None,
+                         detector: Detector | Sequence[Detector] | None = None,
+                         dt: float | None = None,
                          settle_timeout: float = 0.5) -> StageSizeCalibration:
     """Measure the true stage size relative to the controller's model with a known rotation.
 
@@ -78,7 +86,8 @@ def calibrate_stage_size(plant: Plant, rig: CameraRig, controller: Controller, p
         rotation: half the rotation span [rad], in (0, 50 mrad].
         looks: looks at each end, 1 .. 100 (the cameras' noise falls as 1/√looks).
         estimator: encoders → pose; default the model's least-squares FK.
-        detector: one detector per camera (default the sub-pixel one for each mark spec).
+        detector: a detector for every camera, or one per camera (default the sub-pixel one
+            for each mark spec).
         dt: control period [s]; default the controller's.
         settle_timeout: time allowed after each move to settle [s].
 
@@ -94,7 +103,7 @@ def calibrate_stage_size(plant: Plant, rig: CameraRig, controller: Controller, p
     looks = integer(looks, "looks", minimum=1, maximum=100)
     if not callable(plan):
         raise ParameterError(f"plan must be callable, got {type(plan).__name__}", name="plan")
-    detectors: Sequence[Any] = default_detectors(rig) if detector is None else detector
+    detectors = per_camera(detector, len(rig.cameras)) or default_detectors(rig)
     estimate = controller.stage.forward if estimator is None else estimator
     dt = controller.dt if dt is None else dt
     timeout = max(in_range(settle_timeout, "settle_timeout", 0.0, 60.0, lo_open=True),
@@ -128,4 +137,4 @@ def calibrate_stage_size(plant: Plant, rig: CameraRig, controller: Controller, p
                                 rotation_measured, spread, looks)
 
 
-__all__ = ["StageSizeCalibration", "calibrate_stage_size"]
+__all__ = ["LOOKS", "ROTATION", "StageSizeCalibration", "calibrate_stage_size", "scaled_stage"]

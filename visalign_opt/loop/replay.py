@@ -18,7 +18,7 @@ import numpy as np
 
 from ..exceptions import MarkNotFound, MisalignmentError, ParameterError
 from ..pose import Pose2D
-from .align import Detector, detect_all, fit_misalignment
+from .align import Detector, detect_all, fit_misalignment, per_camera
 from .record import RecordedRun, load_run
 
 #: the detection fields compared exactly
@@ -147,20 +147,10 @@ def replay_run(run: str | os.PathLike[str] | RecordedRun, *,
 
     recorded = run if isinstance(run, RecordedRun) else load_run(run)
     tolerance = positive(tolerance, "tolerance", allow_zero=True)
-    n = len(recorded.cameras)
-    if detector is None:
-        if recorded.detector == "custom":
-            raise ParameterError("this run was recorded with a custom detector: pass it as "
-                                 "detector=", name="detector")
-        detectors: tuple[Detector, ...] | None = None
-    elif callable(detector):
-        detectors = (detector,) * n
-    elif (isinstance(detector, Sequence) and len(detector) == n
-          and all(callable(d) for d in detector)):
-        detectors = tuple(detector)
-    else:
-        raise ParameterError(f"detector must be None, a callable or {n} callables, got "
-                             f"{detector!r}", name="detector")
+    detectors = per_camera(detector, len(recorded.cameras))
+    if detectors is None and recorded.detector == "custom":
+        raise ParameterError("this run was recorded with a custom detector: pass it as "
+                             "detector=", name="detector")
     looks = tuple(_replay_look(recorded, look, detectors) for look in recorded.looks)
     return ReplayReport(str(recorded.path), looks, tolerance)
 
