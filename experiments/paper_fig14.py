@@ -42,10 +42,13 @@ from visalign_opt.reporting import (
 )
 from visalign_opt.scenarios import CONTROLLERS, TUNING, recipe, run_scenario
 from visalign_opt.stick_slip import stick_slip
-from visalign_opt.worlds import paper_tolerance, paper_world
+from visalign_opt.worlds import (
+    PAPER_IK_AFTER_1_UM,
+    PAPER_IK_START_UM,
+    paper_tolerance,
+    paper_world,
+)
 
-PAPER_IK_START_UM = (132.4, -592.6, -1367.6)
-PAPER_IK_AFTER_1_UM = (-73.4, -3.5, 66.5)
 #: the paper's §5 detection times per look [ms]: proposed, NC, PC
 PAPER_VISION_MS = {"paper": 37.0, "ncc": 661.0, "pc": 197.0}
 #: largest joint difference from the paper's IK vectors accepted [µm]

@@ -13,13 +13,12 @@ from visalign_opt.scenarios import TUNING, Scenario, build_setup, run_scenario
 from visalign_opt.stick_slip import stick_slip
 from visalign_opt.worlds import (
     PAPER_CAMERA_SCALE,
+    PAPER_IK_AFTER_1_UM,
+    PAPER_IK_START_UM,
     PAPER_MARKS_OFFSET_Y,
     paper_tolerance,
     paper_world,
 )
-
-PAPER_IK_START_UM = (132.4, -592.6, -1367.6)
-PAPER_IK_AFTER_1_UM = (-73.4, -3.5, 66.5)
 
 
 def _look(scenario: Scenario, recipe: str, fit: str) -> Pose2D:

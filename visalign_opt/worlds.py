@@ -37,6 +37,10 @@ PAPER_MARKS_OFFSET_Y = 9.15e-3
 #: so the −8.2 mrad turn is under-corrected by ≈ −48 µrad, the paper's (U + W)/2 ≈ −3.45 µm
 #: after cycle 1 (a magnification tolerance of ±1 % is common for such lenses)
 PAPER_CAMERA_SCALE = 1.0059
+#: the paper's Fig. 14: the IK (U, V, W) of the measured correction at the start and after
+#: cycle 1 [µm], the figures the paper's world reproduces
+PAPER_IK_START_UM = (132.4, -592.6, -1367.6)
+PAPER_IK_AFTER_1_UM = (-73.4, -3.5, 66.5)
 
 
 def paper_measurement(scenario: Scenario) -> Pose2D:
@@ -180,5 +184,6 @@ def family_worlds(family: Family, n_random: int, seed: int = 0) -> list[Scenario
     return out
 
 
-__all__ = ["FAMILIES", "HEAVY_PLATFORM", "PAPER_CAMERA_SCALE", "PAPER_MARKS_OFFSET_Y", "Family",
-           "family_worlds", "paper_measurement", "paper_tolerance", "paper_world"]
+__all__ = ["FAMILIES", "HEAVY_PLATFORM", "PAPER_CAMERA_SCALE", "PAPER_IK_AFTER_1_UM",
+           "PAPER_IK_START_UM", "PAPER_MARKS_OFFSET_Y", "Family", "family_worlds",
+           "paper_measurement", "paper_tolerance", "paper_world"]
