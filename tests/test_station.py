@@ -11,6 +11,7 @@ import pytest
 from visalign_opt.exceptions import ParameterError, StationBusy, StrokeError
 from visalign_opt.loop import align, track
 from visalign_opt.pose import Pose2D
+from visalign_opt.reporting.tables import finite_or_none
 from visalign_opt.scenarios import build_setup
 from visalign_opt.station import (
     AbortableController,
@@ -21,7 +22,6 @@ from visalign_opt.station import (
     Station,
     safe_stop,
 )
-from visalign_opt.station.app import clean
 from visalign_opt.station.frames import live_view, to_uint8
 from visalign_opt.station.probes import ABORT_FAULT, REST_SPEED, true_at_rest
 from visalign_opt.worlds import paper_world
@@ -203,7 +203,7 @@ def test_a_run_streams_and_ends_aligned_with_the_cli_json():
     state = run.state()
     assert [c["index"] for c in state["lanes"][0]["cycles"]] == [0, 1, 2]
     assert state["lanes"][0]["cycles"][0]["timing_ms"]["motion"] > 0
-    assert clean({"a": [math.nan, 1.0]}) == {"a": [None, 1.0]}
+    assert finite_or_none({"a": [math.nan, 1.0]}) == {"a": [None, 1.0]}
     station.close()
 
 

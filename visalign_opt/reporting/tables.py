@@ -118,20 +118,23 @@ def write_json(path: str | os.PathLike[str] | None, results: dict[str, Any]) -> 
     if not isinstance(results, Mapping):
         raise ParameterError(f"results must be a dict, got {type(results).__name__}",
                              name="results")
-    payload = _finite_or_none({"machine": machine_info(), **results})
+    payload = finite_or_none({"machine": machine_info(), **results})
     write_text(out, json.dumps(payload, indent=2, default=_jsonable) + "\n", "json")
 
 
-def _finite_or_none(obj: Any) -> Any:
-    """``obj`` with every non-finite float (NaN, inf) replaced by None, recursively."""
+def finite_or_none(obj: Any) -> Any:
+    """``obj`` with every non-finite float (NaN, inf) replaced by None, recursively.
+
+    JSON has no NaN; numpy floats and float arrays become plain floats and lists.
+    """
     if isinstance(obj, float | np.floating):
         return float(obj) if np.isfinite(obj) else None
     if isinstance(obj, np.ndarray) and obj.dtype.kind == "f":
-        return [_finite_or_none(v) for v in obj.tolist()]
+        return [finite_or_none(v) for v in obj.tolist()]
     if isinstance(obj, Mapping):
-        return {k: _finite_or_none(v) for k, v in obj.items()}
+        return {k: finite_or_none(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [_finite_or_none(v) for v in obj]
+        return [finite_or_none(v) for v in obj]
     return obj
 
 
@@ -143,4 +146,5 @@ def _jsonable(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-__all__ = ["is_fast", "machine_info", "markdown_table", "summary_us", "time_calls", "write_json"]
+__all__ = ["finite_or_none", "is_fast", "machine_info", "markdown_table", "summary_us",
+           "time_calls", "write_json"]

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import math
 from importlib import resources
 from typing import Any
 
@@ -28,6 +27,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from .._cli_errors import one_line
 from .._version import __version__
 from ..exceptions import RunNotFound, StationBusy, VisalignError
+from ..reporting.tables import finite_or_none
 from .frames import LIVE_SCALE
 from .request import CONTROLLER_LABELS, WORLDS, RunRequest
 from .run import Run
@@ -39,20 +39,9 @@ STREAM_HZ = 20.0
 HEARTBEAT = 1.0
 
 
-def clean(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by None (JSON has no NaN)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [clean(v) for v in value]
-    return value
-
-
 def dumps(value: Any) -> str:
     """Compact JSON of ``value`` (non-finite floats as null)."""
-    return json.dumps(clean(value), separators=(",", ":"), allow_nan=False)
+    return json.dumps(finite_or_none(value), separators=(",", ":"), allow_nan=False)
 
 
 class Json(JSONResponse):
@@ -271,4 +260,4 @@ async def _stream(run: Run, station: Station, request: Request) -> Any:  # noqa:
         quiet += period
 
 
-__all__ = ["HEARTBEAT", "STREAM_HZ", "Json", "clean", "create_app", "dumps", "error"]
+__all__ = ["HEARTBEAT", "STREAM_HZ", "Json", "create_app", "dumps", "error"]
