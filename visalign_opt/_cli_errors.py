@@ -230,11 +230,13 @@ def joblib_backend(text: str) -> str:
     """A registered joblib backend name (loky, threading, ..., ray); Dask goes by --scheduler."""
     from joblib.parallel import BACKENDS
 
+    from .sweep import RAY_BACKEND
+
     if text == "dask":
         raise ValueError("for Dask give --scheduler local or --scheduler ADDRESS")
-    if text not in {*BACKENDS, "ray"}:
-        raise ValueError(f"must be one of {', '.join(sorted({*BACKENDS, 'ray'}))} (for "
-                         "Dask: --scheduler)")
+    names = sorted({*BACKENDS, RAY_BACKEND})
+    if text not in names:
+        raise ValueError(f"must be one of {', '.join(names)} (for Dask: --scheduler)")
     return text
 
 

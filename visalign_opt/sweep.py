@@ -11,11 +11,11 @@ registered backend). With ``scheduler`` they run on a Dask cluster: ``"local"`` 
 ``LocalCluster`` of ``n_workers`` single-threaded worker processes, an address
 (``"tcp://host:8786"``) joins a running scheduler. A task whose worker dies is run again on
 another one by the scheduler; its row is still written once (a key already written is never
-written again). ``backend="ray"`` runs them through Ray's joblib backend instead: on the Ray
-cluster at ``RAY_ADDRESS`` if that is set, else on a local Ray instance started (and stopped)
-here (Ray's own tasks, not its joblib backend, which cannot hand rows back as they finish;
-a task whose worker dies is run again by Ray, its row still written once). Dask and Ray come
-with the ``cluster`` extra (``pip install visalign_opt[cluster]``).
+written again). ``backend="ray"`` runs them as Ray tasks instead: on the Ray cluster at
+``RAY_ADDRESS`` if that is set, else on a local Ray instance started (and stopped) here. Ray's
+own tasks, not its joblib backend, which cannot hand rows back as they finish; a task whose
+worker dies is run again by Ray, its row still written once. Dask and Ray come with the
+``cluster`` extra (``pip install visalign_opt[cluster]``).
 """
 
 from __future__ import annotations
@@ -49,15 +49,20 @@ WORKER_CONFIG = {
     "distributed.admin.system-monitor.interval": "1s",
     "distributed.worker.memory.monitor-interval": "1s",
 }
-#: the joblib backend name of Ray (registered by :func:`run_sweep` when asked for)
-RAY_BACKEND = "ray"
+#: one thread per native pool (what joblib gives its process workers; Ray's too)
+THREAD_ENV = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                     "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS",
+                                     "NUMEXPR_NUM_THREADS")}
 WORKER_ENV = {
-    **{name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                              "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")},
+    **THREAD_ENV,
     # the same settings for a remote `dask worker` started with this environment
     **{"DASK_" + key.upper().replace(".", "__").replace("-", "_"): str(value)
        for key, value in WORKER_CONFIG.items()},
 }
+
+
+#: the ``backend`` of :func:`run_sweep` that runs the tasks on Ray (not a joblib backend)
+RAY_BACKEND = "ray"
 
 
 def load_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
@@ -320,8 +325,7 @@ def _ray_session(n_jobs: int) -> Iterator[None]:
         else:  # one thread per native pool in each worker, as joblib's processes have
             ray.init(num_cpus=n_jobs if n_jobs > 0 else None, include_dashboard=False,
                      log_to_driver=False,
-                     runtime_env={"env_vars": {k: v for k, v in WORKER_ENV.items()
-                                               if not k.startswith("DASK_")}})
+                     runtime_env={"env_vars": THREAD_ENV})
     try:
         yield
     finally:
