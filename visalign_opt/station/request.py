@@ -102,18 +102,17 @@ class RunRequest:
 
         world = Scenario("manual", dx=self.dx_um * 1e-6, dy=self.dy_um * 1e-6,
                          dphi=self.dphi_urad * 1e-6, seed=self.seed)
+        asked = f"Δx {self.dx_um:g} µm, Δy {self.dy_um:g} µm, Δφ {self.dphi_urad:g} µrad"
         try:
             paper_stage().inverse(world.misalignment)
         except StrokeError as err:  # it names the joints and the excess
-            raise StrokeError(f"Δx {self.dx_um:g} µm, Δy {self.dy_um:g} µm, Δφ "
-                              f"{self.dphi_urad:g} µrad: {err}", joints=err.joints, q=err.q,
+            raise StrokeError(f"{asked}: {err}", joints=err.joints, q=err.q,
                               excess=err.excess, limit=err.limit) from None
         if not marks_in_view(world):
             from ..scenarios import FOV_MARGIN, HALF_FOV
 
             raise ParameterError(
-                f"Δx {self.dx_um:g} µm, Δy {self.dy_um:g} µm, Δφ {self.dphi_urad:g} µrad moves "
-                f"a mark out of its camera's view (each mark must stay within "
+                f"{asked} moves a mark out of its camera's view (each mark must stay within "
                 f"±{(HALF_FOV[0] - FOV_MARGIN) * 1e3:.1f} mm in x and "
                 f"±{(HALF_FOV[1] - FOV_MARGIN) * 1e3:.1f} mm in y of its camera's centre)",
                 name="dx_um")

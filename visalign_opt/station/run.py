@@ -26,8 +26,8 @@ from typing import Any
 
 from .._cli_errors import one_line
 from ..exceptions import ParameterError, VisalignError
-from ..scenarios import Scenario, Setup, align_setup, build_setup
-from .frames import live_view
+from ..pose import Pose2D
+from ..scenarios import Scenario, Setup, align_setup
 from .probes import AbortableController, Brake, ObservedPlant, Pacer, StopReport, safe_stop
 from .request import CONTROLLER_LABELS, WORLDS, RunRequest
 from .telemetry import Telemetry
@@ -69,23 +69,17 @@ SetupFactory = Callable[[Scenario, str], Setup]
 LiveViewFactory = Callable[[Setup, int], Any]
 
 
-def _simulated_live_view(setup: Setup, seed: int) -> Any:
-    return live_view(setup.scene, seed)
-
-
 class Run:
     """One run: its lanes aligned in turn in a worker thread, observable while it goes.
 
     Args:
         request: what to run.
-        setup_factory: builds each lane's set-up.
-        live_view_factory: the live-view rig of a set-up, or None.
-        on_done: called (in the worker thread) when the run has ended.
+        setup_factory: builds each lane's set-up (the station's).
+        live_view_factory: the live-view rig of a set-up, or None (the station's).
     """
 
-    def __init__(self, request: RunRequest, *, setup_factory: SetupFactory = build_setup,
-                 live_view_factory: LiveViewFactory | None = _simulated_live_view,
-                 on_done: Callable[[Run], None] | None = None) -> None:
+    def __init__(self, request: RunRequest, *, setup_factory: SetupFactory,
+                 live_view_factory: LiveViewFactory | None) -> None:
         self.id = uuid.uuid4().hex[:12]
         self.request = request
         self.scenario = request.scenario()
@@ -93,7 +87,6 @@ class Run:
         self.created = time.time()
         self._setup_factory = setup_factory
         self._live_view_factory = live_view_factory
-        self._on_done = on_done
         self._abort = threading.Event()
         self._controller: AbortableController | None = None
         self._lock = threading.Lock()
@@ -165,8 +158,6 @@ class Run:
             self._over = True
             self._say(f"run {self.id} ended: {self.status}")
             self._finished.set()
-            if self._on_done is not None:
-                self._on_done(self)
 
     def _run_lane(self, lane: Lane) -> None:
         from ..metrics import metrics
@@ -252,11 +243,9 @@ class Run:
         tel.look(cycle, t)
         tel.phase = f"look {cycle.index}"
         m, true = cycle.measured, cycle.true  # true is None on a rig without ground truth
-        self._say(f"look {cycle.index}: " + (
-            f"measured Δx {m.x * 1e6:.2f} µm, Δy {m.y * 1e6:.2f} µm, Δφ {m.phi * 1e6:.1f} µrad"
-            if m is not None else "marks lost") + ("" if true is None else
-            f" (true Δx {true.x * 1e6:.2f} µm, Δy {true.y * 1e6:.2f} µm, "
-            f"Δφ {true.phi * 1e6:.1f} µrad)"), t)
+        self._say(f"look {cycle.index}: "
+                  + (f"measured {_correction(m)}" if m is not None else "marks lost")
+                  + ("" if true is None else f" (true {_correction(true)})"), t)
         pacer.advance(cycle.timing.get("capture", 0.0) + cycle.timing.get("vision", 0.0))
 
     # -- what the server reads -------------------------------------------------------------
@@ -325,6 +314,11 @@ class Run:
             out["log"] = log
             cur["log"] += len(log)
         return out, cur
+
+
+def _correction(p: Pose2D) -> str:
+    """A correction for the run log (µm, µrad)."""
+    return f"Δx {p.x * 1e6:.2f} µm, Δy {p.y * 1e6:.2f} µm, Δφ {p.phi * 1e6:.1f} µrad"
 
 
 def _brake_after_error(plant: ObservedPlant | None,

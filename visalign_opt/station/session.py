@@ -20,13 +20,19 @@ import numpy as np
 
 from ..exceptions import ParameterError, RunNotFound, StationBusy
 from ..pose import Pose2D
-from ..scenarios import build_setup
+from ..scenarios import Setup, build_setup
+from .frames import live_view
 from .request import RunRequest
-from .run import LiveViewFactory, Run, SetupFactory, _simulated_live_view
+from .run import LiveViewFactory, Run, SetupFactory
 from .telemetry import Frame, frames_of
 
 #: runs kept for their results
 KEEP_RUNS = 20
+
+
+def _simulated_live_view(setup: Setup, seed: int) -> Any:
+    """The live view of a simulated set-up: a twin of its scene with noise of its own."""
+    return live_view(setup.scene, seed)
 
 
 class Station:
