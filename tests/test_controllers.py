@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from conftest import make_plant
@@ -13,7 +11,6 @@ from visalign_opt.control.controllers import (
     FourAxisPID,
     RedundantQPController,
     ThreeAxisPID,
-    pid_gains,
 )
 from visalign_opt.control.reference import HoldReference, PoseQuintic
 from visalign_opt.exceptions import InputError, ParameterError, StrokeError
@@ -33,15 +30,41 @@ def _move(goal=TARGET, rise=0.6):
     return PoseQuintic(STAGE, Pose2D(), goal, rise)
 
 
-@pytest.mark.parametrize("integral", [True, False])
-def test_gains_place_the_closed_loop_poles_at_the_bandwidth(integral):
-    """All roots of m s³ + Kd s² + Kp s + Ki (or m s² + Kd s + Kp) are at −2π·bandwidth."""
-    mass, bw = 7.5, 25.0
-    kp, kd, ki = pid_gains(mass, bw, integral=integral)
-    coeffs = [mass, kd, kp, ki] if integral else [mass, kd, kp]
-    roots = np.roots(coeffs)
-    np.testing.assert_allclose(roots.real, -2 * math.pi * bw, rtol=1e-3)
-    assert np.max(np.abs(roots.imag)) < 1e-2 * 2 * math.pi * bw
+@pytest.mark.parametrize(("cls", "three_axis"), [(FourAxisPID, False), (ThreeAxisPID, True)])
+def test_joint_baselines_dither_after_a_move_and_hold_still(cls, three_axis):
+    """The joint dither runs after a move and decays in budget; the hold after alignment has none.
+
+    After a move the dither shakes the encoders, then decays within ``settle_budget``; the hold
+    after alignment (``relief=True``) commands nothing at rest at the goal.
+    """
+    for relief in (False, True):
+        plant = make_plant(STAGE, PARAMS, three_axis=three_axis, base_error=False)
+        ctrl = cls(STAGE, PARAMS)
+        ctrl.reset = _with_relief(ctrl.reset, relief)
+        phases: list[str] = []
+        out = run_from_rest(plant, ctrl, HoldReference(STAGE), ctrl.settle_budget + 0.05,
+                            on_step=_recorder(phases, ctrl))
+        settle = np.array([p == "settle" for p in phases])
+        tr = out.run.traces
+        if relief:
+            assert not settle.any() or np.ptp(tr.encoders[:settle.size][settle]) == 0.0
+            assert np.max(np.abs(tr.u)) < 0.5  # [N]: the loop at rest, no dither
+        else:
+            assert np.ptp(tr.encoders[:settle.size][settle], axis=0).max() >= 0.3e-6
+            assert phases[-1] == "done"
+            assert out.finished_at is not None and out.finished_at <= ctrl.settle_budget
+        assert ctrl._u[3] == 0.0 or not three_axis  # X stays unpowered
+
+
+def _recorder(phases, ctrl):
+    return lambda _k: phases.append(str(ctrl.phase))
+
+
+def _with_relief(reset, relief):
+    def wrapped(reference, encoders, t=0.0, **options):
+        options["relief"] = relief
+        return reset(reference, encoders, t, **options)
+    return wrapped
 
 
 def test_qp_relief_leaves_below_1n_and_100x_below_four_axis_pid():

@@ -29,8 +29,6 @@ _LAZY = {
     "ReliefOptions": "controllers",
     "InternalForceRelief": "controllers",
     "Phase": "controllers",
-    "pid_gains": "controllers",
-    "nominal_joint_mass": "controllers",
 }
 
 __getattr__ = lazy_getattr(__name__, _LAZY)

@@ -1,4 +1,4 @@
-"""What every stage controller shares: gains from a bandwidth, the nominal model, move bookkeeping.
+"""What every stage controller shares: the nominal model, encoder checks, move bookkeeping.
 
 Controllers see only what a real controller sees: encoder readings, their own commands, the
 nominal stage model and the nominal plant parameters (masses, friction). Each follows the
@@ -8,9 +8,7 @@ nominal stage model and the nominal plant parameters (masses, friction). Each fo
     u = ctrl.step(t, encoders)               # motor forces (U, V, W, X) [N], shape (4,)
     ctrl.finished(t)                          # move (and relief) done, at rest by measurement
 
-Gains come from a stated closed-loop bandwidth: a PID places a triple pole at
-ω = 2π·bandwidth on the nominal mass (Kp = 3mω², Kd = 3mω, Ki = mω³), a PD a double pole
-(Kp = mω², Kd = 2mω).
+Their gains come from the discrete-time design of :mod:`visalign_opt.control.servo`.
 """
 
 from __future__ import annotations
@@ -27,33 +25,6 @@ from ...pose import Pose2D
 from ...stage import Stage
 from ..allocation import AllocationResult
 from ..reference import Reference
-
-
-def pid_gains(mass: float, bandwidth_hz: float, *, integral: bool = True
-              ) -> tuple[float, float, float]:
-    """Gains that place the closed-loop poles of ``mass``·ẍ = F at −ω (ω = 2π·bandwidth).
-
-    Args:
-        mass: the plant mass (or inertia) the loop drives [kg] or [kg·m²].
-        bandwidth_hz: the closed-loop bandwidth [Hz].
-        integral: PID with a triple pole (True) or PD with a double pole (False).
-
-    Returns:
-        (Kp [N/m], Kd [N·s/m], Ki [N/(m·s)]); Ki = 0 for the PD.
-    """
-    w = 2.0 * math.pi * positive(bandwidth_hz, "bandwidth_hz")
-    m = positive(mass, "mass")
-    if integral:
-        return 3.0 * m * w * w, 3.0 * m * w, m * w**3
-    return m * w * w, 2.0 * m * w, 0.0
-
-
-def nominal_joint_mass(stage: Stage, params: PlantParams) -> np.ndarray:
-    """Mass each joint's motor sees in the rigid nominal model: 1/(J M⁻¹ Jᵀ)ᵢᵢ [kg], (4,)."""
-    jac = stage.jacobian(Pose2D())
-    mass = (np.diag([params.platform_mass, params.platform_mass, params.inertia])
-            + params.carriage_mass * jac.T @ jac)
-    return 1.0 / np.diag(jac @ np.linalg.solve(mass, jac.T))
 
 
 class RestDetector:
@@ -225,4 +196,4 @@ class ControllerBase:
         return t - self._t0 >= self._duration
 
 
-__all__ = ["ControllerBase", "RestDetector", "nominal_joint_mass", "pid_gains"]
+__all__ = ["ControllerBase", "RestDetector"]
