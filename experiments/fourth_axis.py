@@ -106,10 +106,10 @@ def _payload(summary):
             f"{_f(q3['motion_p50_ms'], '.1f', ' ms')} on three axes, its tact "
             f"{_f(q4['tact_p50_s'], '.3f', ' s')} against {_f(q3['tact_p50_s'], '.3f', ' s')}; "
             f"aligned in one move {q4['one_move']:.0%} vs {q3['one_move']:.0%}. The joint-PID "
-            f"baselines, at their tuning, do not carry the payload: the paper's 3-axis recipe "
-            f"aligned {p3['aligned']:.0%} (its joint loops oscillate: peak |nᵀf| "
-            f"{_f(p3['peak_internal_p50_N'], '.0f')} N), the naive 4-axis PID locks its "
-            f"internal mode into a force-limit cycle (|nᵀf| "
+            f"baselines: the paper's 3-axis recipe aligned {p3['aligned']:.0%} (tact "
+            f"{_f(p3['tact_p50_s'], '.3f', ' s')}, peak |nᵀf| "
+            f"{_f(p3['peak_internal_p50_N'], '.0f')} N), the naive 4-axis PID "
+            f"{p4['aligned']:.0%} ({_f(p4['tact_p50_s'], '.3f', ' s')}, peak |nᵀf| "
             f"{_f(p4['peak_internal_p50_N'], '.0f')} N).")
 
 

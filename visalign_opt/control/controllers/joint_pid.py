@@ -38,7 +38,7 @@ from .relief import InternalForceRelief, Phase, ReliefOptions
 #: the joint dither's amplitude, × the nominal static friction of one carriage [-]: the force
 #: per carriage of the redundant controller's dither (3 × F_slip along n, with ``|nᵢ|`` = ½).
 #: Measured on 200 random worlds (``experiments/monte_carlo.py --n 200``), aligned: four
-#: joints at 1 kHz 100 / 100 / 100 / 88.5 % at 1.5 / 2 / 3 / 6 ×; the paper's recipe at
+#: joints at 1 kHz 100 / 100 / 100 / 89 % at 1.5 / 2 / 3 / 6 ×; the paper's recipe at
 #: 330 Hz 90 / 99.5 / 92.5 % at 1.5 / 2 / 3 ×
 JOINT_DITHER_AMPLITUDE = 3.0
 
@@ -83,7 +83,7 @@ class _JointPID(ControllerBase):
         # 330 Hz the same amplitude aligned only 50.5 % of 200 random worlds. An unpowered
         # carriage (the paper's X) can only be dragged through its limb: then the dither runs
         # at the redundant controller's 330 Hz, below the limb mode, where it moves the
-        # platform and the dragged carriage with it (at 1 kHz, 55 %)
+        # platform and the dragged carriage with it (at 1 kHz and 6 ×, 55 %)
         dragged = len(axes) < 4
         frequency = ReliefOptions().frequency if dragged else 0.25 / self.dt
         self._stiction = InternalForceRelief(
@@ -150,9 +150,9 @@ class _JointPID(ControllerBase):
             timed_out=tau >= self._duration + self.settle_max, relieve=False)
         # the integrators run in every phase: they hold what the dither cannot average out
         # (the dragged carriage of an unpowered axis, the four joints' fight over
-        # inconsistent targets); on 200 random worlds, releasing them after the move as the
-        # redundant controller does aligned 98.0 % (paper's recipe) and 88.5 % (four joints)
-        # against 99.5 % and 89.0 %
+        # inconsistent targets); on 200 random worlds (dither 2 × and 6 ×), releasing them
+        # after the move as the redundant controller does aligned 98.0 % (paper's recipe) and
+        # 88.5 % (four joints), against 99.5 % and 89.0 %
         state = self._servo_state
         ref = self.reference.sample(tau + self.delay * self.dt)  # when the command acts
         servo_step(self._coef, state, enc[ax], ref.q[ax], ref.qd[ax], ref.qdd[ax],
