@@ -1127,7 +1127,9 @@ def controller_cases() -> Iterator[Case]:
         yield Case("control", f"{name} before reset", lambda c=cls: c(stage, params, 1e-3).step(
             0.001, np.zeros(4)))
         yield from slots("control", cls.__name__, lambda c=cls, **k: c(stage, params, **k),
-                         {}, {"dt": bad_positive(), "rest_window": bad_positive()})
+                         {}, {"dt": bad_positive(), "rest_window": bad_positive(),
+                              "delay": [2, -1, 0.5, "1", True], "tuning": ["fast", 1.0, {}],
+                              "settle_max": bad_real() + [-1.0]})
 
 
 def trajectory_cases() -> Iterator[Case]:

@@ -179,6 +179,11 @@ def test_protocol_errors_are_library_errors():
         RedundantQPController(STAGE, PARAMS, delay=2)
     with pytest.raises(ParameterError):
         ThreeAxisPID(STAGE, PARAMS, dt=0.0)
+    for make in (RedundantQPController, FourAxisPID, ThreeAxisPID):
+        with pytest.raises(ParameterError, match="ServoTuning"):
+            make(STAGE, PARAMS, tuning="fast")
+    with pytest.raises(ParameterError, match="delay"):
+        FourAxisPID(STAGE, PARAMS, delay=2)
 
 
 def test_general_geometry_uses_least_squares_fk_and_reaches_the_target():

@@ -421,6 +421,16 @@ def place_gains(tuning: ServoTuning, dt: float, delay: int) -> tuple[float, floa
     return float(k[0]), float(k[1]), float(k[2])
 
 
+def _tuning(tuning: object, default: ServoTuning) -> ServoTuning:
+    """``tuning``, or ``default`` for None; a :class:`ParameterError` for anything else."""
+    if tuning is None:
+        return default
+    if not isinstance(tuning, ServoTuning):
+        raise ParameterError(f"tuning must be a ServoTuning, got {type(tuning).__name__}",
+                             name="tuning")
+    return tuning
+
+
 def design_axis(plant: AxisPlant, dt: float, *, delay: int = 1,
                 tuning: ServoTuning | None = None,
                 accel_capacity: float = math.inf) -> AxisDesign:
@@ -440,7 +450,7 @@ def design_axis(plant: AxisPlant, dt: float, *, delay: int = 1,
     dt = positive(dt, "dt")
     if delay not in (0, 1):
         raise ParameterError("delay must be 0 or 1 period", name="delay", value=delay)
-    tun = DEFAULT_TUNING if tuning is None else tuning
+    tun = _tuning(tuning, DEFAULT_TUNING)
     gains = place_gains(tun, dt, delay)
     ki = gains[2]
     i_limit = (tun.integral_share * accel_capacity / ki
@@ -477,7 +487,7 @@ def design_servo(stage: Stage, params: PlantParams | None = None, dt: float = DE
         w = diag(nominal_mass) · a (+ friction feed-forward), a from :func:`.law.servo_step`.
     """
     p = PlantParams() if params is None else params
-    tun = DEFAULT_TUNING if tuning is None else tuning
+    tun = _tuning(tuning, DEFAULT_TUNING)
     models = task_axis_plants(stage, p, pose=pose)
     capacity = p.force_limit * np.sum(np.abs(models.jacobian), axis=0)  # [N], [N·m]
     axes = [design_axis(ax, dt, delay=delay, tuning=tun,
@@ -508,7 +518,7 @@ def design_joint_servo(stage: Stage, params: PlantParams | None = None,
         The :class:`ServoDesign` (kind ``"joint"``).
     """
     p = PlantParams() if params is None else params
-    tun = JOINT_TUNING if tuning is None else tuning
+    tun = _tuning(tuning, JOINT_TUNING)
     axes = []
     for j in joints:
         plant = joint_axis_plant(stage, p, j)
