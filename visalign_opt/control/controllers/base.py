@@ -27,6 +27,14 @@ from ..allocation import AllocationResult
 from ..reference import Reference
 
 
+def drive_delay(delay: object) -> int:
+    """The drive's computation delay [periods] as an int, 0 or 1; a ParameterError otherwise."""
+    if isinstance(delay, bool) or delay not in (0, 1):
+        raise ParameterError(f"delay must be 0 or 1 periods, got {delay!r}", name="delay",
+                             value=delay)
+    return int(delay)
+
+
 class RestDetector:
     """At rest when no encoder moved more than one count over a time window."""
 
@@ -196,4 +204,4 @@ class ControllerBase:
         return t - self._t0 >= self._duration
 
 
-__all__ = ["ControllerBase", "RestDetector"]
+__all__ = ["ControllerBase", "RestDetector", "drive_delay"]

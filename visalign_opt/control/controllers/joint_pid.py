@@ -26,13 +26,12 @@ import math
 import numpy as np
 
 from ..._validate import positive
-from ...exceptions import ParameterError
 from ...params import PlantParams
 from ...stage import Stage
 from ..reference import Reference
 from ..servo import DEFAULT_DT, ServoTuning, design_joint_servo, servo_applied, servo_step
 from ..servo.law import COEF_I_DEADBAND, COEF_KI
-from .base import ControllerBase, RestDetector
+from .base import ControllerBase, RestDetector, drive_delay
 from .relief import InternalForceRelief, Phase, ReliefOptions
 
 #: the joint dither's amplitude, × the nominal static friction of one carriage [-]: the force
@@ -50,16 +49,14 @@ class _JointPID(ControllerBase):
                  axes: tuple[int, ...], integral: bool, delay: int, tuning: ServoTuning | None,
                  dither: bool, rest_window: float, settle_max: float,
                  settle_tolerance: float) -> None:
-        if isinstance(delay, bool) or delay not in (0, 1):
-            raise ParameterError(f"delay must be 0 or 1 periods, got {delay!r}", name="delay",
-                                 value=delay)
-        design = design_joint_servo(stage, params, positive(dt, "dt"), delay=int(delay),
+        delay = drive_delay(delay)
+        design = design_joint_servo(stage, params, positive(dt, "dt"), delay=delay,
                                     tuning=tuning, joints=axes)
         super().__init__(stage, params, dt, bandwidth=design.tuning.bandwidth,
                          velocity_cutoff=200.0, settle_max=settle_max)
         p = self.params
         self.design = design
-        self.delay = int(delay)
+        self.delay = delay
         self.axes = axes
         self._axes = np.array(axes)
         self.integral = bool(integral)

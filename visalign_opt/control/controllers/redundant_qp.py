@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from ..._validate import finite, positive
-from ...exceptions import ControlError, ParameterError
+from ...exceptions import ControlError
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
@@ -35,7 +35,7 @@ from ..allocation import RedundantAllocator
 from ..reference import Reference
 from ..servo import DEFAULT_DT, ServoDesign, ServoTuning, design_servo, servo_step
 from ..servo.law import COEF_I_DEADBAND, COEF_KI, ST_INT
-from .base import ControllerBase
+from .base import ControllerBase, drive_delay
 from .relief import InternalForceRelief, Phase, ReliefOptions
 
 # -- kernel configuration vector (``cfg``) ---------------------------------------------------
@@ -194,15 +194,13 @@ class RedundantQPController(ControllerBase):
                  settle_tolerance: float = 0.1e-6, settle_max: float = 0.1,
                  relief_options: ReliefOptions | None = None,
                  **allocator_options: Any) -> None:
-        if isinstance(delay, bool) or delay not in (0, 1):
-            raise ParameterError(f"delay must be 0 or 1 periods, got {delay!r}", name="delay",
-                                 value=delay)
-        design = design_servo(stage, params, positive(dt, "dt"), delay=int(delay),
+        delay = drive_delay(delay)
+        design = design_servo(stage, params, positive(dt, "dt"), delay=delay,
                               tuning=tuning)
         super().__init__(stage, params, dt, bandwidth=design.tuning.bandwidth,
                          velocity_cutoff=velocity_cutoff, settle_max=settle_max)
         p = self.params
-        self.delay = int(delay)
+        self.delay = delay
         self.design: ServoDesign = design
         self._servo_coef = np.ascontiguousarray(design.coef.copy())
         jac0 = stage.jacobian(Pose2D())
