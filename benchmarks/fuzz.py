@@ -769,7 +769,7 @@ def vision_api_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
 def loop_cases(tmp: Path) -> Iterator[Case]:
     """align() and its tolerance, the scenarios, metrics and the sweep."""
     from visalign_opt.loop import Tolerance, align
-    from visalign_opt.metrics import summarise, sweep_task
+    from visalign_opt.metrics import summarise
     from visalign_opt.scenarios import (
         LoopTuning,
         Scenario,
@@ -780,6 +780,7 @@ def loop_cases(tmp: Path) -> Iterator[Case]:
         random_scenarios,
         recipe,
         run_scenario,
+        sweep_task,
     )
     from visalign_opt.sweep import load_results, run_sweep
 

@@ -24,9 +24,9 @@ from visalign_opt._cli_errors import (
     positive_int,
     seed_int,
 )
-from visalign_opt.metrics import summarise, sweep_task
+from visalign_opt.metrics import summarise
 from visalign_opt.reporting import is_fast, markdown_table, write_json
-from visalign_opt.scenarios import CONTROLLERS, random_scenarios
+from visalign_opt.scenarios import CONTROLLERS, random_scenarios, sweep_task
 from visalign_opt.sweep import run_sweep, write_parquet
 
 

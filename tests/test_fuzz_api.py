@@ -359,7 +359,7 @@ def test_seeds_are_checked_everywhere(real):
 def _entries():
     """(name, call(**kwargs), valid kwargs, {argument: strategy of bad values})."""
     from visalign_opt.loop import Tolerance
-    from visalign_opt.metrics import summarise, sweep_task
+    from visalign_opt.metrics import summarise
     from visalign_opt.reporting import markdown_table, summary_us, time_calls
     from visalign_opt.scenarios import (
         LoopTuning,
@@ -369,6 +369,7 @@ def _entries():
         marks_in_view,
         plant_params,
         recipe,
+        sweep_task,
     )
     from visalign_opt.sim.mujoco_model import build_mjcf
     from visalign_opt.sim.plant import StagePlant

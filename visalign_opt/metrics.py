@@ -1,8 +1,11 @@
 """Metrics of one alignment run and their summary over a Monte-Carlo sweep.
 
 :func:`metrics` turns an :class:`~visalign_opt.loop.AlignmentResult` into one flat JSON row
-(SI units, with µm/µrad copies for reports); :func:`sweep_task` is the picklable unit of work
-of a sweep; :func:`summarise` reduces rows to per-controller success rates and percentiles.
+(SI units, with µm/µrad copies for reports); :func:`summarise` reduces a sweep's rows to
+per-controller success rates and percentiles. The set-up layer's runs
+(:func:`~visalign_opt.scenarios.run_scenario`, the sweep's unit of work
+:func:`~visalign_opt.scenarios.sweep_task`) sit above this module: it reads a set-up and knows
+the recipes' names, nothing more.
 """
 
 from __future__ import annotations
@@ -15,7 +18,8 @@ import numpy as np
 from ._validate import finite
 from .exceptions import ParameterError
 from .loop import AlignmentResult
-from .scenarios import CONTROLLERS, Scenario, Setup, run_scenario
+from .setup.build import Setup
+from .setup.recipes import CONTROLLERS
 
 
 def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
@@ -70,21 +74,6 @@ def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
         out["hold_peak_error_um"] = float(np.max(np.hypot(off[:, 0], off[:, 1])) * 1e6)
         out["hold_peak_error_urad"] = float(np.max(np.abs(off[:, 2])) * 1e6)
     return out
-
-
-def sweep_task(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
-    """One Monte-Carlo task (picklable): ``(scenario.to_dict(), controller)`` → metrics row.
-
-    Raises:
-        ParameterError: ``item`` is not a (scenario dict, controller name) pair of valid values.
-    """
-    if not isinstance(item, tuple | list) or len(item) != 2:
-        raise ParameterError(f"a sweep item must be (scenario dict, controller), got {item!r}",
-                             name="item")
-    scenario_dict, controller = item
-    scenario = Scenario.from_dict(scenario_dict)
-    _, m = run_scenario(scenario, controller)
-    return {"scenario": scenario.name, "controller": controller, **m}
 
 
 def _abs_percentile(values: list[Any], q: float) -> float | None:
@@ -158,4 +147,4 @@ def _check_rows(rows: Any) -> None:
             finite(hold, f"rows[{i}]['hold_final_internal_N']")
 
 
-__all__ = ["metrics", "summarise", "sweep_task"]
+__all__ = ["metrics", "summarise"]
