@@ -9,122 +9,56 @@ fails the data check never reaches the solver; an answer that fails the verifica
 used: the step then applies the safe command of :func:`~._kernels.safe_kernel` with
 ``found=False`` (strict mode: :class:`~visalign_opt.exceptions.AllocationInfeasible`).
 :func:`allocate` is the one-off convenience.
+
+The preallocated QP data is :mod:`._qpdata`'s; the path without a verified solution (the
+messages, the safe command, strict mode's error) is :mod:`._recovery`'s, a base class.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
 
 from ..._validate import as_array, finite, positive
-from ...exceptions import AllocationInfeasible, InputError, ParameterError
+from ...exceptions import InputError, ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
 from ...stage.kinematics import signed_minors
 from ._kernels import (
-    ABSENT,
-    REJECT_CONTRADICTORY,
-    REJECT_NONFINITE,
     REJECT_SHAPE,
     REJECTED,
-    SAFE_PROVEN_FEASIBLE,
-    SAFE_PROVEN_INFEASIBLE,
-    SAFE_STAGE_BRAKING,
     SAFE_STAGE_EXACT,
-    SAFE_STAGE_MASK,
-    SAFE_STAGE_ZERO,
     SCRATCH_SHAPE,
     VIOLATION_NONFINITE,
-    VIOLATION_SHAPE,
     check_problem,
     fill_kernel,
     pack_config,
     post_kernel,
     safe_kernel,
 )
+from ._qpdata import _differ, _QPData
+from ._recovery import _clock, _Recovery
 from .backends import INFEASIBLE, Backend, BackendError, backend_name, make_backend
 from .problem import (
-    BIG,
     CHANGED_ALL,
-    CHANGED_G,
-    CHANGED_H,
-    SAFE_BRAKING,
-    SAFE_EXACT,
-    SAFE_ZERO,
-    STATUS_CONTRADICTORY,
     STATUS_INFEASIBLE,
-    STATUS_NONFINITE,
     STATUS_SOLVER_FAILED,
     STATUS_UNVERIFIED,
     AllocationProblem,
     AllocationResult,
-    Constraint,
-    Objective,
 )
 
 # bit of RedundantAllocator._changed, beside CHANGED_H/CHANGED_G: the backend last solved the
 # copy of a recorded problem (solve_problem), not the live data
 _SAW_RECORDED = 4
-_clock = time.perf_counter
-_SAFE_NAMES = {SAFE_STAGE_EXACT: SAFE_EXACT, SAFE_STAGE_BRAKING: SAFE_BRAKING,
-               SAFE_STAGE_ZERO: SAFE_ZERO}
 _F64 = np.dtype(np.float64)
 
 
-class _QPData:
-    """One QP's preallocated data, bounds stacked DAQP-style: bl ≤ (u, G u) ≤ bu.
-
-    Attributes:
-        H: Hessian, shape (4, 4).
-        c: linear term, shape (4,).
-        G: stroke rows, shape (4, 4).
-        bl: lower bounds of (u, G u) [N], shape (8,).
-        bu: upper bounds of (u, G u) [N], shape (8,).
-        jac: J at the estimated pose, shape (4, 3).
-        n: the unit internal mode, shape (4,).
-        wrench: desired wrench w* [N, N, N·m], shape (3,).
-        target: commanded internal force f* [N].
-    """
-
-    __slots__ = ("H", "c", "G", "bl", "bu", "jac", "n", "wrench", "target")
-
-    def __init__(self, lb: np.ndarray, ub: np.ndarray) -> None:
-        # zeros, not empty: the fill kernel writes H and G only where they differ from their
-        # previous values, so a NaN left in recycled memory would never be overwritten
-        self.H = np.zeros((4, 4))
-        self.c = np.zeros(4)
-        self.G = np.zeros((4, 4))
-        self.bl = np.concatenate([lb, np.full(4, -BIG)])
-        self.bu = np.concatenate([ub, np.full(4, BIG)])
-        self.jac = np.zeros((4, 3))
-        self.n = np.zeros(4)
-        self.wrench = np.zeros(3)
-        self.target = 0.0
-
-    def problem(self) -> AllocationProblem:
-        """A copy of the data as an :class:`AllocationProblem`."""
-        return AllocationProblem(
-            Objective(self.H.copy(), self.c.copy()), self.bl[:4].copy(), self.bu[:4].copy(),
-            Constraint(self.G.copy(), self.bl[4:].copy(), self.bu[4:].copy()),
-            self.jac.copy(), self.n.copy(), self.wrench.copy(), self.target)
-
-
-def _differ(a: _QPData, b: _QPData | AllocationProblem) -> int:
-    """CHANGED_H / CHANGED_G bits for the H and G that differ between two QPs."""
-    if isinstance(b, AllocationProblem):
-        h, g = b.objective.H, b.rows.G
-    else:
-        h, g = b.H, b.G
-    return ((0 if np.array_equal(a.H, h) else CHANGED_H)
-            | (0 if np.array_equal(a.G, g) else CHANGED_G))
-
-
-class RedundantAllocator:
+class RedundantAllocator(_Recovery):
     """Per-step force allocation for a four-limb stage (built once, solved every period).
 
     Args:
@@ -463,32 +397,6 @@ class RedundantAllocator:
                 None if q is None else array(q, "q", (4,)),
                 None if qd is None else array(qd, "qd", (4,)))
 
-    def _rejected(self, d: _QPData, code: int, anchor: bool,
-                  problem: AllocationProblem | None) -> AllocationResult:
-        """A step whose data failed its check (the solver was not called)."""
-        t0 = _clock()
-        if code & REJECT_NONFINITE:
-            parts = [f"{name} {_fmt(value)}" for name, value in (
-                ("wrench", d.wrench), ("internal target", d.target),
-                ("Jacobian (pose)", d.jac), ("linear term", d.c), ("Hessian", d.H),
-                ("rows (q, qd)", d.G), ("lower bounds", d.bl), ("upper bounds", d.bu))
-                if not np.all(np.isfinite(value))]
-            return self._recover(d, t0, anchor, problem, STATUS_NONFINITE,
-                                 "not finite: " + ("; ".join(parts) or "the request"),
-                                 called=False)
-        if code & REJECT_CONTRADICTORY:
-            k = int(np.argmax(d.bl - d.bu))
-            return self._recover(d, t0, anchor, problem, STATUS_CONTRADICTORY,
-                                 f"{_constraint_name(self.stage, k)}: lower bound "
-                                 f"{d.bl[k]:.6g} N above upper bound {d.bu[k]:.6g} N (joint "
-                                 "beyond its stroke?)", called=False)
-        lo_gap, hi_gap = _reach_gaps(d)
-        k = int(np.argmax(np.maximum(lo_gap, hi_gap)))
-        return self._recover(d, t0, anchor, problem, STATUS_INFEASIBLE,
-                             f"{_constraint_name(self.stage, 4 + k)} beyond what the force "
-                             f"bounds can reach by {max(lo_gap[k], hi_gap[k]):.6g} N (stage "
-                             "too fast near a stop?)", called=False)
-
     def _solve(self, d: _QPData, changed: int, anchor: bool = True,
                problem: AllocationProblem | None = None) -> AllocationResult:
         """Solve the checked QP in ``d`` and verify the answer; the safe command if not.
@@ -524,89 +432,6 @@ class RedundantAllocator:
             self.u_prev = u
         return AllocationResult(True, u, residual, internal, active, _clock() - t0, "optimal",
                                 limited)
-
-    def _violation(self, d: _QPData, u: object, violated: int) -> str:
-        """What the backend's rejected answer violated, in words."""
-        head = f"backend {self.backend_name!r} reported a solution that "
-        if violated == VIOLATION_SHAPE or violated == VIOLATION_NONFINITE:
-            return head + f"is not a finite float vector of shape (4,): {u!r}"
-        x = np.asarray(u, dtype=float)
-        value = x[violated] if violated < 4 else float(d.G[violated - 4] @ x)
-        lo, hi = d.bl[violated], d.bu[violated]
-        excess = max(lo - value if lo > -ABSENT else 0.0, value - hi if hi < ABSENT else 0.0)
-        return head + (f"violates {_constraint_name(self.stage, violated)} by {excess:.6g} N "
-                       f"({value:.6g} N, bounds {lo:.6g} .. {hi:.6g} N)")
-
-    def _recover(self, d: _QPData, t0: float, anchor: bool, problem: AllocationProblem | None,
-                 status: str, detail: str, error: Exception | None = None, *,
-                 called: bool = True) -> AllocationResult:
-        """No verified solution: the safe command, or (strict) AllocationInfeasible.
-
-        Args:
-            d: the QP data.
-            t0: when the step's solve started [s, perf_counter].
-            anchor: make the safe command the next smoothness anchor (lenient mode).
-            problem: the problem to attach to an error (default: a copy of ``d``).
-            status: the result status (why there is no solution).
-            detail: one line explaining it.
-            error: the backend's exception, if it raised.
-            called: the backend was called (its workspace is then suspect).
-        """
-        if called:
-            self._changed = CHANGED_ALL  # resend everything at the next call
-            reset = getattr(self._backend, "reset", None)
-            if reset is not None:
-                reset()
-        u = np.zeros(4)
-        if status == STATUS_NONFINITE:
-            first = SAFE_STAGE_ZERO
-        elif called:  # the data passed its check: the exact solver may still solve it
-            first = SAFE_STAGE_EXACT
-        else:  # known infeasible
-            first = SAFE_STAGE_BRAKING
-        stage = safe_kernel(d.H, d.c, d.G, d.bl, d.bu, first, u, self._safe_lo, self._safe_hi)
-        # the status names the problem, whatever the backend said about it
-        if stage & SAFE_PROVEN_INFEASIBLE:
-            status = STATUS_INFEASIBLE
-            detail += "; the rows admit no u within the force bounds (active-set check)"
-        elif stage & SAFE_PROVEN_FEASIBLE and status == STATUS_INFEASIBLE:
-            status = STATUS_SOLVER_FAILED
-            detail += ", but the rows do admit a u within the force bounds (active-set check)"
-        residual = np.empty(3)
-        active = np.empty(8, dtype=np.bool_)
-        internal, limited, _ = post_kernel(u, d.jac, d.n, d.wrench, d.G, d.bl, d.bu, residual,
-                                           active)
-        result = AllocationResult(False, u, residual, internal, active, _clock() - t0, status,
-                                  limited, _SAFE_NAMES[stage & SAFE_STAGE_MASK], detail)
-        if self.strict:
-            raise AllocationInfeasible(
-                f"allocation not found ({status}): {detail}; use strict=False to apply the safe "
-                f"command ({result.safe_command}, attached here as .result)",
-                problem=d.problem() if problem is None else problem, result=result) from error
-        if anchor:
-            self.u_prev = u
-        return result
-
-
-def _fmt(values: object) -> str:
-    """A one-line text of an array for a message."""
-    return np.array2string(np.asarray(values), precision=4, separator=", ",
-                           max_line_width=10**6).replace("\n", "")
-
-
-def _constraint_name(stage: Stage, k: int) -> str:
-    """The name of constraint k: 0..3 the force bound of a joint, 4..7 its stroke row."""
-    names = stage.names
-    return f"force bound of {names[k]}" if k < 4 else f"stroke row of {names[k - 4]}"
-
-
-def _reach_gaps(d: _QPData) -> tuple[np.ndarray, np.ndarray]:
-    """How far each row's bounds are beyond what the force box can reach [N], each (4,)."""
-    lb, ub = d.bl[:4], d.bu[:4]
-    reach_lo = np.minimum(d.G * lb, d.G * ub).sum(axis=1)
-    reach_hi = np.maximum(d.G * lb, d.G * ub).sum(axis=1)
-    return d.bl[4:] - reach_hi, reach_lo - d.bu[4:]
-
 
 def _failed_indices(failed: Iterable[int | str], names: tuple[str, ...]) -> tuple[int, ...]:
     """Indices of the failed actuators, from indices or joint names; at most one.
