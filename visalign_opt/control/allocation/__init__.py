@@ -39,8 +39,9 @@ The QP is built once; each step overwrites preallocated arrays, updates a persis
 and warm-starts it. Modules: :mod:`.problem` (the typed data and result), :mod:`.allocator`
 (:class:`RedundantAllocator`, :func:`allocate`), :mod:`.backends` (DAQP, OSQP, qpsolvers and
 the registry behind :func:`make_backend`), :mod:`.active_set` (the compiled Goldfarb–Idnani
-solver) and :mod:`._kernels` (the compiled fill, check, verification and safe-command
-kernels).
+solver), :mod:`._kernels` (the compiled fill, check and verification kernels) and
+:mod:`._safe_kernel` (the compiled safe command); inside the allocator, :mod:`._qpdata` (its
+preallocated QP data) and :mod:`._recovery` (its path without a verified solution).
 """
 
 from __future__ import annotations

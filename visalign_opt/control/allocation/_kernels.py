@@ -1,12 +1,12 @@
-"""Compiled per-step kernels of the allocator: fill and check the QP, verify, safe command.
+"""Compiled per-step kernels of the allocator: fill and check the QP, verify the answer.
 
 :func:`fill_kernel` overwrites the preallocated QP data in place (the maths is in
 :meth:`RedundantAllocator._fill <visalign_opt.control.allocation.RedundantAllocator._fill>`);
 the Jacobian, the internal mode and the task inertia come from ``stage/_kernels.py``. It also
 checks the data before any solver sees it (:func:`rows_verdict`; :func:`check_problem` does
 the same for a recorded problem). :func:`post_kernel` verifies the solver's u against the
-bounds and rows, clips it onto the force bounds and fills the result's evidence;
-:func:`safe_kernel` computes the command applied when there is no verified solution.
+bounds and rows, clips it onto the force bounds and fills the result's evidence. The command
+applied when there is no verified solution is :mod:`._safe_kernel`'s (same tolerances).
 
 Tolerances (the contract of ``AllocationResult.found``): a value x checked against a bound b
 may be beyond it by at most ``VERIFY_ATOL + VERIFY_RTOL * max(|x|, |b|)``, i.e. 1 mN plus
@@ -24,7 +24,6 @@ import numpy as np
 from numba import njit
 
 from ...stage._kernels import jacobian_into, null_vector_into, task_inertia_into
-from .active_set import GI_INFEASIBLE, GI_OPTIMAL, gi_kernel
 from .problem import BIG, CHANGED_G, CHANGED_H
 
 ACTIVE_TOL = 1e-6  # a constraint within this of its bound [N] is reported active
@@ -33,7 +32,6 @@ G_TOL = 1e-6  # unit-norm stroke-row entries are refreshed when they moved by mo
 VERIFY_ATOL = 1e-3  # absolute tolerance of the checks [N]
 VERIFY_RTOL = 1e-6  # relative tolerance of the checks, to max(|value|, |bound|) [-]
 ABSENT = 1e19  # a bound at or beyond this magnitude is absent [N]
-SAFE_TOL = 1e-9  # constraint tolerance of the safe command's active-set solve [N]
 
 # -- verdict bits of fill_kernel / check_problem (above the CHANGED_* bits) -------------------
 REJECT_NONFINITE = 8  # NaN / inf in the inputs or the QP data
@@ -46,15 +44,6 @@ REJECTED = REJECT_NONFINITE | REJECT_CONTRADICTORY | REJECT_UNREACHABLE | REJECT
 VERIFIED = -1
 VIOLATION_NONFINITE = 8  # u has a NaN or inf
 VIOLATION_SHAPE = 9  # u is not of shape (4,)
-
-# -- the stage returned by safe_kernel ----------------------------------------------------------
-SAFE_STAGE_EXACT = 0
-SAFE_STAGE_BRAKING = 1
-SAFE_STAGE_ZERO = 2
-SAFE_STAGE_MASK = 3
-SAFE_PROVEN_INFEASIBLE = 8  # bit: the bounds and rows admit no u
-SAFE_PROVEN_FEASIBLE = 16  # bit: the bounds and rows admit some u
-SAFE_TRACKING_WEIGHT = 1e-6  # weight of the original objective in the braking stage [-]
 
 # -- the option vector ``cfg`` ---------------------------------------------------------------
 CFG_RHO = 0  # internal-force weight ρ [-]
@@ -377,155 +366,9 @@ def post_kernel(u, jac, n, wrench, G, bl, bu, residual, active):  # pragma: no c
     return internal, limited, violated
 
 
-@njit(cache=True)
-def _spd_inverse(H, out):  # pragma: no cover - compiled
-    """H⁻¹ of a symmetric positive definite (4, 4) H by Cholesky; False if H is not SPD."""
-    L = np.zeros((4, 4))
-    for i in range(4):
-        for j in range(i + 1):
-            acc = H[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            if i == j:
-                if not (acc > 1e-12 * (1.0 + abs(H[i, i]))) or not _finite(acc):
-                    return False
-                L[i, i] = np.sqrt(acc)
-            else:
-                L[i, j] = acc / L[j, j]
-    for col in range(4):  # solve L Lᵀ x = e_col
-        y = np.zeros(4)
-        for i in range(4):
-            acc = 1.0 if i == col else 0.0
-            for k in range(i):
-                acc -= L[i, k] * y[k]
-            y[i] = acc / L[i, i]
-        for i in range(3, -1, -1):
-            acc = y[i]
-            for k in range(i + 1, 4):
-                acc -= L[k, i] * out[k, col]
-            out[i, col] = acc / L[i, i]
-    return True
-
-
-@njit(cache=True)
-def _within(x, G, sl, su):  # pragma: no cover - compiled
-    """True when x (4,) meets sl ≤ (x, G x) ≤ su to the check tolerance."""
-    for k in range(8):
-        if k < 4:
-            v = x[k]
-        else:
-            v = 0.0
-            for j in range(4):
-                v += G[k - 4, j] * x[j]
-        if not _finite(v):
-            return False
-        if sl[k] > -ABSENT and sl[k] - v > _tol(v, sl[k]):
-            return False
-        if su[k] < ABSENT and v - su[k] > _tol(v, su[k]):
-            return False
-    return True
-
-
-@njit(cache=True)
-def safe_kernel(H, c, G, bl, bu, first, x, sl, su):  # pragma: no cover - compiled
-    """The command applied when there is no verified solution (DESIGN §6c).
-
-    Stages, tried in order from ``first``; the first whose answer passes the same check as
-    a solver's (tolerances in the module docstring) is applied:
-
-    0. the full QP solved by the compiled Goldfarb–Idnani method (exact, bounded): used
-       after the backend failed or gave an answer that failed the check;
-    1. braking: the force bounds, and each row widened just enough to admit zero force,
-       [min(lo, 0), max(hi, 0)] — so a joint whose row demands braking (hi < 0: at or past
-       its upper stop, or approaching it faster than its braking curve allows; lo > 0 the
-       same towards the lower stop) is never accelerated towards that stop, and no other
-       joint beyond what its row allows. Objective: each braking row G_i u as close as
-       possible to its bound clipped to the row's reach over the force box (so the joint
-       brakes as hard as the bounds allow), then the original objective with weight 1e-6
-       (the wrench is tracked with what is left). Always feasible (u = 0 meets it when the
-       force bounds contain 0);
-    2. zero force, clipped to the force bounds (the answer for non-finite data, where the
-       state and the request are unknown, and when stage 1 fails numerically).
-
-    Args:
-        H: Hessian, shape (4, 4).
-        c: linear term, shape (4,).
-        G: rows, shape (4, 4).
-        bl: lower bounds of (u, G u) [N], shape (8,), not crossing (or ``first`` = 2).
-        bu: upper bounds of (u, G u) [N], shape (8,).
-        first: the first stage to try, 0, 1 or 2.
-        x: output, the command [N], shape (4,).
-        sl: work, a stage's lower bounds, shape (8,).
-        su: work, a stage's upper bounds, shape (8,).
-
-    Returns:
-        SAFE_STAGE_EXACT, SAFE_STAGE_BRAKING or SAFE_STAGE_ZERO, plus (when stage 0 was
-        tried) the bit SAFE_PROVEN_FEASIBLE or SAFE_PROVEN_INFEASIBLE: whether the bounds and
-        rows admit any u (the point of the set nearest to 0, found by the same method).
-    """
-    hinv = np.empty((4, 4))
-    proven = 0
-    if first <= SAFE_STAGE_EXACT:
-        if _spd_inverse(H, hinv) and gi_kernel(hinv, c, G, bl, bu, x,
-                                               SAFE_TOL) == GI_OPTIMAL and _within(x, G, bl, bu):
-            for k in range(4):
-                x[k] = min(max(x[k], bl[k]), bu[k])
-            return SAFE_STAGE_EXACT | SAFE_PROVEN_FEASIBLE
-        # is the constraint set itself empty? (the nearest point to 0: benign numerics)
-        for i in range(4):
-            for j in range(4):
-                hinv[i, j] = 1.0 if i == j else 0.0
-        flag = gi_kernel(hinv, np.zeros(4), G, bl, bu, x, SAFE_TOL)
-        if flag == GI_INFEASIBLE:
-            proven = SAFE_PROVEN_INFEASIBLE
-        elif flag == GI_OPTIMAL and _within(x, G, bl, bu):
-            proven = SAFE_PROVEN_FEASIBLE
-    if first <= SAFE_STAGE_BRAKING:
-        h1 = np.empty((4, 4))
-        c1 = np.empty(4)
-        for i in range(4):
-            c1[i] = SAFE_TRACKING_WEIGHT * c[i]
-            for j in range(4):
-                h1[i, j] = SAFE_TRACKING_WEIGHT * H[i, j]
-        for k in range(4):
-            sl[k], su[k] = bl[k], bu[k]
-        for i in range(4):
-            lo, hi = bl[4 + i], bu[4 + i]
-            new_lo, new_hi = min(lo, 0.0), max(hi, 0.0)
-            if hi < 0.0 or lo > 0.0:  # a braking row: hard no-push side, soft target
-                reach_lo = reach_hi = 0.0
-                for j in range(4):
-                    a, b = G[i, j] * bl[j], G[i, j] * bu[j]
-                    reach_lo += min(a, b)
-                    reach_hi += max(a, b)
-                if hi < 0.0:
-                    new_hi = 0.0
-                    target = max(hi, reach_lo)
-                else:
-                    target = min(lo, reach_hi)
-                if lo > 0.0:
-                    new_lo = 0.0
-                for j in range(4):
-                    c1[j] -= 2.0 * target * G[i, j]
-                    for k in range(4):
-                        h1[j, k] += 2.0 * G[i, j] * G[i, k]
-            sl[4 + i], su[4 + i] = new_lo, new_hi
-        if _spd_inverse(h1, hinv) and gi_kernel(hinv, c1, G, sl, su, x,
-                                                SAFE_TOL) == GI_OPTIMAL and _within(x, G, sl,
-                                                                                    su):
-            for k in range(4):
-                x[k] = min(max(x[k], bl[k]), bu[k])
-            return SAFE_STAGE_BRAKING | proven
-    for k in range(4):
-        x[k] = min(max(0.0, bl[k]), bu[k]) if bl[k] <= bu[k] else 0.0
-    return SAFE_STAGE_ZERO | proven
-
-
 __all__ = ["ABSENT", "ACTIVE_TOL", "CFG_BRAKE", "CFG_DT", "CFG_EPS", "CFG_PLATFORM_INERTIA",
            "CFG_PLATFORM_MASS", "CFG_RATE", "CFG_RHO", "CFG_ROOM", "CFG_VLIM", "G_TOL", "H_TOL",
            "N_CFG", "REJECTED", "REJECT_CONTRADICTORY", "REJECT_NONFINITE", "REJECT_SHAPE",
-           "REJECT_UNREACHABLE", "SAFE_PROVEN_FEASIBLE", "SAFE_PROVEN_INFEASIBLE",
-           "SAFE_STAGE_BRAKING", "SAFE_STAGE_EXACT", "SAFE_STAGE_MASK", "SAFE_STAGE_ZERO",
-           "SAFE_TOL", "SAFE_TRACKING_WEIGHT", "SCRATCH_SHAPE", "VERIFIED", "VERIFY_ATOL",
+           "REJECT_UNREACHABLE", "SCRATCH_SHAPE", "VERIFIED", "VERIFY_ATOL",
            "VERIFY_RTOL", "VIOLATION_NONFINITE", "VIOLATION_SHAPE", "check_problem",
-           "fill_kernel", "pack_config", "post_kernel", "rows_verdict", "safe_kernel"]
+           "fill_kernel", "pack_config", "post_kernel", "rows_verdict"]

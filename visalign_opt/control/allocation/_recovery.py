@@ -2,7 +2,7 @@
 
 A step whose data failed its check (:meth:`_Recovery._rejected`) or whose solver answer was
 not verified (:meth:`_Recovery._violation`) ends in :meth:`_Recovery._recover`: the safe
-command of :func:`~._kernels.safe_kernel` with ``found=False``, a status and a one-line
+command of :func:`~._safe_kernel.safe_kernel` with ``found=False``, a status and a one-line
 detail, or in strict mode :class:`~visalign_opt.exceptions.AllocationInfeasible`.
 :class:`~.allocator.RedundantAllocator` inherits these methods.
 """
@@ -19,18 +19,20 @@ from ._kernels import (
     ABSENT,
     REJECT_CONTRADICTORY,
     REJECT_NONFINITE,
+    VIOLATION_NONFINITE,
+    VIOLATION_SHAPE,
+    post_kernel,
+)
+from ._qpdata import _QPData
+from ._safe_kernel import (
     SAFE_PROVEN_FEASIBLE,
     SAFE_PROVEN_INFEASIBLE,
     SAFE_STAGE_BRAKING,
     SAFE_STAGE_EXACT,
     SAFE_STAGE_MASK,
     SAFE_STAGE_ZERO,
-    VIOLATION_NONFINITE,
-    VIOLATION_SHAPE,
-    post_kernel,
     safe_kernel,
 )
-from ._qpdata import _QPData
 from .backends import QPBackend
 from .problem import (
     CHANGED_ALL,

@@ -6,7 +6,7 @@ compiles its fill kernel and builds a persistent backend in ``__init__``; per st
 bounds not crossing, rows within reach of the force bounds), hands the backend a hint of what
 changed and verifies the answer against the bounds and rows (DESIGN §6c). A problem that
 fails the data check never reaches the solver; an answer that fails the verification is not
-used: the step then applies the safe command of :func:`~._kernels.safe_kernel` with
+used: the step then applies the safe command of :func:`~._safe_kernel.safe_kernel` with
 ``found=False`` (strict mode: :class:`~visalign_opt.exceptions.AllocationInfeasible`).
 :func:`allocate` is the one-off convenience.
 
@@ -31,17 +31,16 @@ from ...stage.kinematics import signed_minors
 from ._kernels import (
     REJECT_SHAPE,
     REJECTED,
-    SAFE_STAGE_EXACT,
     SCRATCH_SHAPE,
     VIOLATION_NONFINITE,
     check_problem,
     fill_kernel,
     pack_config,
     post_kernel,
-    safe_kernel,
 )
 from ._qpdata import _differ, _QPData
 from ._recovery import _clock, _Recovery
+from ._safe_kernel import SAFE_STAGE_EXACT, safe_kernel
 from .backends import INFEASIBLE, Backend, BackendError, backend_name, make_backend
 from .problem import (
     CHANGED_ALL,

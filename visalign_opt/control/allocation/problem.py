@@ -121,7 +121,7 @@ class AllocationResult:
             error) or ``"unverified"`` (the solver claimed a solution that failed the check).
         limited: any constraint is active, not counting fixed bounds (a failed actuator).
         safe_command: ``""`` when found; else the command applied (the first that passes
-            the same check), see :func:`~visalign_opt.control.allocation._kernels.safe_kernel`:
+            the same check), see :func:`~visalign_opt.control.allocation._safe_kernel.safe_kernel`:
             ``"active_set_qp"`` (after a backend failure or a rejected answer: the full QP
             solved by the compiled active-set method), ``"braking"`` (force bounds; each
             stroke row widened just enough to admit zero force, so no joint is accelerated
