@@ -6,6 +6,8 @@ Modules (one job each):
   hold and the computation delay;
 * :mod:`.design` — the design procedure: observer, filter, pole placement of the gains on
   the sampled model (:func:`design_servo`, :func:`design_joint_servo`);
+* :mod:`.tunings` — the design's knobs (:class:`ServoTuning`) and the tunings found for them
+  (:data:`DEFAULT_TUNING`, :data:`JOINT_TUNING`, the control-period study);
 * :mod:`.law` — the runtime law (numba kernel :func:`servo_step` and its Python reference),
   with its state and coefficient layouts;
 * :mod:`.margins` — gain/phase margins and closed-loop error decay on a plant family;
