@@ -3,11 +3,12 @@
 Names load lazily so that ``import visalign_opt.vision`` does not import OpenCV until a
 detector or the renderer is used.
 
-Layout: :mod:`.marks` (geometry), :mod:`.render` (synthetic frames), :mod:`.preprocess`
-(dtype policy, segmentation), :mod:`.labeling`, :mod:`.classify` (the Fig. 10 decisions),
-:mod:`.gtm` (splitting one label), :mod:`.edgefit` (edge refiners), :mod:`.methods` (one
-class per detection method), :mod:`.result` (statuses and results), :mod:`.detect`
-(:func:`detect_marks`, the dispatcher), :mod:`.camera` and :mod:`.imageio`.
+Layout: :mod:`.marks` (geometry), :mod:`.render` (synthetic frames; its exact-coverage
+kernels in :mod:`._coverage`), :mod:`.preprocess` (dtype policy, segmentation),
+:mod:`.labeling`, :mod:`.classify` (the Fig. 10 decisions), :mod:`.gtm` (splitting one
+label), :mod:`.edgefit` (edge refiners), :mod:`.methods` (one class per detection method),
+:mod:`.result` (statuses and results), :mod:`.detect` (:func:`detect_marks`, the
+dispatcher), :mod:`.camera` and :mod:`.imageio`.
 """
 
 from __future__ import annotations
