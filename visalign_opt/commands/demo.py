@@ -1,6 +1,6 @@
 """``visalign demo``: one full alignment of the paper's world on the simulated stage.
 
-The default world is the paper's (:func:`~visalign_opt.scenarios.paper_world`): its recipe
+The default world is the paper's (:func:`~visalign_opt.worlds.paper_world`): its recipe
 measures the Fig. 14 start (IK (132.4, −592.6, −1367.6) µm) and needs two cycles, as in the
 paper. The 4-axis QP controller aligns it; ``--compare`` adds the paper's 3-axis recipe (with
 the paper's own joint tolerance); ``--world nominal`` runs the Fig. 14 start on a world with
