@@ -72,8 +72,8 @@ def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
     """Plant, scene, controller and planner for one scenario and controller (name or recipe).
 
     Raises:
-        ParameterError: not a :class:`Scenario`, an unknown controller, or ``dt`` not in
-            (0, 10 ms].
+        ParameterError: not a :class:`~visalign_opt.scenarios.Scenario`, an unknown
+            controller, or ``dt`` not in (0, 10 ms].
     """
     from ..sim.delay import CommandDelay
     from ..sim.disturbance import ProcessForce

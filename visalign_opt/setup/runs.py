@@ -54,7 +54,7 @@ def run_scenario(scenario: Scenario, controller: str | ControllerRecipe, *,
 def align_setup(setup: Setup, *, tolerance: Tolerance | None = None, max_cycles: int = 5,
                 keep_images: bool = False, final_hold: float | None = None,
                 **options: Any) -> AlignmentResult:
-    """Align one :class:`Setup` with the loop settings of :func:`run_scenario`.
+    """Align one :class:`~visalign_opt.scenarios.Setup` with :func:`run_scenario`'s loop settings.
 
     The one place that turns a set-up into :func:`~visalign_opt.loop.align`'s arguments
     (``TUNING``'s tolerance, hold and coarse settling): :func:`run_scenario` and the
@@ -96,10 +96,10 @@ def compare_controllers(*, fast: bool = False, plots: str | Path | None = None,
     Args:
         fast: the first two scenarios only (a smoke run).
         plots: folder for the misalignment, internal-force and joint figures, or None.
-        scenarios: the worlds (default :data:`STANDARD_SCENARIOS`; a family's variants:
-            :data:`visalign_opt.worlds.FAMILIES`).
-        controllers: the recipes (names or :class:`ControllerRecipe`; default all of
-            :data:`CONTROLLERS`).
+        scenarios: the worlds (default :data:`~visalign_opt.scenarios.STANDARD_SCENARIOS`;
+            a family's variants: :data:`visalign_opt.worlds.FAMILIES`).
+        controllers: the recipes (names or :class:`~visalign_opt.scenarios.ControllerRecipe`;
+            default all of :data:`~visalign_opt.scenarios.CONTROLLERS`).
 
     Returns:
         JSON-ready dict: ``rows`` (one metrics row per scenario and controller),

@@ -61,8 +61,9 @@ class Scenario:
         seed: seed of the scenario's randomness (camera noise).
         commissioned: the machine was commissioned: the stage size every controller
             positions by is the one a known rotation measured on this machine
-            (:func:`commission`, :func:`~visalign_opt.loop.commissioning.calibrate_stage_size`)
-            instead of the drawing's.
+            (:func:`~visalign_opt.scenarios.commission`,
+            :func:`~visalign_opt.loop.commissioning.calibrate_stage_size`) instead of the
+            drawing's.
     """
 
     name: str = "nominal"
