@@ -16,7 +16,7 @@ from ..vision.result import METHODS
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Register the detect arguments."""
-    from .._cli_errors import output_image, positive_float
+    from .._cli_errors import int_in, output_image, positive_float
 
     parser.add_argument("image", help="PNG, TIFF or BMP file (8 or 16 bit; colour -> grey), or "
                                       "a folder of them, a video file, a URL or a camera index")
@@ -29,10 +29,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="object-side pixel pitch [µm/px] (default 10)")
     parser.add_argument("--polarity", choices=("dark", "bright"), default="dark",
                         help="marks darker or brighter than the background (default dark)")
+    parser.add_argument("--workers", type=int_in(1, 256), default=1,
+                        help="detection processes for a folder or video (default 1: a reader "
+                             "thread decodes ahead while this process detects; more pays off "
+                             "only on idle cores)")
 
 
 def run_frames(args: argparse.Namespace, spec: object) -> int:
     """One detection per frame of a folder, video, URL or camera; exit 0 only when all found."""
+    import contextlib
     import sys
 
     from tqdm.auto import tqdm
@@ -48,8 +53,10 @@ def run_frames(args: argparse.Namespace, spec: object) -> int:
     # a progress bar on a terminal only: piped or logged, stderr keeps to the one-line errors
     bar = tqdm(total=len(frames) or None, unit="frame", file=sys.stderr, dynamic_ncols=True,
                disable=None)
-    with bar:
-        for frame, det in detect_frames(frames, spec, method=args.method):
+    stream = detect_frames(frames, spec, method=args.method, workers=args.workers)
+    # closing: an error or Ctrl-C stops the reader thread (or the workers) before we return
+    with bar, contextlib.closing(stream):
+        for frame, det in stream:
             bar.update()
             missed += not det.ok
             if args.json:

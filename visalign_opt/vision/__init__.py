@@ -41,7 +41,7 @@ _LAZY = {
     "FolderFrames": "sources",
     "VideoFrames": "sources",
     "frame_source": "sources",
-    "detect_frames": "sources",
+    "detect_frames": "stream",
 }
 
 __getattr__ = lazy_getattr(__name__, _LAZY)

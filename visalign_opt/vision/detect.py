@@ -31,7 +31,8 @@ from .methods import REGISTRY
 from .preprocess import as_float_image
 from .result import METHODS, STATUSES, DetectionStop, MarkDetection, Status, Timer
 
-__all__ = ["METHODS", "STATUSES", "MarkDetection", "MarkDetector", "Status", "detect_marks"]
+__all__ = ["METHODS", "STATUSES", "MarkDetection", "MarkDetector", "Status", "cached_detector",
+           "detect_marks"]
 
 
 class MarkDetector:
@@ -90,6 +91,32 @@ def _detector(spec: MarkSpec, method: str, options: tuple) -> MarkDetector:
     return MarkDetector(spec, method, **dict(options))
 
 
+def cached_detector(spec: MarkSpec | None = None, *, method: str = "subpixel",
+                    **options: Any) -> MarkDetector:
+    """The :class:`MarkDetector` :func:`detect_marks` uses, built once per (spec, method, options).
+
+    For a loop over many frames (:func:`~visalign_opt.vision.stream.detect_frames`): the
+    arguments are checked once, and ``detector.detect(image)`` gives what
+    ``detect_marks(image, spec, method=method, **options)`` gives.
+
+    Raises:
+        ParameterError: ``spec`` is not a MarkSpec, an unknown method or option.
+    """
+    spec = MarkSpec.paper() if spec is None else spec
+    if not isinstance(spec, MarkSpec):
+        raise ParameterError(f"spec must be a MarkSpec, got {type(spec).__name__}", name="spec")
+    choice(method, "method", METHODS)
+    unknown = sorted(set(options) - {"factor", "n_rays"})
+    if unknown:
+        raise ParameterError(f"unknown detector option(s) {unknown}; the options are factor "
+                             "and n_rays", name="options")
+    if options.get("factor") is not None:  # validated here so that the cache key hashes
+        options["factor"] = integer(options["factor"], "factor", minimum=1, maximum=8)
+    if "n_rays" in options:
+        options["n_rays"] = integer(options["n_rays"], "n_rays", minimum=36, maximum=100_000)
+    return _detector(spec, method, tuple(sorted(options.items())))
+
+
 def detect_marks(image: np.ndarray, spec: MarkSpec | None = None, *, method: str = "subpixel",
                  strict: bool = False, **options: Any) -> MarkDetection:
     """Find the ring and cross centres in one frame.
@@ -114,20 +141,7 @@ def detect_marks(image: np.ndarray, spec: MarkSpec | None = None, *, method: str
         ParameterError: unknown method or option.
         MarkNotFound: ``strict`` and the marks were not found.
     """
-    spec = MarkSpec.paper() if spec is None else spec
-    if not isinstance(spec, MarkSpec):
-        raise ParameterError(f"spec must be a MarkSpec, got {type(spec).__name__}", name="spec")
-    choice(method, "method", METHODS)
-    unknown = sorted(set(options) - {"factor", "n_rays"})
-    if unknown:
-        raise ParameterError(f"unknown detector option(s) {unknown}; the options are factor "
-                             "and n_rays", name="options")
-    if options.get("factor") is not None:  # validated here so that the cache key hashes
-        options["factor"] = integer(options["factor"], "factor", minimum=1, maximum=8)
-    if "n_rays" in options:
-        options["n_rays"] = integer(options["n_rays"], "n_rays", minimum=36, maximum=100_000)
-    det = _detector(spec, method, tuple(sorted(options.items())))
-    result = det.detect(image)
+    result = cached_detector(spec, method=method, **options).detect(image)
     if strict and not result.ok:
         raise MarkNotFound(f"marks not found ({result.status}): {result.message}",
                            status=result.status, detection=result)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -20,23 +21,37 @@ from .result import MarkDetection
 SUFFIXES = (".png", ".tif", ".tiff", ".bmp")
 
 
+_QUIET_LOCK = threading.Lock()
+_quiet_depth = 0  # the _quiet_codecs blocks open, over all threads
+_quiet_saved: int | None = None  # the log level to restore when the last one closes
+
+
 @contextlib.contextmanager
 def _quiet_codecs() -> Iterator[None]:
     """Silence OpenCV's own log while a file is decoded or encoded.
 
     The codecs (libtiff above all) print their complaints about a corrupt file to the process's
-    stderr; the failure is reported once, as this module's exception, instead.
+    stderr; the failure is reported once, as this module's exception, instead. The level is
+    process-wide, so the blocks are counted: a reader thread and this one may overlap, and the
+    level the first one found comes back when the last one closes.
     """
+    global _quiet_depth, _quiet_saved
     log = getattr(getattr(cv2, "utils", None), "logging", None)
     if log is None:  # pragma: no cover - OpenCV builds without the logging module
         yield
         return
-    old = log.getLogLevel()
-    log.setLogLevel(log.LOG_LEVEL_SILENT)
+    with _QUIET_LOCK:
+        if _quiet_depth == 0:
+            _quiet_saved = log.getLogLevel()
+            log.setLogLevel(log.LOG_LEVEL_SILENT)
+        _quiet_depth += 1
     try:
         yield
     finally:
-        log.setLogLevel(old)
+        with _QUIET_LOCK:
+            _quiet_depth -= 1
+            if _quiet_depth == 0 and _quiet_saved is not None:
+                log.setLogLevel(_quiet_saved)
 
 
 def read_image(path: str | os.PathLike[str]) -> np.ndarray:

@@ -2,10 +2,11 @@
 
 :func:`frame_source` opens what a user points at — a folder of PNG/TIFF/BMP frames (sorted by
 name, 8 or 16 bit), a video file, a stream URL or a camera device index — as an iterable of
-:class:`Frame` (index, timestamp, grey image). :func:`detect_frames` runs the mark detector
-over one. A lossless codec keeps sub-pixel accuracy — raw 8-bit grey (``Y800``, the fastest
-to decode) or FFV1 (``benchmarks/video_detect.py`` measures both); a lossy one (MJPG, H.264)
-costs it.
+:class:`Frame` (index, timestamp, grey image). :func:`detect_frames` (from
+:mod:`visalign_opt.vision.stream`) runs the mark detector over one. A lossless codec keeps
+sub-pixel accuracy — raw 8-bit grey (``Y800``, the fastest to decode, and read as stored, with
+no colour conversion) or FFV1 (``benchmarks/video_detect.py`` measures both); a lossy one
+(MJPG, H.264) costs it.
 """
 
 from __future__ import annotations
@@ -19,13 +20,15 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .._validate import integer, positive
+from .._validate import positive
 from ..exceptions import InputError
-from .detect import detect_marks
 from .imageio import SUFFIXES, _quiet_codecs, read_image
+from .stream import detect_frames
 
 #: file names taken as videos
 VIDEO_SUFFIXES = (".avi", ".mkv", ".mp4", ".mov", ".webm", ".mjpeg")
+#: ``CAP_PROP_CODEC_PIXEL_FORMAT`` of an 8-bit grey video (FFmpeg's ``gray``)
+GREY_FOURCC = cv2.VideoWriter_fourcc(*"Y800")
 #: prefixes taken as stream URLs
 STREAM_PREFIXES = ("rtsp://", "rtmp://", "http://", "https://", "udp://", "tcp://")
 
@@ -102,6 +105,10 @@ class VideoFrames:
 
     def __iter__(self) -> Iterator[Frame]:
         capture = cv2.VideoCapture(self.source)
+        if capture.get(cv2.CAP_PROP_CODEC_PIXEL_FORMAT) == GREY_FOURCC:
+            # an 8-bit grey video as it is stored: no grey -> BGR -> grey round trip (the same
+            # pixels, 10x cheaper to decode)
+            capture.set(cv2.CAP_PROP_CONVERT_RGB, 0)
         try:
             index = 0
             while True:
@@ -165,42 +172,6 @@ def frame_source(source: Any, *, fps: float = 15.0) -> FolderFrames | VideoFrame
 def is_frame_source(source: Any) -> bool:
     """Whether ``source`` names a folder, a video, a URL or a camera index (not one image)."""
     return _kind(source) is not None
-
-
-def detect_frames(frames: Any, spec: Any = None, *, method: str = "subpixel",
-                  workers: int | None = None) -> Iterator[tuple[Frame, Any]]:
-    """(frame, :class:`~visalign_opt.vision.MarkDetection`) for every frame, in order.
-
-    Frames are decoded here and detected by ``workers`` processes (default: one per core;
-    forked where the platform can, so they start at once with the detector already loaded;
-    threads elsewhere), at most two frames per worker in flight, so a long video never sits
-    in memory. ``workers=1`` detects in this process.
-    """
-    import multiprocessing
-    from collections import deque
-    from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
-
-    n = integer(os.cpu_count() or 1 if workers is None else workers, "workers", minimum=1,
-                maximum=256)
-    if n == 1:
-        for frame in frames:
-            yield frame, detect_marks(frame.image, spec, method=method)
-        return
-    pool: Executor
-    if "fork" in multiprocessing.get_all_start_methods():
-        pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("fork"))
-    else:  # pragma: no cover - platforms without fork
-        pool = ThreadPoolExecutor(max_workers=n)
-    with pool:
-        pending: deque[tuple[Frame, Any]] = deque()
-        for frame in frames:
-            pending.append((frame, pool.submit(detect_marks, frame.image, spec, method=method)))
-            if len(pending) >= 2 * n:
-                done, future = pending.popleft()
-                yield done, future.result()
-        while pending:
-            done, future = pending.popleft()
-            yield done, future.result()
 
 
 __all__ = ["STREAM_PREFIXES", "VIDEO_SUFFIXES", "FolderFrames", "Frame", "VideoFrames",
