@@ -28,7 +28,7 @@ from .stream import detect_frames
 #: file names taken as videos
 VIDEO_SUFFIXES = (".avi", ".mkv", ".mp4", ".mov", ".webm", ".mjpeg")
 #: ``CAP_PROP_CODEC_PIXEL_FORMAT`` of an 8-bit grey video (FFmpeg's ``gray``)
-GREY_FOURCC = cv2.VideoWriter_fourcc(*"Y800")
+GREY_FOURCC = cv2.VideoWriter.fourcc(*"Y800")
 #: prefixes taken as stream URLs
 STREAM_PREFIXES = ("rtsp://", "rtmp://", "http://", "https://", "udp://", "tcp://")
 

@@ -22,7 +22,7 @@ import queue
 import signal
 import threading
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Generator, Iterable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from typing import Any, TypeVar
 
@@ -39,7 +39,7 @@ JOIN_TIMEOUT_S = 5.0
 _POLL_S = 0.05  # how often a reader blocked on a full queue looks for a stop [s]
 
 
-def prefetch(items: Iterable[T], depth: int = DEPTH) -> Iterator[T]:
+def prefetch(items: Iterable[T], depth: int = DEPTH) -> Generator[T, None, None]:
     """Iterate ``items`` in a reader thread, at most ``depth`` items ahead of the consumer.
 
     The items come out in their order; an exception raised by ``items`` is raised here, after
@@ -99,7 +99,7 @@ def prefetch(items: Iterable[T], depth: int = DEPTH) -> Iterator[T]:
 
 def detect_frames(frames: Iterable[Any], spec: Any = None, *, method: str = "subpixel",
                   workers: int | None = 1,
-                  depth: int = DEPTH) -> Iterator[tuple[Any, MarkDetection]]:
+                  depth: int = DEPTH) -> Generator[tuple[Any, MarkDetection], None, None]:
     """(frame, :class:`~visalign_opt.vision.MarkDetection`) for every frame, in order.
 
     Args:
