@@ -1,37 +1,62 @@
-"""Detection over a video and a folder of frames: frames per second and error against truth.
+"""``visalign detect VIDEO`` against ``detect_marks`` on the same frames, and accuracy per source.
 
-300 frames (640×480, the paper's marks at random positions, noise σ 5, illumination gradient)
+600 frames (640×480, the paper's marks at random positions, noise σ 5, illumination gradient)
 are rendered with their ground truth and written as two lossless videos — raw 8-bit grey
-(``Y800``, what machine-vision recorders write; decodes in ~0.9 ms) and FFV1 (compressed;
-~4 ms) — and as a folder of 16-bit PNGs; ``visalign_opt.vision.sources`` reads them back and
-the sub-pixel detector runs on every frame, the way ``visalign detect VIDEO_OR_FOLDER`` does
-(decoding here, detection in one worker per core; timed together). Per source: frames found,
-frames per second, RMS and largest centre error [px].
+(``Y800``, what machine-vision recorders write) and FFV1 (compressed) — and as a folder of
+16-bit PNGs.
+
+Side by side, in rounds that alternate so that a busy machine slows both alike, on the raw
+video:
+
+- ``detect_marks`` on every frame, decoded beforehand into memory (the detector warm);
+- the command in this process, ``visalign_opt.cli.main(["detect", VIDEO, "--json"])`` (stdout
+  captured): imports and the detector's set-up done, so the per-frame cost of the stream path;
+- the command as a new process, its output piped: the per-frame cost from the arrival of its
+  first block of JSON lines to that of its last (start-up and the first frame's warm-up
+  excluded), and the start-up itself (imports, the detector's set-up, the first frame);
+- the command with ``--workers 2`` in this process, for comparison.
+
+Per round: ms per frame (wall, and CPU of this process where it applies), the ratio to
+``detect_marks`` of the same round, and a check that every frame's status, centres and angle
+are bit-identical to ``detect_marks``'s. Then where the command's time goes: decoding alone
+(grey as stored, and through OpenCV's default BGR conversion), formatting the JSON lines, and
+the start-up. Last, per source, frames found, frames per second and error against the truth.
 
 Run ``python benchmarks/video_detect.py [--json PATH] [--fast]``; writes
-``results/video_detect_benchmark.json`` (``--fast``: 30 frames, ``..._fast.json``).
+``results/video_detect_benchmark.json`` (``--fast``: 30 frames, one round, ``..._fast.json``).
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
+import json
+import os
+import statistics
+import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
 from _common import cli_main, parse_args
 
+from visalign_opt.cli import main as visalign
 from visalign_opt.reporting import markdown_table, write_json
-from visalign_opt.vision import MarkSpec, render_marks
+from visalign_opt.vision import MarkSpec, detect_marks, render_marks
 from visalign_opt.vision.imageio import write_image
 from visalign_opt.vision.sources import detect_frames, frame_source
 
 DEFAULT_JSON = "results/video_detect_benchmark.json"
 FAST_JSON = "results/video_detect_benchmark_fast.json"
 SHAPE = (480, 640)
+#: the fields of a detection that must match bit for bit
+SAME = ("status", "circle", "cross", "cross_angle")
+#: the marks ``visalign detect`` looks for by default (``--pitch-um 10``, dark)
+COMMAND_SPEC = MarkSpec(polarity="dark", pixel_pitch=10.0 * 1e-6)
 
 
 def render(n: int, seed: int = 0) -> tuple[list[np.ndarray], np.ndarray]:
@@ -50,7 +75,7 @@ def render(n: int, seed: int = 0) -> tuple[list[np.ndarray], np.ndarray]:
 
 def write_video(frames: list[np.ndarray], path: Path, codec: str = "Y800") -> Path:
     """A lossless video (``codec``: ``"Y800"`` raw grey or ``"FFV1"``) of ``frames``, 15 fps."""
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), 15.0,
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*codec), 15.0,
                              (SHAPE[1], SHAPE[0]), isColor=False)
     for image in frames:
         writer.write(image)
@@ -58,7 +83,118 @@ def write_video(frames: list[np.ndarray], path: Path, codec: str = "Y800") -> Pa
     return path
 
 
-def measure(source: str, truth: np.ndarray) -> dict:
+def timed(run: Callable[[], object]) -> tuple[float, float, object]:
+    """(wall [s], CPU of this process over all its threads [s], result) of ``run()``."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = run()
+    return time.perf_counter() - t0, time.process_time() - c0, out
+
+
+def reference(images: list[np.ndarray]) -> list:
+    """``detect_marks`` on every image, with the command's default marks."""
+    return [detect_marks(im, COMMAND_SPEC) for im in images]
+
+
+def as_json(detections: list) -> list[dict]:
+    """The detections as the command's JSON lines hold them."""
+    return [json.loads(json.dumps(d.to_dict())) for d in detections]
+
+
+def command_in_process(video: Path, *extra: str) -> list[dict]:
+    """``visalign detect VIDEO --json`` in this process: its JSON lines."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = visalign(["detect", str(video), "--json", *extra])
+    if code != 0:
+        raise RuntimeError(f"visalign detect exited {code}")
+    return [json.loads(line) for line in out.getvalue().splitlines()]
+
+
+def command_process(video: Path) -> tuple[list[dict], float, float]:
+    """``visalign detect VIDEO --json`` as a new process, its output piped as a user's would be.
+
+    Returns:
+        The JSON lines; the per-frame cost [s] from when the first block of lines arrived to
+        when the last did (so without start-up and the first frame's warm-up); the start-up
+        [s] (from launch to the first block, less that block's frames at the per-frame cost).
+    """
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-m", "visalign_opt.cli", "detect", str(video),
+                             "--json"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    assert proc.stdout is not None
+    chunks: list[tuple[float, int]] = []  # (arrival [s], lines so far)
+    data = b""
+    while block := os.read(proc.stdout.fileno(), 1 << 16):
+        data += block
+        chunks.append((time.perf_counter(), data.count(b"\n")))
+    if proc.wait(timeout=600) != 0:
+        raise RuntimeError(f"visalign detect exited {proc.returncode}")
+    (t_first, k), (t_last, n) = chunks[0], chunks[-1]
+    per_frame = (t_last - t_first) / max(n - k, 1)
+    lines = [json.loads(line) for line in data.decode().splitlines()]
+    return lines, per_frame, t_first - t0 - k * per_frame
+
+
+def identical(got: list[dict], want: list[dict]) -> bool:
+    """Every frame in order, with the same status, centres and angle, bit for bit."""
+    return (len(got) == len(want) and [g.get("index", i) for i, g in enumerate(got)]
+            == list(range(len(want)))
+            and all(g[k] == w[k] for g, w in zip(got, want, strict=True) for k in SAME))
+
+
+def side_by_side(video: Path, first: Path, n: int, rounds: int) -> tuple[list[dict], bool]:
+    """Rounds of detect_marks and the command on the same ``n`` frames: rows and sameness."""
+    images = [f.image for f in frame_source(str(video))]
+    reference(images[:1])  # warm: the detector built, its kernels loaded
+    command_in_process(first)
+    rows, same = [], True
+    for r in range(rounds):
+        wall, cpu, dets = timed(lambda: reference(images))
+        want = as_json(dets)  # type: ignore[arg-type]
+        row = {"round": r + 1, "detect_marks_ms": wall / n * 1e3, "detect_marks_cpu_ms":
+               cpu / n * 1e3}
+        wall, cpu, got = timed(lambda: command_in_process(video))
+        same &= identical(got, want)
+        row |= {"command_ms": wall / n * 1e3, "command_cpu_ms": cpu / n * 1e3}
+        got, per_frame, startup = command_process(video)
+        same &= identical(got, want)
+        row |= {"process_ms": per_frame * 1e3, "startup_s": startup}
+        wall, _, got = timed(lambda: command_in_process(video, "--workers", "2"))
+        same &= identical(got, want)
+        row["workers2_ms"] = wall / n * 1e3
+        for key in ("command", "process", "workers2"):
+            row[f"{key}_ratio"] = row[f"{key}_ms"] / row["detect_marks_ms"]
+        rows.append(row)
+    return rows, same
+
+
+def where_it_goes(video: Path, n: int) -> dict:
+    """Per frame [ms]: decoding grey as stored and through the BGR conversion, JSON lines."""
+    def decode(convert: bool) -> float:
+        capture = cv2.VideoCapture(str(video))
+        if not convert:
+            capture.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+        t0 = time.perf_counter()
+        while True:
+            ok, image = capture.read()
+            if not ok:
+                break
+            if convert:
+                image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        capture.release()
+        return (time.perf_counter() - t0) / n * 1e3
+
+    frames = list(frame_source(str(video)))
+    dets = reference([f.image for f in frames])
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()):
+        for f, d in zip(frames, dets, strict=True):
+            print(json.dumps({"index": f.index, "t_s": f.t, "name": f.name, **d.to_dict()}))
+    write = (time.perf_counter() - t0) / n * 1e3
+    return {"decode_grey_ms": decode(False), "decode_bgr_ms": decode(True), "write_ms": write}
+
+
+def accuracy(source: str, truth: np.ndarray) -> dict:
     """Frames found, frames per second, RMS / largest centre error of one source."""
     spec = MarkSpec.paper()
     found, errors = 0, []
@@ -76,29 +212,46 @@ def measure(source: str, truth: np.ndarray) -> dict:
 
 @cli_main("video_detect.py")
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args("Detection over a video and a folder: fps and accuracy.", argv,
+    args = parse_args("visalign detect VIDEO against detect_marks; accuracy per source.", argv,
                       default_json=DEFAULT_JSON)
-    cv2.setNumThreads(1)
-    n = 30 if args.fast else 300
+    n, rounds = (30, 1) if args.fast else (600, 3)
     frames, truth = render(n)
-    rows = []
     with tempfile.TemporaryDirectory() as tmp:
         raw = write_video(frames, Path(tmp) / "raw.avi", "Y800")
+        first = write_video(frames[:1], Path(tmp) / "first.avi", "Y800")
+        rows, same = side_by_side(raw, first, n, rounds)
+        costs = where_it_goes(raw, n)
         ffv1 = write_video(frames, Path(tmp) / "ffv1.avi", "FFV1")
         folder = Path(tmp) / "frames"
         folder.mkdir()
         for i, image in enumerate(frames):  # 16-bit, as a scientific camera writes them
             write_image(folder / f"frame_{i:05d}.png", image.astype(np.uint16) * 257)
-        for name, source in (("raw (Y800) video", raw), ("FFV1 video", ffv1),
-                             ("16-bit PNG folder", folder)):
-            rows.append({"source": name, **measure(str(source), truth)})
-    print(markdown_table(rows, ["source", "frames", "found", "fps", "rms_px", "max_px"],
+        sources = [{"source": name, **accuracy(str(source), truth)}
+                   for name, source in (("raw (Y800) video", raw), ("FFV1 video", ffv1),
+                                        ("16-bit PNG folder", folder))]
+    median = {key: statistics.median(r[key] for r in rows)
+              for key in rows[0] if key.endswith(("_ms", "_ratio", "_s"))}
+    print(f"visalign detect VIDEO --json, {n} lossless {SHAPE[1]}x{SHAPE[0]} frames "
+          f"(raw Y800), per frame [ms]; ratio = / detect_marks of the same round\n")
+    print(markdown_table(
+        rows, ["round", "detect_marks_ms", "command_ms", "command_ratio", "process_ms",
+               "process_ratio", "startup_s", "workers2_ms", "workers2_ratio"],
+        ["round", "detect_marks", "command", "ratio", "new process", "ratio", "start-up [s]",
+         "--workers 2", "ratio"]))
+    print(f"\nmedian ratio: command {median['command_ratio']:.3f}, new process "
+          f"{median['process_ratio']:.3f}, --workers 2 {median['workers2_ratio']:.3f}; CPU per "
+          f"frame: "
+          f"detect_marks {median['detect_marks_cpu_ms']:.2f}, command "
+          f"{median['command_cpu_ms']:.2f}; detections identical: {same}")
+    print(f"where the rest goes, per frame: decoding {costs['decode_grey_ms']:.2f} ms (grey as "
+          f"stored; {costs['decode_bgr_ms']:.2f} ms through OpenCV's BGR conversion), JSON "
+          f"lines {costs['write_ms']:.3f} ms; start-up {median['startup_s']:.2f} s once\n")
+    print(markdown_table(sources, ["source", "frames", "found", "fps", "rms_px", "max_px"],
                          ["source", "frames", "found", "frames/s", "RMS [px]", "max [px]"]))
-    print("\ndecoding in this process, detection in one forked worker per core (OpenCV "
-          "single-threaded); decode and detection timed together")
     write_json(args.json or (FAST_JSON if args.fast else DEFAULT_JSON),
-               {"rows": rows, "fast": args.fast, "shape": SHAPE})
-    return 0
+               {"frames": n, "shape": SHAPE, "rounds": rows, "median": median,
+                "identical": same, "costs": costs, "sources": sources, "fast": args.fast})
+    return 0 if same else 1
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numbers
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import Enum
 from typing import Any, NamedTuple
 
@@ -127,10 +127,16 @@ class MarkDetection:
         return self.status is Status.OK
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict (the status as its plain string)."""
-        d = asdict(self)
+        """A JSON-ready dict (the status as its plain string).
+
+        The fields are immutable (tuples, numbers, strings) but for ``timings``, which is
+        copied: one level, where ``dataclasses.asdict`` would copy deeply at 5x the cost (a
+        line per frame of a video is written from this).
+        """
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["status"] = self.status.value
         d["branch"] = list(self.branch)
+        d["timings"] = dict(self.timings)
         return d
 
 
