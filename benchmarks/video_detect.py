@@ -13,11 +13,12 @@ video:
   captured): imports and the detector's set-up done, so the per-frame cost of the stream path;
 - the command as a new process, its output piped: the per-frame cost from the arrival of its
   first block of JSON lines to that of its last (start-up and the first frame's warm-up
-  excluded), and the start-up itself (imports, the detector's set-up, the first frame);
+  excluded), and the start-up itself (imports, the detector's set-up, the first frame); its
+  CPU per frame is that of the 600-frame run less that of a run on the first frame alone;
 - the command with ``--workers 2`` in this process, for comparison.
 
-Per round: ms per frame (wall, and CPU of this process where it applies), the ratio to
-``detect_marks`` of the same round, and a check that every frame's status, centres and angle
+Per round: ms per frame (wall, and CPU time, which a busy machine disturbs less), the ratio
+to ``detect_marks`` of the same round, and a check that every frame's status, centres and angle
 are bit-identical to ``detect_marks``'s. Then where the command's time goes: decoding alone
 (grey as stored, and through OpenCV's default BGR conversion), formatting the JSON lines, and
 the start-up. Last, per source, frames found, frames per second and error against the truth.
@@ -32,6 +33,7 @@ import contextlib
 import io
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -110,14 +112,16 @@ def command_in_process(video: Path, *extra: str) -> list[dict]:
     return [json.loads(line) for line in out.getvalue().splitlines()]
 
 
-def command_process(video: Path) -> tuple[list[dict], float, float]:
+def command_process(video: Path) -> tuple[list[dict], float, float, float]:
     """``visalign detect VIDEO --json`` as a new process, its output piped as a user's would be.
 
     Returns:
         The JSON lines; the per-frame cost [s] from when the first block of lines arrived to
         when the last did (so without start-up and the first frame's warm-up); the start-up
-        [s] (from launch to the first block, less that block's frames at the per-frame cost).
+        [s] (from launch to the first block, less that block's frames at the per-frame cost);
+        the CPU time of the process [s], start-up included.
     """
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "visalign_opt.cli", "detect", str(video),
                              "--json"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
@@ -129,10 +133,12 @@ def command_process(video: Path) -> tuple[list[dict], float, float]:
         chunks.append((time.perf_counter(), data.count(b"\n")))
     if proc.wait(timeout=600) != 0:
         raise RuntimeError(f"visalign detect exited {proc.returncode}")
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     (t_first, k), (t_last, n) = chunks[0], chunks[-1]
     per_frame = (t_last - t_first) / max(n - k, 1)
     lines = [json.loads(line) for line in data.decode().splitlines()]
-    return lines, per_frame, t_first - t0 - k * per_frame
+    return lines, per_frame, t_first - t0 - k * per_frame, cpu
 
 
 def identical(got: list[dict], want: list[dict]) -> bool:
@@ -143,29 +149,51 @@ def identical(got: list[dict], want: list[dict]) -> bool:
 
 
 def side_by_side(video: Path, first: Path, n: int, rounds: int) -> tuple[list[dict], bool]:
-    """Rounds of detect_marks and the command on the same ``n`` frames: rows and sameness."""
+    """Rounds of detect_marks and the command on the same ``n`` frames: rows and sameness.
+
+    The order of the measurements is reversed every other round, so that a load that rises
+    or falls during the run weighs on both sides alike.
+    """
     images = [f.image for f in frame_source(str(video))]
-    reference(images[:1])  # warm: the detector built, its kernels loaded
+    want = as_json(reference(images))  # and warm: the detector built, its kernels loaded
     command_in_process(first)
-    rows, same = [], True
-    for r in range(rounds):
-        wall, cpu, dets = timed(lambda: reference(images))
-        want = as_json(dets)  # type: ignore[arg-type]
-        row = {"round": r + 1, "detect_marks_ms": wall / n * 1e3, "detect_marks_cpu_ms":
-               cpu / n * 1e3}
+    checks: list[bool] = []
+
+    def marks(row: dict) -> None:
+        wall, cpu, _ = timed(lambda: reference(images))
+        row.update(detect_marks_ms=wall / n * 1e3, detect_marks_cpu_ms=cpu / n * 1e3)
+
+    def command(row: dict) -> None:
         wall, cpu, got = timed(lambda: command_in_process(video))
-        same &= identical(got, want)
-        row |= {"command_ms": wall / n * 1e3, "command_cpu_ms": cpu / n * 1e3}
-        got, per_frame, startup = command_process(video)
-        same &= identical(got, want)
-        row |= {"process_ms": per_frame * 1e3, "startup_s": startup}
+        checks.append(identical(got, want))  # type: ignore[arg-type]
+        row.update(command_ms=wall / n * 1e3, command_cpu_ms=cpu / n * 1e3)
+
+    def process(row: dict) -> None:
+        wall, _, (got, per_frame, startup, cpu) = timed(lambda: command_process(video))
+        checks.append(identical(got, want))
+        got, _, _, cpu_1 = command_process(first)  # the CPU of start-up and one frame
+        checks.append(identical(got, want[:1]))
+        row.update(process_ms=per_frame * 1e3, process_total_ms=wall / n * 1e3,
+                   startup_s=startup, process_cpu_ms=(cpu - cpu_1) / (n - 1) * 1e3,
+                   startup_cpu_s=cpu_1)
+
+    def workers2(row: dict) -> None:
         wall, _, got = timed(lambda: command_in_process(video, "--workers", "2"))
-        same &= identical(got, want)
-        row["workers2_ms"] = wall / n * 1e3
-        for key in ("command", "process", "workers2"):
+        checks.append(identical(got, want))  # type: ignore[arg-type]
+        row.update(workers2_ms=wall / n * 1e3)
+
+    steps = [marks, command, process, workers2]
+    rows = []
+    for r in range(rounds):
+        row: dict = {"round": r + 1}
+        for step in steps if r % 2 == 0 else steps[::-1]:
+            step(row)
+        for key in ("command", "process", "process_total", "workers2"):
             row[f"{key}_ratio"] = row[f"{key}_ms"] / row["detect_marks_ms"]
+        for key in ("command", "process"):
+            row[f"{key}_cpu_ratio"] = row[f"{key}_cpu_ms"] / row["detect_marks_cpu_ms"]
         rows.append(row)
-    return rows, same
+    return rows, all(checks)
 
 
 def where_it_goes(video: Path, n: int) -> dict:
@@ -215,6 +243,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args("visalign detect VIDEO against detect_marks; accuracy per source.", argv,
                       default_json=DEFAULT_JSON)
     n, rounds = (30, 1) if args.fast else (600, 3)
+    load = os.getloadavg()  # the machine may be shared: the figures are only as quiet as it
     frames, truth = render(n)
     with tempfile.TemporaryDirectory() as tmp:
         raw = write_video(frames, Path(tmp) / "raw.avi", "Y800")
@@ -231,26 +260,38 @@ def main(argv: Sequence[str] | None = None) -> int:
                                         ("16-bit PNG folder", folder))]
     median = {key: statistics.median(r[key] for r in rows)
               for key in rows[0] if key.endswith(("_ms", "_ratio", "_s"))}
+    best = {key: min(r[f"{key}_ms"] for r in rows) for key in
+            ("detect_marks", "command", "process", "process_total", "workers2")}
+    best_ratio = {key: best[key] / best["detect_marks"] for key in best}
     print(f"visalign detect VIDEO --json, {n} lossless {SHAPE[1]}x{SHAPE[0]} frames "
-          f"(raw Y800), per frame [ms]; ratio = / detect_marks of the same round\n")
+          f"(raw Y800), per frame [ms]; ratio = / detect_marks of the same round; load "
+          f"average {load[0]:.1f} on {os.cpu_count()} cores at the start\n")
     print(markdown_table(
         rows, ["round", "detect_marks_ms", "command_ms", "command_ratio", "process_ms",
-               "process_ratio", "startup_s", "workers2_ms", "workers2_ratio"],
-        ["round", "detect_marks", "command", "ratio", "new process", "ratio", "start-up [s]",
-         "--workers 2", "ratio"]))
-    print(f"\nmedian ratio: command {median['command_ratio']:.3f}, new process "
-          f"{median['process_ratio']:.3f}, --workers 2 {median['workers2_ratio']:.3f}; CPU per "
-          f"frame: "
-          f"detect_marks {median['detect_marks_cpu_ms']:.2f}, command "
-          f"{median['command_cpu_ms']:.2f}; detections identical: {same}")
+               "process_ratio", "process_total_ms", "process_total_ratio", "startup_s",
+               "workers2_ms", "workers2_ratio"],
+        ["round", "detect_marks", "command", "ratio", "new process", "ratio",
+         "with start-up", "ratio", "start-up [s]", "--workers 2", "ratio"]))
+    print(f"\nratio, median of the rounds (of the best times): command "
+          f"{median['command_ratio']:.3f} ({best_ratio['command']:.3f}), new process "
+          f"{median['process_ratio']:.3f} ({best_ratio['process']:.3f}), with its start-up "
+          f"{median['process_total_ratio']:.3f} ({best_ratio['process_total']:.3f}), --workers 2 "
+          f"{median['workers2_ratio']:.3f} ({best_ratio['workers2']:.3f})")
+    print(f"CPU per frame (median): detect_marks {median['detect_marks_cpu_ms']:.2f} ms, "
+          f"command {median['command_cpu_ms']:.2f} ms (ratio {median['command_cpu_ratio']:.3f}; "
+          f"the reader thread included), new process {median['process_cpu_ms']:.2f} ms "
+          f"(ratio {median['process_cpu_ratio']:.3f}; start-up, {median['startup_cpu_s']:.2f} s "
+          f"of CPU, excluded); detections identical: {same}")
     print(f"where the rest goes, per frame: decoding {costs['decode_grey_ms']:.2f} ms (grey as "
           f"stored; {costs['decode_bgr_ms']:.2f} ms through OpenCV's BGR conversion), JSON "
           f"lines {costs['write_ms']:.3f} ms; start-up {median['startup_s']:.2f} s once\n")
     print(markdown_table(sources, ["source", "frames", "found", "fps", "rms_px", "max_px"],
                          ["source", "frames", "found", "frames/s", "RMS [px]", "max [px]"]))
     write_json(args.json or (FAST_JSON if args.fast else DEFAULT_JSON),
-               {"frames": n, "shape": SHAPE, "rounds": rows, "median": median,
-                "identical": same, "costs": costs, "sources": sources, "fast": args.fast})
+               {"frames": n, "shape": SHAPE, "rounds": rows, "median": median, "best": best,
+                "best_ratio": best_ratio, "identical": same,
+                "load_average": {"start": load, "end": os.getloadavg()}, "costs": costs,
+                "sources": sources, "fast": args.fast})
     return 0 if same else 1
 
 
