@@ -1,23 +1,23 @@
 """Compiled inner loop of the stage plant (numba): forces, friction and the sub-step integrator.
 
 Generalised coordinates x = (x_p, y_p, phi, c_U, c_V, c_W, c_X) [m, m, rad, m ×4] and their
-velocities v (7,). The limb geometry is the true stage's, written as
+velocities v (7,), and the friction state: the LuGre bristle deflections z (4,) [m] (unused,
+and left at 0, by the Karnopp–Stribeck law). The limb geometry is the true stage's, written as
 g_i(p) = a_i · t + cos(phi) alpha_i + sin(phi) beta_i − k_i (the joint coordinate the limb's
 attachment point has), with Jacobian row J_i = [a_i, cos(phi) beta_i − sin(phi) alpha_i].
 
 Integrator: position Verlet (drift h/2, kick h, drift h/2), second order and symplectic for the
 conservative part. In the kick, dissipative forces use the start-of-step velocities and carriage
-friction is solved implicitly per carriage (a Moreau-type velocity-level step): a carriage whose
-friction impulse can stop it within the sub-step ends the kick at exactly zero velocity, so a
-stuck carriage does not creep; it breaks away only when its net force exceeds the static level.
+friction is solved implicitly per carriage by the law's kick in :mod:`._friction` (``law``:
+``LAW_STRIBECK`` or ``LAW_LUGRE``), at the carriage's mid-step position.
 
 Geometry ``geo`` (float64, shape (4, 5)): the true stage's ``ik_coefficients``, rows
 (a_x, a_y, alpha, beta, k) per limb; the Jacobian and the internal mode come from
 ``stage/_kernels.py``.
 
 Parameter vector ``prm`` (float64, shape (N_PARAMS,)), read through the ``PRM_*`` indices below
-and packed by :func:`pack_params`. Per-axis friction ``fric`` (float64, shape (4, 3)): rows
-(Coulomb, static, viscous) per carriage; ``prm``'s friction entries are the nominal values only.
+and packed by :func:`pack_params`. Per-carriage friction ``fric`` (float64, shape
+(4, ``_friction.N_FRIC``)): see :func:`._friction.friction_table`.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit
 
 from ..params import PlantParams
+from ._friction import LAW_LUGRE, lugre_kick, stribeck_kick
 from ..stage._kernels import (
     COEF_ALPHA,
     COEF_AX,
@@ -49,12 +50,8 @@ PRM_HALF_BACKLASH = 5  # [m]
 PRM_STROKE = 6  # [m]
 PRM_STOP_STIFFNESS = 7  # [N/m]
 PRM_STOP_DAMPING = 8  # [N s/m]
-PRM_COULOMB = 9  # [N], nominal
-PRM_STATIC = 10  # [N], nominal
-PRM_STRIBECK_VELOCITY = 11  # [m/s]
-PRM_VISCOUS = 12  # [N s/m], nominal
-PRM_FORCE_LIMIT = 13  # [N]
-N_PARAMS = 14
+PRM_FORCE_LIMIT = 9  # [N]
+N_PARAMS = 10
 
 
 def pack_params(params: PlantParams, stroke: float) -> np.ndarray:
@@ -75,10 +72,6 @@ def pack_params(params: PlantParams, stroke: float) -> np.ndarray:
     prm[PRM_STOP_STIFFNESS] = params.hard_stop_stiffness
     prm[PRM_STOP_DAMPING] = 2.0 * params.hard_stop_damping_ratio * math.sqrt(
         params.hard_stop_stiffness * params.carriage_mass)
-    prm[PRM_COULOMB] = params.friction_coulomb
-    prm[PRM_STATIC] = params.friction_static
-    prm[PRM_STRIBECK_VELOCITY] = params.stribeck_velocity
-    prm[PRM_VISCOUS] = params.friction_viscous
     prm[PRM_FORCE_LIMIT] = params.force_limit
     return prm
 
@@ -120,25 +113,8 @@ def _stop_force(c, cd, prm):
 
 
 @njit(cache=True)
-def _friction_kick(vc, force, h, prm, fric, i):
-    """Velocity of carriage ``i`` after a kick of length h [s] under ``force`` [N].
-
-    The carriage's friction (row i of ``fric``) acts as well.
-    """
-    m, v_s = prm[PRM_CARRIAGE_MASS], prm[PRM_STRIBECK_VELOCITY]
-    f_c, f_s, sigma = fric[i, 0], fric[i, 1], fric[i, 2]
-    z = m * vc + h * force  # momentum without friction [N s]
-    if abs(z) <= h * f_s:
-        return 0.0  # friction can stop (or hold) the carriage within this sub-step
-    s = 1.0 if z > 0.0 else -1.0
-    r = vc / v_s
-    f_cs = f_c + (f_s - f_c) * math.exp(-r * r) if r * r < 40.0 else f_c
-    return (z - h * s * f_cs) / (m + h * sigma)
-
-
-@njit(cache=True)
-def advance(x, v, u, wrench, n_sub, h, geo, prm, fric, stop_hit):
-    """Advance the state (x, v) in place by ``n_sub`` sub-steps of ``h`` [s].
+def advance(x, v, z, u, wrench, n_sub, h, geo, prm, fric, law, stop_hit):
+    """Advance the state (x, v, z) in place by ``n_sub`` sub-steps of ``h`` [s].
 
     ``u`` (4,) are the applied motor forces [N], ``wrench`` (3,) the external platform wrench
     [N, N, N m]; ``stop_hit`` (4,) bool is set for every carriage found beyond the stroke.
@@ -147,6 +123,8 @@ def advance(x, v, u, wrench, n_sub, h, geo, prm, fric, stop_hit):
     jphi = np.empty(4)
     xm = np.empty(7)
     inv_m, inv_i = 1.0 / prm[PRM_PLATFORM_MASS], 1.0 / prm[PRM_PLATFORM_INERTIA]
+    m_c = prm[PRM_CARRIAGE_MASS]
+    lugre = law == LAW_LUGRE
     stroke = prm[PRM_STROKE]
     # cos/sin of phi by a Taylor expansion about the period's start: within one control
     # period |Δφ| is ≲ 1e-4 rad, so the O(Δφ⁴/24) error is far below rounding of q [m]
@@ -174,7 +152,10 @@ def advance(x, v, u, wrench, n_sub, h, geo, prm, fric, stop_hit):
         for i in range(4):
             c = xm[3 + i]
             force = u[i] - f[i] + _stop_force(c, v[3 + i], prm)
-            v[3 + i] = _friction_kick(v[3 + i], force, h, prm, fric, i)
+            if lugre:
+                v[3 + i] = lugre_kick(v[3 + i], force, h, m_c, fric, i, c, z)
+            else:
+                v[3 + i] = stribeck_kick(v[3 + i], force, h, m_c, fric, i, c)
             if c > stroke or c < -stroke:
                 stop_hit[i] = True
         for j in range(7):
@@ -209,11 +190,11 @@ def observe(x, v, geo, prm, resolution, out):
 
 
 @njit(cache=True)
-def step(x, v, u_cmd, powered, wrench, n_sub, h, geo, prm, fric, resolution, stop_hit, u,
-         out):
+def step(x, v, z, u_cmd, powered, wrench, n_sub, h, geo, prm, fric, law, resolution,
+         stop_hit, u, out):
     """One control period of the plant.
 
-    Saturate ``u_cmd`` into ``u`` (zero where ``powered`` is 0), advance (x, v) by ``n_sub``
+    Saturate ``u_cmd`` into ``u`` (zero where ``powered`` is 0), advance (x, v, z) by ``n_sub``
     sub-steps of ``h`` [s] and fill ``out`` as :func:`observe`.
 
     Returns False when the input or the resulting state is not finite (state then invalid).
@@ -224,9 +205,12 @@ def step(x, v, u_cmd, powered, wrench, n_sub, h, geo, prm, fric, resolution, sto
         if not math.isfinite(ui):
             return False
         u[i] = powered[i] * min(max(ui, -lim), lim)
-    advance(x, v, u, wrench, n_sub, h, geo, prm, fric, stop_hit)
+    advance(x, v, z, u, wrench, n_sub, h, geo, prm, fric, law, stop_hit)
     for j in range(7):
         if not (math.isfinite(x[j]) and math.isfinite(v[j])):
+            return False
+    for i in range(4):
+        if not math.isfinite(z[i]):
             return False
     observe(x, v, geo, prm, resolution, out)
     return True

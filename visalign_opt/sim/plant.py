@@ -9,9 +9,18 @@ four carriages with positions c_i in joint coordinates (c_i = q_i when the limb 
 
 g_i is the **true** limb geometry (``true_stage``; it may differ from the controller's nominal
 ``stage``), dz the backlash dead zone of total width ``backlash``, F_stop a stiff spring-damper
-beyond ±stroke, and F_fric Stribeck friction with true sticking: a sliding carriage feels
-sign(ċ)·(F_c + (F_s − F_c) exp(−(ċ/v_s)²)) + σ ċ; a carriage at rest stays exactly at rest
-while its net force is within ±F_s (F_s > F_c gives stick-slip). The limb damping is
+beyond ±stroke, and F_fric the carriage friction of ``params.friction_law``:
+
+* ``"stribeck"`` (default): Stribeck friction with true sticking. A sliding carriage feels
+  sign(ċ)·(F_c + (F_s − F_c) exp(−(ċ/v_s)²)) + σ ċ; a carriage at rest stays exactly at rest
+  while its net force is within ±F_s (F_s > F_c gives stick-slip).
+* ``"lugre"``: the LuGre law with a bristle deflection z_i per carriage (part of the state,
+  :attr:`PlantState.friction_state`): the same curve at steady sliding, spring-like hysteretic
+  pre-sliding below breakaway (over ~g/σ0, 0.5–0.7 µm by default) and frictional lag; its
+  carriages creep instead of sticking exactly.
+
+Each carriage has its own friction parameters, direction asymmetry and position ripple
+(:class:`~visalign_opt.params.PlantParams`, :mod:`._friction`). The limb damping is
 d = 2 ζ √(k m_c), the end-stop damping likewise with the stop stiffness.
 
 Sign conventions:
@@ -45,6 +54,7 @@ from ..params import PlantParams
 from ..pose import Pose2D
 from ..stage import Stage, paper_stage
 from . import _dynamics
+from ._friction import FR_SIGMA0, LAW_CODES, LAW_LUGRE, friction_table
 
 #: default ω_max · h of the sub-steps (position Verlet is stable below 2)
 DEFAULT_COURANT = 0.01
@@ -66,13 +76,16 @@ class PlantState:
         pose: true platform pose.
         velocity: true (ẋ, ẏ, φ̇) [m/s, m/s, rad/s], shape (3,).
         carriage: true carriage positions in joint coordinates (U, V, W, X) [m], shape (4,).
-        carriage_velocity: carriage velocities [m/s], shape (4,); exactly 0 while stuck.
+        carriage_velocity: carriage velocities [m/s], shape (4,); exactly 0 while stuck
+            (Karnopp–Stribeck law; LuGre carriages creep and are never exactly still).
         encoders: quantised carriage readings [m], shape (4,).
         limb_forces: limb forces f [N], shape (4,), compression > 0.
         internal_force: nᵀf [N] with n the unit null vector of the true Jᵀ.
         at_stop: carriages beyond ±stroke now, shape (4,) bool.
         stop_hit: carriages that have been beyond ±stroke since reset, shape (4,) bool.
         u_applied: motor forces actually applied after saturation and powering [N], (4,).
+        friction_state: the LuGre bristle deflections z [m], shape (4,); the friction of a
+            carriage at rest is about σ0·z (pre-sliding). Zeros under the Stribeck law.
     """
 
     t: float
@@ -86,10 +99,14 @@ class PlantState:
     at_stop: np.ndarray
     stop_hit: np.ndarray
     u_applied: np.ndarray
+    friction_state: np.ndarray
 
     @property
     def stuck(self) -> np.ndarray:
-        """Carriages held by static friction (velocity exactly zero), shape (4,) bool."""
+        """Carriages held by static friction (velocity exactly zero), shape (4,) bool.
+
+        Never true for a moving LuGre carriage: that law has no exact sticking.
+        """
         return self.carriage_velocity == 0.0
 
 
@@ -127,16 +144,16 @@ class StagePlant:
         self.params = params
         self.rng = None if rng is None else as_rng(rng, "rng")
         self._geo = np.ascontiguousarray(true_stage.ik_coefficients)  # g(p), (4, 5)
-        self._prm = self._param_vector(params, true_stage.stroke)
+        self._prm = _dynamics.pack_params(params, true_stage.stroke)
         self._powered = np.array(params.powered, dtype=float)
-        self._fric = np.outer(params.friction_scale, [params.friction_coulomb,
-                                                      params.friction_static,
-                                                      params.friction_viscous])
+        self._fric = friction_table(params)  # (4, N_FRIC)
+        self._law = LAW_CODES[params.friction_law]
         self.omega_max = self._stiffest_mode()
         self.substep = (DEFAULT_COURANT / self.omega_max if substep is None
                         else positive(substep, "substep"))
         self._x = np.zeros(7)
         self._v = np.zeros(7)
+        self._z = np.zeros(4)  # LuGre bristle deflections [m]
         self._stop_hit = np.zeros(4, dtype=bool)
         self._u = np.zeros(4)
         self._t = 0.0
@@ -147,18 +164,6 @@ class StagePlant:
         self._state = self.reset()
 
     # -- set-up -----------------------------------------------------------------------
-    @staticmethod
-    def _param_vector(p: PlantParams, stroke: float) -> np.ndarray:
-        d_limb = 2.0 * p.limb_damping_ratio * math.sqrt(p.limb_stiffness * p.carriage_mass)
-        d_stop = 2.0 * p.hard_stop_damping_ratio * math.sqrt(p.hard_stop_stiffness
-                                                             * p.carriage_mass)
-        prm = np.array([p.platform_mass, p.inertia, p.carriage_mass, p.limb_stiffness, d_limb,
-                        0.5 * p.backlash, stroke, p.hard_stop_stiffness, d_stop,
-                        p.friction_coulomb, p.friction_static, p.stribeck_velocity,
-                        p.friction_viscous, p.force_limit], dtype=float)
-        assert prm.size == _dynamics.N_PARAMS
-        return prm
-
     def _stiffest_mode(self) -> float:
         """Highest undamped natural frequency [rad/s] at home, end stops engaged."""
         p = self.params
@@ -207,7 +212,7 @@ class StagePlant:
 
     def reset(self, pose: Pose2D | None = None, *, settle: bool = False,
               carriage: object = None, velocity: object = None,
-              carriage_velocity: object = None) -> PlantState:
+              carriage_velocity: object = None, friction_state: object = None) -> PlantState:
         """Put the platform at the true ``pose`` (at rest by default); time and flags restart.
 
         Args:
@@ -218,9 +223,12 @@ class StagePlant:
                 positions ``true_stage.inverse(pose)``.
             velocity: initial platform velocity (ẋ, ẏ, φ̇), shape (3,); default at rest.
             carriage_velocity: initial carriage velocities [m/s], shape (4,); default 0.
+            friction_state: initial LuGre bristle deflections z [m], shape (4,); default 0
+                (unloaded). Only the LuGre law has them.
 
         Raises:
             StrokeError: a carriage would start beyond the end stops.
+            InputError: a non-zero ``friction_state`` under the Stribeck law.
         """
         pose = Pose2D() if pose is None else pose
         if not isinstance(pose, Pose2D):
@@ -230,6 +238,11 @@ class StagePlant:
         v = np.zeros(3) if velocity is None else as_array(velocity, "velocity", (3,))
         cv = (np.zeros(4) if carriage_velocity is None
               else as_array(carriage_velocity, "carriage_velocity", (4,)))
+        z = (np.zeros(4) if friction_state is None
+             else as_array(friction_state, "friction_state", (4,)))
+        if self._law != LAW_LUGRE and np.any(z != 0.0):
+            raise InputError("friction_state must be zero: the Stribeck law has no bristles "
+                             "(friction_law='lugre' has)", name="friction_state")
         stroke = self.true_stage.stroke
         over = np.abs(c) > stroke
         if over.any():
@@ -241,6 +254,7 @@ class StagePlant:
                 limit=stroke)
         self._x[:3], self._x[3:] = pose.as_array(), c
         self._v[:3], self._v[3:] = v, cv
+        self._z[:] = z
         self._stop_hit[:] = False
         self._u[:] = 0.0
         self._t, self._t_base, self._k, self._dt = 0.0, 0.0, 0, math.nan
@@ -279,9 +293,10 @@ class StagePlant:
         wrench = self._zero3 if disturbance is None else as_array(disturbance, "disturbance",
                                                                   (3,))
         out = np.empty(13)
-        ok = _dynamics.step(self._x, self._v, u_cmd, self._powered, wrench, self._n_sub,
-                            dt / self._n_sub, self._geo, self._prm, self._fric,
-                            self.params.encoder_resolution, self._stop_hit, self._u, out)
+        ok = _dynamics.step(self._x, self._v, self._z, u_cmd, self._powered, wrench,
+                            self._n_sub, dt / self._n_sub, self._geo, self._prm, self._fric,
+                            self._law, self.params.encoder_resolution, self._stop_hit,
+                            self._u, out)
         if not ok:
             if not np.all(np.isfinite(u_cmd)):
                 raise InputError(f"u must be finite, got {u_cmd!r}", name="u")
@@ -304,18 +319,25 @@ class StagePlant:
             t=self._t, pose=Pose2D(x[0], x[1], x[2]), velocity=v[:3].copy(),
             carriage=x[3:].copy(), carriage_velocity=v[3:].copy(), encoders=out[5:9],
             limb_forces=out[:4], internal_force=float(out[4]), at_stop=out[9:13] > 0.5,
-            stop_hit=self._stop_hit.copy(), u_applied=self._u.copy())
+            stop_hit=self._stop_hit.copy(), u_applied=self._u.copy(),
+            friction_state=self._z.copy())
 
     def energy(self) -> float:
-        """Mechanical energy [J]: kinetic + limb springs (outside backlash) + end stops."""
+        """Mechanical energy [J]: kinetic + limb springs (outside backlash) + end stops.
+
+        Under the LuGre law the bristle springs' Σ σ0_i z_i² / 2 are added.
+        """
         p, x, v = self.params, self._x, self._v
         kin = 0.5 * (p.platform_mass * (v[0] ** 2 + v[1] ** 2) + p.inertia * v[2] ** 2
                      + p.carriage_mass * float(v[3:] @ v[3:]))
         gap = x[3:] - self.true_stage.inverse(x[:3], check=False)
         e = np.sign(gap) * np.maximum(np.abs(gap) - 0.5 * p.backlash, 0.0)
         pen = np.maximum(np.abs(x[3:]) - self.true_stage.stroke, 0.0)
-        return float(kin + 0.5 * p.limb_stiffness * e @ e
-                     + 0.5 * p.hard_stop_stiffness * pen @ pen)
+        energy = float(kin + 0.5 * p.limb_stiffness * e @ e
+                       + 0.5 * p.hard_stop_stiffness * pen @ pen)
+        if self._law == LAW_LUGRE:
+            energy += 0.5 * float(self._fric[:, FR_SIGMA0] @ self._z ** 2)
+        return energy
 
 
 __all__ = ["DEFAULT_COURANT", "MAX_DT", "MAX_SUBSTEPS", "PlantState", "StagePlant"]
