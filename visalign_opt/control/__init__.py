@@ -1,4 +1,4 @@
-"""Control layer: the force-allocation QP, trajectory planning and the controllers.
+"""Control layer: allocation QP, trajectory planning, controllers, friction identification.
 
 Names load lazily so that importing the allocator does not import CasADi.
 """
@@ -29,6 +29,8 @@ _LAZY = {
     "ReliefOptions": "controllers",
     "InternalForceRelief": "controllers",
     "Phase": "controllers",
+    "FrictionIdentifier": "friction_id",
+    "FrictionEstimate": "friction_id",
 }
 
 __getattr__ = lazy_getattr(__name__, _LAZY)
