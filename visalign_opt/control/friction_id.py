@@ -163,8 +163,11 @@ class FrictionEstimate:
         Raises:
             InputError: not a finite (4,) or (N, 4) array.
         """
-        v = np.asarray(velocity) if isinstance(velocity, np.ndarray) else velocity
-        arr = as_array(v, "velocity", (None, 4) if np.ndim(v) == 2 else (4,))
+        try:
+            ndim = np.ndim(velocity)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            ndim = 1  # as_array says what is wrong with it
+        arr = as_array(velocity, "velocity", (None, 4) if ndim == 2 else (4,))
         shape = np.exp(-(arr / self.stribeck_velocity) ** 2)
         level = self.coulomb + (self.static - self.coulomb) * shape
         return np.sign(arr) * level + self.viscous * arr
