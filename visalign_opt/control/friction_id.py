@@ -398,6 +398,8 @@ class FrictionIdentifier:
         lv = np.log(self.stribeck_grid)
         lv_mean = w @ lv
         lv_var = np.einsum("ik,ik->i", w, (lv[None, :] - lv_mean[:, None]) ** 2)
+        if k > 1:  # the grid resolves ln v_s to its spacing at best (uniform within a cell)
+            lv_var += float(np.mean(np.diff(lv))) ** 2 / 12.0
         vs = np.exp(lv_mean)
         d = np.sqrt(np.maximum(np.einsum("ipp->ip", var), 0.0))
         static_var = var[:, 0, 0] + var[:, 1, 1] + 2.0 * var[:, 0, 1]
