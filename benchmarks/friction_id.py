@@ -23,11 +23,12 @@ force the identified offset reads from the encoders at the end of each hold agai
 plant's true nᵀf, and the wall time of every ``update`` inside the running loop.
 
 Run ``python benchmarks/friction_id.py [--json PATH] [--fast] [--worlds N]``; writes
-``results/friction_id_benchmark.json``. ``--fast``: 2 worlds, 2 panels.
+``results/friction_id_benchmark.json`` (``--fast``: 2 worlds, 2 panels, ``..._fast.json``).
 """
 
 from __future__ import annotations
 
+import gc
 import sys
 import time
 from collections.abc import Sequence
@@ -46,6 +47,7 @@ from visalign_opt.scenarios import align_setup, build_setup, random_scenarios
 from visalign_opt.sim import CommandDelay, ProcessForce, StagePlant
 
 DEFAULT_JSON = "results/friction_id_benchmark.json"
+FAST_JSON = "results/friction_id_benchmark_fast.json"
 PANELS = 5
 WORLDS = 16
 PARAMETERS = ("coulomb", "static", "viscous", "stribeck_velocity")
@@ -59,6 +61,7 @@ class _Recorder:
         self.plant, self.controller = plant, controller
         self.moves, self.shift = moves, shift
         self.times: list[float] = []
+        self.stream: list[tuple[np.ndarray, np.ndarray]] = []
         self._in_hold = False
 
     @property
@@ -75,6 +78,7 @@ class _Recorder:
         t0 = time.perf_counter()
         self.shift.update(u_applied, q)
         self.times.append(time.perf_counter() - t0)
+        self.stream.append((u_applied, q))
         if not hold:
             self.moves.update(u_applied, q)
         return state
@@ -133,7 +137,8 @@ def world(index: int, panels: int, seed: int) -> dict[str, Any]:
     times = np.asarray(rec.times)
     return {"world": index, "friction": factor, "spread": spread.tolist(),
             "stribeck_factor": vs_factor, "payload_kg": payload, "process_wrench": wrench,
-            "panels": rows, "update_us": times * 1e6}
+            "panels": rows, "update_us": times * 1e6, "stream": rec.stream,
+            "nominal": nominal, "stage": setup.stage}
 
 
 def summarise(worlds: list[dict[str, Any]], panels: int) -> list[dict[str, Any]]:
@@ -157,10 +162,59 @@ def summarise(worlds: list[dict[str, Any]], panels: int) -> list[dict[str, Any]]
     return rows
 
 
+def replay_times(w: dict[str, Any], repeats: int = 3) -> dict[str, float]:
+    """``update`` timed on a recorded stream in a tight loop (garbage collector off) [µs].
+
+    What the step costs without the simulator and controller around it; the steps that
+    close a window (and add it to the normal equations) are reported on their own.
+    """
+    fid = FrictionIdentifier(w["stage"], w["nominal"])
+    stream = w["stream"]
+    times = np.empty((repeats, len(stream)))
+    cpu = np.empty(len(stream))
+    clock, cpu_clock = time.perf_counter, time.thread_time_ns
+    gc.disable()
+    try:
+        for r in range(repeats):
+            fid.reset()
+            for j, (u, q) in enumerate(stream):
+                t0 = clock()
+                fid.update(u, q)
+                times[r, j] = clock() - t0
+        # the thread's CPU time: what the step costs when the scheduler does not take the
+        # core away (this clock is a system call: its own ~0.3 µs are included)
+        fid.reset()
+        for j, (u, q) in enumerate(stream):
+            c0 = cpu_clock()
+            fid.update(u, q)
+            cpu[j] = cpu_clock() - c0
+    finally:
+        gc.enable()
+    times *= 1e6
+    cpu *= 1e-3
+    closing = (np.arange(len(stream)) - 2) % fid.window == fid.window - 1
+    closing[:2] = False
+    t0 = clock()
+    for _ in range(20):
+        fid._solve()  # what ``estimate`` costs after new data
+    solve = (clock() - t0) / 20 * 1e6
+    return {"median": float(np.median(times)), "p99_9": float(np.percentile(times, 99.9)),
+            "max": float(times.max()),
+            "window_close_median": float(np.median(times[:, closing])),
+            "window_close_p99_9": float(np.percentile(times[:, closing], 99.9)),
+            "cpu_median": float(np.median(cpu)), "cpu_p99_9": float(np.percentile(cpu, 99.9)),
+            "cpu_max": float(cpu.max()),
+            "steps": int(times.size), "estimate_solve_us": solve}
+
+
 def run(n_worlds: int, panels: int, seed: int = 0) -> dict[str, Any]:
     """All worlds; JSON-ready."""
     t0 = time.perf_counter()
     worlds = [world(i, panels, seed) for i in range(n_worlds)]
+    replay = replay_times(worlds[0])
+    for w in worlds:
+        for key in ("stream", "nominal", "stage"):
+            w.pop(key)
     times = np.concatenate([w.pop("update_us") for w in worlds])
     rows = summarise(worlds, panels)
     last = {r["parameter"]: r for r in rows if r["data"] == "moves" and r["panels"] == panels}
@@ -169,6 +223,7 @@ def run(n_worlds: int, panels: int, seed: int = 0) -> dict[str, Any]:
         "update_us": {"median": float(np.median(times)),
                       "p99_9": float(np.percentile(times, 99.9)), "max": float(times.max()),
                       "steps": int(times.size)},
+        "update_replay_us": replay,
         "coulomb_median_err_pct_after_last_panel_moves_only":
             last["coulomb"]["median_err_pct_worst_carriage"],
         "coulomb_within_10pct": bool(last["coulomb"]["median_err_pct_worst_carriage"] <= 10.0),
@@ -198,7 +253,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     t = results["update_us"]
     print(f"\nupdate() inside the running loop: median {t['median']:.2f} µs, "
           f"p99.9 {t['p99_9']:.2f} µs, max {t['max']:.1f} µs over {t['steps']} steps")
-    out = Path(args.json or DEFAULT_JSON)
+    r = results["update_replay_us"]
+    print(f"update() replayed in a tight loop: median {r['median']:.2f} µs, p99.9 "
+          f"{r['p99_9']:.2f} µs, max {r['max']:.1f} µs; steps closing a window: median "
+          f"{r['window_close_median']:.2f} µs, p99.9 {r['window_close_p99_9']:.2f} µs; "
+          f"estimate (solve) {r['estimate_solve_us']:.0f} µs")
+    print(f"update() thread CPU time (no preemption): median {r['cpu_median']:.2f} µs, "
+          f"p99.9 {r['cpu_p99_9']:.2f} µs, max {r['cpu_max']:.1f} µs")
+    out = Path(args.json or (FAST_JSON if fast else DEFAULT_JSON))
     write_json(out, results)
     print(f"wrote {out}", file=sys.stderr)
     return 0

@@ -126,7 +126,7 @@ def test_finds_a_wide_stribeck_hump_from_synthetic_data():
 
 
 def test_uncertainty_shrinks_with_data():
-    """Every parameter's std after 2 s of data is below the one after 0.5 s, and that below the prior's."""
+    """Each std after 2 s of data is below that after 0.5 s, and that below the prior's."""
     u, q = synthetic_stream(TRUE_FC, 1.4 * TRUE_FC, TRUE_SIGMA, 1e-4)
     fid = FrictionIdentifier(paper_stage(), PlantParams(), DT)
     prior = fid.estimate
@@ -160,7 +160,7 @@ def plant_run(scale: tuple[float, float, float, float], moves: int = 6, seed: in
 
 
 def test_recovers_the_plants_true_coulomb_friction():
-    """On recordings of the stage under the QP servo, F_c per carriage within 10 % of the plant's."""
+    """On recordings of the stage under the QP servo, F_c per carriage within 10 % of the truth."""
     scale = (0.8, 1.25, 1.0, 0.7)
     u, q, s, true = plant_run(scale)
     fid = FrictionIdentifier(paper_stage(), PlantParams(), DT)

@@ -114,18 +114,23 @@ def z_offset(k: int) -> int:
 
 
 def state_size(k: int) -> int:
-    """Length of ``st`` for K Stribeck candidates."""
+    """Length of ``st`` for K Stribeck candidates (the last :data:`N_SCRATCH` are scratch)."""
     p1 = k + 5
-    return z_offset(k) + 4 * p1 * p1
+    return z_offset(k) + 4 * p1 * p1 + N_SCRATCH
+
+
+#: scratch entries at the end of ``st`` (per-step temporaries: nothing is allocated per step)
+N_SCRATCH = 64
 
 
 @njit(cache=True)
-def _platform(cfg, st, q, first):  # pragma: no cover - compiled
+def _platform(cfg, st, q, first, scr):  # pragma: no cover - compiled
     """Advance the platform model to the reading ``q``; the range-space limb forces (4,).
 
     The platform on its limbs, M_p p̈ = k JᵀJ (p_FK − p) + d JᵀJ (ṗ_FK − ṗ), driven by the
     encoders' linear FK p_FK (linear between readings), stepped exactly; the limbs' range-space
-    force is J(JᵀJ)⁻¹ (k JᵀJ (p_FK − p) + d JᵀJ (ṗ_FK − ṗ)). ``first``: start at rest at p_FK.
+    force is J(JᵀJ)⁻¹ (k JᵀJ (p_FK − p) + d JᵀJ (ṗ_FK − ṗ)). ``first``: start at rest at
+    p_FK; ``scr``: scratch.
     """
     k_grid, nwin = int(cfg[C_K_GRID]), int(cfg[C_WINDOW])
     o_phi = _cfg_at(k_grid, nwin, 1)
@@ -135,13 +140,13 @@ def _platform(cfg, st, q, first):  # pragma: no cover - compiled
     o_dt = _cfg_at(k_grid, nwin, 5)
     o_pfk = _cfg_at(k_grid, nwin, 6)
     o_jtp = _cfg_at(k_grid, nwin, 7)
-    p1 = np.empty(3)
+    p1 = scr[0:3]
     for a in range(3):
         acc = 0.0
         for i in range(4):
             acc += cfg[o_pfk + 4 * a + i] * q[i]
         p1[a] = acc
-    z = np.empty(6)
+    z = scr[3:9]
     if first:
         for a in range(3):
             z[a] = p1[a]
@@ -156,14 +161,14 @@ def _platform(cfg, st, q, first):  # pragma: no cover - compiled
                 acc += cfg[o_g0 + 3 * r + c] * st[S_P0 + c] + cfg[o_g1 + 3 * r + c] * p1[c]
             z[r] = acc
     dt = cfg[C_DT]
-    wrench = np.empty(3)
+    wrench = scr[9:12]
     for a in range(3):
         acc = 0.0
         for c in range(3):
             acc += (cfg[o_kt + 3 * a + c] * (p1[c] - z[c])
                     + cfg[o_dt + 3 * a + c] * ((p1[c] - st[S_P0 + c]) / dt - z[3 + c]))
         wrench[a] = acc
-    fr = np.empty(4)
+    fr = scr[12:16]
     for i in range(4):
         acc = 0.0
         for a in range(3):
@@ -213,13 +218,14 @@ def update(u, q, cfg, st):  # pragma: no cover - compiled
     o_n = _cfg_at(k_grid, n_win, 8)
     changed = 0
     nhist = st[S_NHIST]
-    fr = _platform(cfg, st, q, nhist == 0)
+    scr = st[st.size - N_SCRATCH:]
+    fr = _platform(cfg, st, q, nhist == 0, scr)
     if nhist >= 2:
         pos = int(st[S_POS])
         weight = cfg[w0 + pos]
         # the force balance of the sample k (q_{k-1}, q_k, q_{k+1}; u_k, u_{k+1})
-        a = np.empty(4)
-        vel = np.empty(4)
+        a = scr[16:20]
+        vel = scr[20:24]
         sn = 0.0
         for i in range(4):
             qm, q0 = st[S_QM + i], st[S_Q0 + i]
@@ -263,7 +269,8 @@ def update(u, q, cfg, st):  # pragma: no cover - compiled
                     st[S_PCOUNT + i] += 1.0
                     if st[S_PCOUNT + i] >= cfg[C_CONFIRM]:
                         if warm and cfg[C_BREAK_W] > 0.0:
-                            phi = np.zeros(p1 - 1)
+                            phi = scr[24:24 + p1 - 1]
+                            phi[:] = 0.0
                             s = st[S_PEND + i]
                             phi[0] = s
                             for m in range(k_grid):
@@ -294,7 +301,7 @@ def update(u, q, cfg, st):  # pragma: no cover - compiled
             pos = 0
             st[S_NWIN] += 1.0
             lam = cfg[C_FORGET]
-            phi = np.empty(p1 - 1)
+            phi = scr[24:24 + p1 - 1]
             mc = cfg[C_MIN_COUNTS]
             for i in range(4):
                 zo = zo0 + i * p1 * p1
