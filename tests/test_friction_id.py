@@ -110,17 +110,16 @@ def test_recovers_coulomb_and_viscous_from_synthetic_data():
 
 
 def test_finds_a_wide_stribeck_hump_from_synthetic_data():
-    """A hump the windows resolve (v_s ≈ 1.1 mm/s, F_s = 2 F_c): v_s within ×1.5, F_s within 3 std.
+    """A hump the windows resolve (v_s ≈ 1.1 mm/s, F_s = 2 F_c, the prior's ratio is 1.4).
 
-    The prior ties F_s − F_c to the nominal ratio (0.4 F_c); loosened here (``prior_scale``)
-    so that the data decide. Only the hump's tail above the sliding threshold (0.8 mm/s) is
-    seen, so F_s is known to a few newtons, and the std says so.
+    v_s within ×1.5, F_s within 15 % and within 3 std: only the hump's tail above the sliding
+    threshold (0.8 mm/s) is seen, so F_s is known to about a newton, and the std says so.
     """
     f_s, v_s = 2.0 * TRUE_FC, 1e-4 * 2 ** 3.5
     u, q = synthetic_stream(TRUE_FC, f_s, TRUE_SIGMA, v_s, seconds=4.0, seed=1)
-    fid = FrictionIdentifier(paper_stage(), PlantParams(), DT, prior_scale=5.0)
-    est = feed(fid, u, q)
+    est = feed(FrictionIdentifier(paper_stage(), PlantParams(), DT), u, q)
     assert abs(math.log(float(np.median(est.stribeck_velocity)) / v_s)) < math.log(1.5)
+    assert np.all(np.abs(est.static / f_s - 1) < 0.15)
     assert np.all(np.abs(est.static - f_s) < 3 * est.static_std)
     assert np.all(np.abs(est.coulomb / TRUE_FC - 1) < 0.05)
 

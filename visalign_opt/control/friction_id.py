@@ -9,79 +9,83 @@ with their standard deviations. It is recursive (normal equations of fixed size:
 each step's cost bounded), improves over the panels of a shift, and needs no dedicated
 identification moves: it uses whatever the controller does (moves, settling dither, relief).
 
-How the estimate is formed
---------------------------
-Carriage i obeys m_c c̈ᵢ = uᵢ − fᵢ − F_fric,i with the limb forces f unknown; the platform
-obeys M_p p̈ = Jᵀf + w with an unknown process wrench w. Split f along the range of J and
-along its null vector n: f = J(JᵀJ)⁻¹(M_p p̈ − w) + s n, s = nᵀf the internal force. The limb
-compression along n is what the encoders' closure shows: s = k nᵀ(q − g(p)) + d nᵀq̇, and
-nᵀg(p) is a constant of the true geometry (U + W − V − X = const for the paper's stage, a base
-offset included), so s = k nᵀq + d nᵀq̇ − s₀ with s₀ unknown. With p̈ = J⁺q̈ this gives one
-measurement per carriage and period, linear in the encoder and force sequences,
+**How the estimate is formed.** Carriage i obeys m_c c̈ᵢ = uᵢ − fᵢ − F_fric,i with the limb
+forces f unknown; the platform obeys M_p p̈ = Jᵀf + w with an unknown process wrench w. Split
+f along the range of J and along its null vector n: f = J(JᵀJ)⁻¹(M_p p̈ − w) + s n, s = nᵀf
+the internal force. The limb compression along n is what the encoders' closure shows:
+s = k nᵀ(q − g(p)) + d nᵀq̇, and nᵀg(p) is a constant of the true geometry (U + W − V − X =
+const for the paper's stage, a base offset included), so s = k nᵀq + d nᵀq̇ − s₀ with s₀
+unknown. The platform's acceleration comes from a model of the platform on its limbs,
+M_p p̈ = k JᵀJ (p_FK − p) + d JᵀJ (ṗ_FK − ṗ), driven by the encoders' linear FK p_FK and
+stepped exactly each period (with a payload the platform-on-limbs mode drops to ≈ 180 Hz, where
+p̈_FK is tens of newtons off; the model is exact for the linearised stage, its constant offset
+−(JᵀJ)⁻¹w/k does not matter). This gives one measurement per carriage and period, linear in
+the encoder and force sequences,
 
-    y = ū − M_eff q̈ − n (k nᵀq + d nᵀq̇),   M_eff = m_c I + J(JᵀJ)⁻¹ M_p (JᵀJ)⁻¹ Jᵀ,
-    y = F_fric(v) − b,   b = J(JᵀJ)⁻¹ w + s₀ n,
+    y = ū − m_c q̈ − J(JᵀJ)⁻¹ M_p p̈ − n (k nᵀq + d nᵀq̇) = F_fric(v) − b,
+    b = J(JᵀJ)⁻¹ w + s₀ n,
 
-where b is a constant 4-vector that takes up the process wrench and the closure offset
-(and is itself an output: nᵀb = s₀ makes the encoders an internal-force gauge,
-:meth:`FrictionIdentifier.internal_force`). q̈ and q̇ are second and central differences,
-ū the mean of the two periods' (zero-order-held) forces: the second difference is exactly the
+where b is a constant 4-vector that takes up the process wrench and the closure offset (and
+is itself an output: nᵀb = s₀ makes the encoders an internal-force gauge,
+:meth:`FrictionIdentifier.internal_force`). q̈ and q̇ are second and central differences of q,
+ū the mean of the two periods' zero-order-held forces: the second difference is exactly the
 triangle-weighted mean acceleration over the two periods, so the balance holds without a
-velocity model. The samples are then averaged over windows of N periods (triangular weights;
+velocity model. The samples are averaged over windows of N periods (triangular weights;
 N = 8, 2 ms, by default); a window counts for carriage i only if every encoder increment in
 it is at least ``min_counts`` counts the same way (it slid one way at a well-defined velocity,
 away from reversals and sticking, where the friction is a reaction, not F_fric(v)). Each
 accepted window adds the regressors (s, s·ē(v_s), v̄, −1, r̄) and ȳ to carriage i's normal
 equations, with ē the window mean of exp(−(v/v_s)²) and r̄ the window's nominal inertial force
-(its coefficient κ, the relative inertia error, absorbs an unknown payload or carriage mass).
+(its coefficient κ, the relative inertia error, absorbs a payload or carriage mass that the
+nominal parameters miss).
 
-The Stribeck velocity is nonlinear: a grid of K candidates (default 25 µm/s – 2 mm/s) shares
-one set of normal equations (one column per candidate), and :func:`solve` returns the least-
-squares fit of every candidate with its Gaussian evidence; the estimate averages over the
-candidates by their posterior weights (a log-normal prior about the nominal v_s), which
-gives v_s and its spread, and folds the candidates' disagreement into every covariance.
+The Stribeck velocity is nonlinear: a grid of K candidates (default 25 µm/s – 1.6 mm/s) shares
+one set of normal equations (one column per candidate); every candidate's least-squares fit
+and Gaussian evidence are solved when the estimate is read, and the estimate averages over the
+candidates by their posterior weights (a log-normal prior about the nominal v_s), which gives
+v_s and its spread (never below the grid's resolution) and folds the candidates' disagreement
+into every covariance.
 
-Breakaways feed F_s directly: a carriage still for ``stuck_periods`` that then moves the same
-way for ``confirm_periods`` adds its last still force balance (the static reaction at the
-moment it broke loose) as a sample at v = 0⁺ — if that force changed by less than
-``ramp_limit`` per period, so that the breakaway force is resolved by the sampling.
+Breakaways can feed F_s (``breakaway_weight`` > 0; off by default): a carriage still for
+``stuck_periods`` that then moves the same way for ``confirm_periods`` adds its last still
+force balance (the static reaction as it broke loose) as a sample at v = 0⁺, if that force
+changed by less than ``ramp_limit`` per period. Measured on the simulator it is not reliable:
+in moves and in the dither the stuck force jumps by more than F_s within one period, so the
+last still sample is anywhere below F_s.
 
-A weak prior (the nominal friction; F_s − F_c in the nominal ratio to F_c) keeps every
-estimate defined from the first step: with no data the estimate is the nominal model with the
-prior's uncertainty, and parameters the data do not inform stay there, with their prior
-standard deviation — the reported uncertainty says which ones the data have fixed.
+A weak prior (the nominal friction; F_s − F_c in the nominal ratio to F_c, ± half of F_c)
+keeps every estimate defined from the first step: with no data the estimate is the nominal
+model with the prior's uncertainty, and parameters the data do not inform stay there, with
+their prior standard deviation — the reported uncertainty says which ones the data have fixed.
 
-What limits it
---------------
+**What limits it.**
+
 * F_c needs each carriage to slide both ways (or the offset b is free): alignment moves go in
-  random directions and the settling dither slides every carriage both ways, so a panel or
-  two suffice. σ needs a spread of sliding velocities (moves give 1–50 mm/s).
+  random directions and the settling dither slides every carriage both ways, so a few panels
+  suffice. σ needs a spread of sliding velocities (moves give 1–50 mm/s).
 * F_s and v_s need data below about 2 v_s. At 4 kHz and 0.1 µm a window is "well defined"
   above ~0.8 mm/s = 8 v_s of the nominal guides, where exp(−(v/v_s)²) vanishes; moves and the
-  dither cross the Stribeck region within a fraction of a period, and in a move or the dither
-  the stuck force jumps by more than F_s within a period, so breakaways are not resolved.
-  Only slow force ramps (the relief sweep in the hold after alignment) resolve breakaways.
-  Without them F_s stays at the prior ratio and v_s at its prior, with large stds.
-* The platform's range-space compliance is neglected (p̈ is taken from the encoders'
-  FK): its error grows as (ω/ω_limb)² with the platform's motion frequency ω (≈ 8 % of
-  M_p p̈ at 100 Hz); the closure gauge reads s to ≈ k·res/√3 per sample (0.6 N at 20 N/µm,
-  0.1 µm); k and d are the nominal ones (a stiffness error scales the n-part of the limb
-  force it reads).
+  dither cross the Stribeck region within a fraction of a period. Unless the guides' v_s is
+  near or above 1 mm/s, F_s stays at the prior ratio to the identified F_c and v_s at its
+  prior, with the prior's standard deviations.
+* The platform model is linear, at the home pose, with the nominal masses, stiffness and
+  damping: a stiffness error shifts its mode (a resonance the servo excites then shows as
+  noise) and scales the n-part of the limb force the closure reads; the closure gauge reads
+  s to ≈ k·res/√3 per sample (0.6 N at 20 N/µm and 0.1 µm).
 * b is taken as constant: a process force that changes, or thermal drift of the closure,
   biases F_c until :meth:`FrictionIdentifier.release_offset` (or ``forgetting`` < 1) lets
-  it go.
+  it go. A process force that ripples is noise.
 
-Calling it from a controller
-----------------------------
-Build once with the nominal stage and parameters; every period call
-``identifier.update(u_applied, q)`` with the forces that acted during the period that ended at
-the reading ``q`` (with a drive delay of d periods: the command computed d periods before;
-after saturation; 0 for an unpowered axis) — about 1 µs. Read ``identifier.estimate`` when a
-move ends (it is solved lazily, ~20 µs): ``estimate.friction(v)`` for the feed-forward,
-``estimate.static + 2 estimate.static_std`` for a dither that must slide every carriage, and
-``identifier.internal_force(q)`` for a relief that ends at nᵀf = 0. Call
-:meth:`FrictionIdentifier.interrupt` when periods were skipped (the plant was reset, a look
-stopped the servo).
+**Calling it from a controller.** Build once with the nominal stage and parameters; every
+period call ``identifier.update(u_applied, q)`` with the forces that acted during the period
+that ended at the reading ``q`` (with a drive delay of d periods: the command computed d
+periods before; after saturation; 0 for an unpowered axis) — 1–2 µs. Read
+``identifier.estimate`` when a move ends (solved lazily when new data came, ~0.2 ms):
+``estimate.friction(v)`` for the feed-forward, ``estimate.static + 2 estimate.static_std`` for
+a dither that must slide every carriage, and ``identifier.internal_force(q)`` for a relief
+that ends at nᵀf = 0. Call :meth:`FrictionIdentifier.interrupt` when periods were skipped (the
+plant was reset, the servo was off); a stream that restarts in motion waits 20 ms for the
+platform model to settle.
 """
 
 from __future__ import annotations
@@ -100,7 +104,7 @@ from . import _friction_id_kernels as kern
 
 #: default control period [s] (the servo design's)
 DEFAULT_DT = 2.5e-4
-#: default Stribeck candidates [m/s]: 25 µm/s to 2 mm/s, log-spaced (the nominal 0.1 mm/s on it)
+#: default Stribeck candidates [m/s]: 25 µm/s to 1.6 mm/s, ×√2 apart (the nominal 0.1 mm/s on it)
 DEFAULT_STRIBECK_GRID = tuple(float(v) for v in 1e-4 * 2.0 ** np.arange(-2.0, 4.5, 0.5))
 #: prior standard deviation of ln v_s [-] (a factor 3)
 STRIBECK_PRIOR_LOG_STD = math.log(3.0)
@@ -294,10 +298,11 @@ class FrictionIdentifier:
                            1e3,  # b [N]
                            0.5])  # κ [-]
         info = np.diag(1.0 / sd ** 2)
-        # F_s − F_c in the nominal ratio to F_c, to half that difference
+        # F_s − F_c in the nominal ratio to F_c, to half of F_c: guides whose F_c and F_s
+        # each spread by ±30 % have F_s/F_c within about ×0.55–×1.9 of the nominal ratio
         ratio = d_s / f_c if f_c > 0.0 else 0.0
         g = np.array([-ratio, 1.0, 0.0, 0.0, 0.0])
-        info += np.outer(g, g) / (c * 0.5 * max(d_s, 0.5)) ** 2
+        info += np.outer(g, g) / (c * 0.5 * max(f_c, d_s, 1.0)) ** 2
         mean = np.tile([f_c, d_s, p.friction_viscous, 0.0, 0.0], (4, 1))
         lv = np.log(self.stribeck_grid / max(p.stribeck_velocity, 1e-12))
         log_prior = -0.5 * (lv / (c * STRIBECK_PRIOR_LOG_STD)) ** 2
