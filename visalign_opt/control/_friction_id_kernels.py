@@ -394,34 +394,40 @@ def solve(st, k_grid, prior_info, prior_mean, noise0, dof0, log_vs_prior, out_th
         yy = z[p1 - 1, p1 - 1]
         # pass 1: the noise level of the best candidate with the prior guess
         sigma2 = noise0 * noise0
+        a = np.empty((5, 5))
+        low = np.empty((5, 5))
+        r = np.empty(5)
+        th = np.empty(5)
+        cov = np.empty((5, 5))
+        col = np.empty(5)
         for rep in range(2):
             best_rss = 1e300
             for m in range(k_grid):
                 idx[0], idx[1], idx[2], idx[3], idx[4] = 0, 1 + m, k_grid + 1, k_grid + 2, \
                     k_grid + 3
-                a = np.empty((5, 5))
-                r = np.empty(5)
+                th0 = prior_mean[i]
                 for p in range(5):
                     r[p] = z[idx[p], p1 - 1] / sigma2
                     for qq in range(5):
                         a[p, qq] = z[idx[p], idx[qq]] / sigma2 + prior_info[p, qq]
-                th0 = prior_mean[i]
-                r += prior_info @ th0
-                chol = np.linalg.cholesky(a)
-                cov = np.linalg.inv(a)
-                th = cov @ r
+                        r[p] += prior_info[p, qq] * th0[qq]
+                logdet = _cholesky5(a, low)
+                _chol_solve5(low, r, th)
+                for j in range(5):  # the covariance, column by column
+                    for p in range(5):
+                        col[p] = 1.0 if p == j else 0.0
+                    _chol_solve5(low, col, col)
+                    for p in range(5):
+                        cov[p, j] = col[p]
                 # data residual Σ(y − φθ)² = yy − 2θᵀ(Zφy) + θᵀ Zφφ θ
                 rss = yy
+                pen = 0.0
                 for p in range(5):
                     rss -= 2.0 * th[p] * z[idx[p], p1 - 1]
                     for qq in range(5):
                         rss += th[p] * z[idx[p], idx[qq]] * th[qq]
+                        pen += (th[p] - th0[p]) * prior_info[p, qq] * (th[qq] - th0[qq])
                 rss = max(rss, 0.0)
-                dth = th - th0
-                pen = dth @ prior_info @ dth
-                logdet = 0.0
-                for p in range(5):
-                    logdet += 2.0 * math.log(chol[p, p])
                 out_theta[i, m] = th
                 out_cov[i, m] = cov
                 out_logev[i, m] = -0.5 * (rss / sigma2 + pen + logdet) + log_vs_prior[m]
@@ -430,6 +436,42 @@ def solve(st, k_grid, prior_info, prior_mean, noise0, dof0, log_vs_prior, out_th
             if rep == 0:
                 sigma2 = (best_rss + dof0 * noise0 * noise0) / max(n_used - 5.0 + dof0, 1.0)
         out_sigma2[i] = sigma2
+
+
+@njit(cache=True)
+def _cholesky5(a, low):  # pragma: no cover - compiled
+    """Cholesky factor of the symmetric positive definite (5, 5) ``a`` into ``low``; log det a."""
+    logdet = 0.0
+    for j in range(5):
+        d = a[j, j]
+        for k in range(j):
+            d -= low[j, k] * low[j, k]
+        d = math.sqrt(max(d, 1e-300))
+        low[j, j] = d
+        logdet += 2.0 * math.log(d)
+        for i in range(j + 1, 5):
+            v = a[i, j]
+            for k in range(j):
+                v -= low[i, k] * low[j, k]
+            low[i, j] = v / d
+        for i in range(j):
+            low[i, j] = 0.0
+    return logdet
+
+
+@njit(cache=True)
+def _chol_solve5(low, b, x):  # pragma: no cover - compiled
+    """Solve L Lᵀ x = b for (5,) vectors (``x`` may be ``b``)."""
+    for i in range(5):
+        v = b[i]
+        for k in range(i):
+            v -= low[i, k] * x[k]
+        x[i] = v / low[i, i]
+    for i in range(4, -1, -1):
+        v = x[i]
+        for k in range(i + 1, 5):
+            v -= low[k, i] * x[k]
+        x[i] = v / low[i, i]
 
 
 @njit(cache=True, inline="always")
