@@ -8,6 +8,7 @@ of a sweep; :func:`summarise` reduces rows to per-controller success rates and p
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -93,7 +94,8 @@ def _abs_percentile(values: list[Any], q: float) -> float | None:
     return float(np.percentile(present, q)) if present else None
 
 
-def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def summarise(rows: list[dict[str, Any]], *,
+              controllers: Sequence[str] | None = None) -> list[dict[str, Any]]:
     """Per-controller summary of Monte-Carlo rows.
 
     Per controller: success rate, the share whose true residual after the hold is within the
@@ -102,13 +104,20 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     platform's drift during it (aligned runs only). A figure with no run to take it from (no
     successful run, no hold) is None, not NaN.
 
+    Args:
+        rows: metric rows, each with its ``controller``.
+        controllers: the controllers to summarise, in this order (default the recipes of
+            :data:`~visalign_opt.scenarios.CONTROLLERS`; rows of others are skipped).
+
     Raises:
         ParameterError: ``rows`` is not a list of metric rows (dicts with ``controller``,
-            ``success``, ``tact_s`` and ``cycles``; ``tact_s`` finite when ``success``).
+            ``success``, ``tact_s`` and ``cycles``; ``tact_s`` finite when ``success``), or
+            ``controllers`` not a sequence of names.
     """
-    _check_rows(rows)
+    names = _controller_names(controllers)
+    _check_rows(rows, names)
     out = []
-    for name in CONTROLLERS:
+    for name in names:
         mine = [r for r in rows if r.get("controller") == name]
         if not mine:
             continue
@@ -134,7 +143,17 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def _check_rows(rows: Any) -> None:
+def _controller_names(controllers: Any) -> tuple[str, ...]:
+    if controllers is None:
+        return tuple(CONTROLLERS)
+    if isinstance(controllers, str) or not isinstance(controllers, Sequence) \
+            or not all(isinstance(c, str) for c in controllers):
+        raise ParameterError(f"controllers must be a sequence of names, got {controllers!r:.60}",
+                             name="controllers")
+    return tuple(controllers)
+
+
+def _check_rows(rows: Any, names: tuple[str, ...]) -> None:
     if not isinstance(rows, list | tuple):
         raise ParameterError(f"rows must be a list of dicts, got {type(rows).__name__}",
                              name="rows")
@@ -142,7 +161,7 @@ def _check_rows(rows: Any) -> None:
         if not isinstance(row, dict):
             raise ParameterError(f"rows[{i}] must be a dict, got {type(row).__name__}",
                                  name="rows")
-        if row.get("controller") not in CONTROLLERS:
+        if row.get("controller") not in names:
             continue  # other controllers' rows are not summarised
         missing = [k for k in ("success", "tact_s", "cycles") if k not in row]
         if missing:

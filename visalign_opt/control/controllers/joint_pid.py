@@ -32,7 +32,7 @@ from ..reference import Reference
 from ..servo import DEFAULT_DT, ServoTuning, design_joint_servo, servo_applied, servo_step
 from ..servo.law import COEF_I_DEADBAND, COEF_KI
 from .base import ControllerBase, RestDetector, drive_delay
-from .relief import InternalForceRelief, Phase, ReliefOptions
+from .relief import InternalForceRelief, PeriodMean, Phase, ReliefOptions
 
 #: the joint dither's amplitude, × the nominal static friction of one carriage [-]: the force
 #: per carriage of the redundant controller's dither (3 × F_slip along n, with ``|nᵢ|`` = ½).
@@ -86,9 +86,7 @@ class _JointPID(ControllerBase):
         self._stiction = InternalForceRelief(
             ReliefOptions(amplitude=JOINT_DITHER_AMPLITUDE, frequency=frequency),
             max(p.friction_static, 1e-12), enabled=self.dither)
-        self._average = 1 if dragged else 4
-        self._errors = np.zeros((self._average, len(axes)))
-        self._n_errors = 0
+        self._errors = PeriodMean(1 if dragged else 4, len(axes))
         self._servo_state: np.ndarray | None = None
         self._accel = np.zeros(len(axes))
 
@@ -122,7 +120,7 @@ class _JointPID(ControllerBase):
         self._rest.reset(enc, float(t))
         self._tolerance = self._move_tolerance(settle_tolerance)
         self._err_max = math.inf
-        self._n_errors = 0
+        self._errors.reset()
         self._servo_state = self.design.initial_state(enc[self._axes],
                                                       previous=self._servo_state)
         self._dithering = self.dither and not relief
@@ -137,10 +135,7 @@ class _JointPID(ControllerBase):
         assert self.reference is not None and self._servo_state is not None  # after reset()
         tau = t - self._t0
         ax = self._axes
-        self._errors[self._n_errors % self._average] = self.reference.sample(tau).q[ax] - enc[ax]
-        self._n_errors += 1
-        err = (np.mean(self._errors, axis=0) if self._n_errors >= self._average
-               else self._errors[(self._n_errors - 1) % self._average])
+        err = self._errors.add(self.reference.sample(tau).q[ax] - enc[ax])
         self._err_max = float(np.max(np.abs(err)))
         self._stiction.update(
             t, reference_over=tau >= self._duration, within=self._err_max <= self._tolerance,

@@ -11,15 +11,28 @@ Stribeck friction of the reference's joint velocities, and the
 Stiction (DESIGN §6b): near rest the Stribeck friction turns an integrating loop into a
 hunting one. The treatment is an internal-force dither along the null space, with a
 closed-loop exit: :mod:`.relief` (phases move → settle → relief → done). The integrator runs
-during the move, is released when the settle phase starts (with a failed actuator too, where
-there is no dither: the stage then settles on its P/D terms and stiction), holds after it,
-and holds inside a dead band of half an encoder count; the loop stays closed in every phase.
+during the move, is released when the settle phase starts, holds after it, and holds inside
+a dead band of half an encoder count; the loop stays closed in every phase.
+
+With a failed drive there is no null space, and the dither moves the platform: it shakes
+the platform's *rotation*, the one motion that moves all four carriages alike (on the paper
+stage each by 75 mm × φ), so that the carriage whose drive failed is dragged through its
+limb as far as the others are pushed, whichever drive it is. The dither is the torque four
+drives would make pushing ``ReliefOptions.amplitude`` × F_static each along that rotation
+(the three working drives make it: on the paper stage two of them, with twice that force),
+at ``ReliefOptions.frequency`` rounded to a whole number of control periods (330 Hz → 333 Hz
+at 0.25 ms), below the platform's rotation mode on its limbs (≈ 740 Hz), which a dragged
+carriage could not follow. The settle judges the pose averaged over one dither period (which
+cancels it); the decay starts at a zero crossing and lasts ``ReliefOptions.moving_decay``, so
+that the carriages stop sliding while the servo holds the mean pose; the hold after alignment
+runs without the dither (it would move the aligned platform), as the joint baselines' does.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -36,7 +49,7 @@ from ..reference import Reference
 from ..servo import DEFAULT_DT, ServoDesign, ServoTuning, design_servo, servo_step
 from ..servo.law import COEF_I_DEADBAND, COEF_KI, ST_INT
 from .base import ControllerBase, drive_delay
-from .relief import InternalForceRelief, Phase, ReliefOptions
+from .relief import InternalForceRelief, PeriodMean, Phase, ReliefOptions
 
 # -- kernel configuration vector (``cfg``) ---------------------------------------------------
 CFG_DT = 0  #: control period [s]
@@ -168,7 +181,8 @@ class RedundantQPController(ControllerBase):
             :data:`~visalign_opt.control.servo.DEFAULT_TUNING`).
         backend: allocation QP backend (see :class:`RedundantAllocator`).
         failed: failed actuators (indices or names): the same QP drives the stage on three
-            (without a null space: no dither, no relief).
+            (without a null space: no relief, and the dither rotates the platform; see the
+            module's description).
         preload: internal-force setpoint f_pre [N] (0: minimise; > 0 removes backlash).
         relief: end every move with the relief proper (the long dither decay); default only
             when asked per move (``reset(..., relief=True)``, as the hold after alignment does).
@@ -181,7 +195,11 @@ class RedundantQPController(ControllerBase):
         settle_tolerance: measured pose error [m] (and [rad] × the stage's arm) within which
             a move counts settled (one encoder count by default).
         settle_max: the settle phase ends after this long even if not within tolerance [s].
-        relief_options: the dither (:class:`ReliefOptions`).
+        relief_options: the dither (:class:`ReliefOptions`); with a failed drive its
+            ``amplitude`` is × F_static per carriage (the joint baselines' unit) and its
+            ``frequency`` is rounded to a whole number of periods.
+        failed_drive_dither: with a failed drive, end each move with the rotation dither
+            (False: the stage settles on its P/D terms and stiction alone).
         **allocator_options: passed to :class:`RedundantAllocator` (weights, stroke margin,
             brake_accel, velocity_limit, reserve, strict).
     """
@@ -193,6 +211,7 @@ class RedundantQPController(ControllerBase):
                  velocity_cutoff: float = 200.0, rest_window: float = 0.005,
                  settle_tolerance: float = 0.1e-6, settle_max: float = 0.1,
                  relief_options: ReliefOptions | None = None,
+                 failed_drive_dither: bool = True,
                  **allocator_options: Any) -> None:
         delay = drive_delay(delay)
         design = design_servo(stage, params, positive(dt, "dt"), delay=delay,
@@ -227,9 +246,23 @@ class RedundantQPController(ControllerBase):
         self._tolerance = self.settle_tolerance
         n0 = stage.internal_mode(Pose2D())
         self.slip_force = p.friction_static / float(np.min(np.abs(n0)))  # F_slip [N]
-        self._relief = InternalForceRelief(
-            ReliefOptions() if relief_options is None else relief_options,
-            max(self.slip_force, 1e-12), enabled=not self.allocator.failed)
+        options = ReliefOptions() if relief_options is None else relief_options
+        self.failed_drive_dither = bool(failed_drive_dither) and bool(self.allocator.failed)
+        #: the pose averaged over one dither period (a failed drive's dither moves the
+        #: platform), None without that dither
+        self._pose_mean: PeriodMean | None = None
+        if self.failed_drive_dither:
+            period = max(1, round(1.0 / (options.frequency * self.dt)))  # [control periods]
+            self._relief = InternalForceRelief(
+                replace(options, frequency=1.0 / (period * self.dt),
+                        settle_decay=options.moving_decay),
+                max(p.friction_static, 1e-12), continuous=True)
+            self._pose_mean = PeriodMean(period, 3)
+        else:
+            self._relief = InternalForceRelief(options, max(self.slip_force, 1e-12),
+                                               enabled=not self.allocator.failed)
+        rotation = jac0[:, 2] / np.max(np.abs(jac0[:, 2]))  # joint motion of a rotation
+        self._dither_wrench = jac0.T @ rotation  # (3,) wrench per newton of dither [N, N·m]
         self._relieve = self.relief  # this move ends with the relief proper
         self._bleed = math.exp(-self.dt / INTEGRAL_BLEED)
         self._learned = False  # a steady force learned since the move ended
@@ -264,7 +297,8 @@ class RedundantQPController(ControllerBase):
     @property
     def settle_budget(self) -> float:
         """Longest time from the reference's end until :meth:`finished` can be True [s]."""
-        return (self.settle_max + self._relief.decay_time(True) + self._rest_window
+        relief = self._pose_mean is None  # none with the failed-drive dither
+        return (self.settle_max + self._relief.decay_time(relief) + self._rest_window
                 + 4.0 * self.dt)
 
     @property
@@ -308,12 +342,16 @@ class RedundantQPController(ControllerBase):
             settle_tolerance: the move counts settled within this pose error [m] (never
                 tighter than the controller's ``settle_tolerance``).
             relief: end this move with the relief proper (default the controller's
-                ``relief``); never with a failed actuator.
+                ``relief``); with a failed actuator there is none, and the move (the hold
+                after alignment) runs without the dither, which would move the platform.
         """
         enc = self._begin(reference, encoders, t)
         self._tolerance = self._move_tolerance(settle_tolerance)
-        self._relieve = (self.relief if relief is None else bool(relief)) \
-            and not self.allocator.failed
+        relieve = self.relief if relief is None else bool(relief)
+        self._relieve = relieve and not self.allocator.failed
+        if self._pose_mean is not None:  # the failed-drive dither, off in a hold
+            self._relief.enabled = not relieve
+            self._pose_mean.reset()
         self._estimate(enc)
         previous = self._servo_state if self._started else None
         self._servo_state = self.design.initial_state(self._pose, previous=previous)
@@ -342,7 +380,8 @@ class RedundantQPController(ControllerBase):
         tau = t - self._t0
         ref = self.reference.sample(tau + self.delay * self.dt)  # when the command acts
         self._estimate(enc)
-        error = self._error()
+        error = self._error(self._pose if self._pose_mean is None
+                            else self._pose_mean.add(self._pose))
         phase = self._relief.update(
             t, reference_over=tau >= self._duration, within=error <= self._tolerance,
             timed_out=tau >= self._duration + self.settle_max, relieve=self._relieve)
@@ -382,7 +421,11 @@ class RedundantQPController(ControllerBase):
         if moved:
             self._rest_since = t
         self._at_rest = t - self._rest_since >= self._rest_window
-        target = self.preload + fric_internal + self._relief.dither(t)
+        if self._pose_mean is None:
+            target = self.preload + fric_internal + self._relief.dither(t)
+        else:  # a failed drive: the dither rotates the platform
+            target = self.preload + fric_internal
+            self._wrench += self._relief.dither(t) * self._dither_wrench
         self.internal_command = target
         res = self.allocator.allocate_fast(self._pose[2], self._wrench, target, enc, self._qd)
         self.last_allocation = res
@@ -404,9 +447,9 @@ class RedundantQPController(ControllerBase):
                 * self._force_scale)
         return float(np.max(np.abs(held)))
 
-    def _error(self) -> float:
-        """The measured pose error from the goal, largest of x, y and φ × arm [m]."""
-        g, p = self._goal, self._pose
+    def _error(self, p: np.ndarray) -> float:
+        """The pose ``p``'s error from the goal, largest of x, y and φ × arm [m]."""
+        g = self._goal
         return max(abs(g[0] - p[0]), abs(g[1] - p[1]), abs(g[2] - p[2]) * self._phi_arm)
 
 

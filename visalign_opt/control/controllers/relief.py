@@ -47,6 +47,8 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
+import numpy as np
+
 from ..._validate import positive
 from ...exceptions import ParameterError
 
@@ -83,6 +85,10 @@ class ReliefOptions:
         relief_amplitude: starting amplitude of the relief proper, × F_slip [-]: above the
             slip level of the friction spread the relief is made for (×0.8–1.25), not the
             settling dither's ×2: a smaller sweep moves the platform less.
+        moving_decay: ``settle_decay`` of a dither that moves the platform (a stage with a
+            failed drive) [s]: the carriages stop sliding one after another while the
+            servo still holds the mean pose, so the platform stops where the servo put it;
+            after 6 ms it stops a few µrad off.
     """
 
     amplitude: float = 3.0
@@ -93,10 +99,11 @@ class ReliefOptions:
     relief_decay: float = 1.0
     relief_frequency: float = 4.0
     relief_amplitude: float = 1.6
+    moving_decay: float = 0.02
 
     def __post_init__(self) -> None:
         for name in ("amplitude", "frequency", "window", "settle_decay", "relief_decay",
-                     "relief_frequency", "relief_amplitude"):
+                     "relief_frequency", "relief_amplitude", "moving_decay"):
             positive(getattr(self, name), f"relief {name}")
         positive(self.floor, "relief floor")
         if self.floor >= min(self.amplitude, self.relief_amplitude):
@@ -110,15 +117,18 @@ class InternalForceRelief:
     Args:
         options: amplitudes and timing.
         slip_force: nominal internal force at which all carriages slip [N] (> 0).
-        enabled: False (no null space: a failed actuator) gives no dither at all; the phases
-            still run, with the decay skipped.
+        enabled: False gives no dither at all; the phases still run, with the decay skipped.
+        continuous: start the decay at the settle sine's next zero crossing, continuing its
+            slope (a dither that moves the platform must not jump: a restarted sine kicks
+            it); default: restart the sine at the decay's start.
     """
 
     def __init__(self, options: ReliefOptions, slip_force: float, *,
-                 enabled: bool = True) -> None:
+                 enabled: bool = True, continuous: bool = False) -> None:
         self.options = options
         self.slip_force = positive(slip_force, "slip_force")
         self.enabled = bool(enabled)
+        self.continuous = bool(continuous)
         self.amplitude = options.amplitude * self.slip_force  # [N]
         self.floor = options.floor * self.slip_force  # [N]
         self.frequency = options.frequency
@@ -129,6 +139,7 @@ class InternalForceRelief:
         self._decay = 0.0  # decay duration [s], a whole number of half periods
         self._decay_f = self.frequency  # decay frequency [Hz]
         self._decay_from = self.amplitude  # decay starting amplitude [N]
+        self._decay_sign = 1.0  # the decay's sine continues the settle's (continuous) [-]
         self._within_since: float | None = None
 
     def decay_time(self, relieve: bool) -> float:
@@ -171,6 +182,12 @@ class InternalForceRelief:
             if held or timed_out:
                 self.phase = Phase.RELIEF
                 self._decay_t0 = float(t)
+                self._decay_sign = 1.0
+                if self.continuous:  # at the next zero crossing, with the same slope
+                    half = 0.5 / self.frequency
+                    k = math.ceil((t - self._t0) / half - 1e-9)
+                    self._decay_t0 = self._t0 + k * half
+                    self._decay_sign = -1.0 if k % 2 else 1.0
                 self._decay = self.decay_time(relieve)
                 self._decay_f = self._decay_frequency(relieve)
                 self._decay_from = (self.options.relief_amplitude * self.slip_force if relieve
@@ -183,14 +200,44 @@ class InternalForceRelief:
         """The dither on the internal-force command at ``t`` [s] [N] (0 when off)."""
         if not self.enabled or self.phase in (Phase.IDLE, Phase.MOVE, Phase.DONE):
             return 0.0
-        if self.phase != Phase.RELIEF:
+        if self.phase != Phase.RELIEF or t < self._decay_t0:  # (continuous: until it starts)
             return self.amplitude * math.sin(2.0 * math.pi * self.frequency
                                              * (t - self._t0))
         # the decay restarts the sine at its start, so that it ends at a zero crossing
         tau = t - self._decay_t0
         start = self._decay_from
         amplitude = start * (self.floor / start) ** (tau / self._decay)
-        return amplitude * math.sin(2.0 * math.pi * self._decay_f * tau)
+        return self._decay_sign * amplitude * math.sin(2.0 * math.pi * self._decay_f * tau)
 
 
-__all__ = ["InternalForceRelief", "Phase", "ReliefOptions"]
+class PeriodMean:
+    """The mean of the last ``n`` samples of a vector: a dither of period n samples cancels.
+
+    What a settle judges while a dither moves the platform (the joint baselines, the redundant
+    controller with a failed drive). Until ``n`` samples have come in since :meth:`reset`,
+    the latest sample is returned.
+
+    Args:
+        n: samples per dither period (>= 1).
+        size: length of each sample.
+    """
+
+    def __init__(self, n: int, size: int) -> None:
+        self._buf = np.zeros((max(1, int(n)), size))
+        self._count = 0
+
+    def reset(self) -> None:
+        """Forget the samples (a new move)."""
+        self._count = 0
+
+    def add(self, sample: np.ndarray) -> np.ndarray:
+        """Store ``sample`` (size,); the mean of the last n, shape (size,) (or ``sample``)."""
+        n = self._buf.shape[0]
+        self._buf[self._count % n] = sample
+        self._count += 1
+        if self._count >= n:
+            return np.mean(self._buf, axis=0)
+        return self._buf[(self._count - 1) % n]
+
+
+__all__ = ["InternalForceRelief", "Phase", "PeriodMean", "ReliefOptions"]
