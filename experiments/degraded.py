@@ -3,8 +3,9 @@
 One recipe per failed drive, ``qp3-U`` … ``qp3-X`` (the QP controller of recipe ``qp3`` with
 that drive unpowered, back-driven through its limb), on the same random worlds, each machine
 commissioned first as the Monte Carlo's ``--commissioned`` does, one period of drive delay.
-``--before`` also runs each recipe without the failed-drive stiction dither (the controller
-as it was: no stiction treatment without a null space), as ``qp3-U-before`` …
+``--before N`` also runs each recipe on the first N of the worlds without the failed-drive
+stiction dither (the controller as it was: no stiction treatment without a null space), as
+``qp3-U-before`` …
 
 Prints, per recipe: success, the share whose true residual after the hold is in tolerance,
 one-move landings, tact p50 / p90; writes ``--json`` (and appends every run to ``--results``,
@@ -22,6 +23,7 @@ from visalign_opt._cli_errors import (
     ArgumentParser,
     cli_main,
     n_jobs_int,
+    nonnegative_int,
     output_file,
     positive_int,
     seed_int,
@@ -67,8 +69,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=seed_int, default=0)
     parser.add_argument("--drives", nargs="+", default=list(JOINT_NAMES),
                         choices=list(JOINT_NAMES), help="the drives failed, one at a time")
-    parser.add_argument("--before", action="store_true",
-                        help="also run each recipe without the failed-drive dither")
+    parser.add_argument("--before", type=nonnegative_int, default=0, metavar="N",
+                        help="also run each recipe without the failed-drive dither on the "
+                             "first N worlds (default 0: not)")
     parser.add_argument("--n-jobs", type=n_jobs_int, default=-1,
                         help="joblib workers (-1: all cores; not 0)")
     parser.add_argument("--results", default="results/degraded.jsonl", type=output_file,
@@ -78,11 +81,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fast", action="store_true", help="a handful of worlds")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
-    n = 2 if is_fast(args.fast) else args.n
+    n = 1 if is_fast(args.fast) else args.n
+    n_before = min(args.before, n)
     worlds = [replace(s, name=f"{s.name}c", commissioned=True)
               for s in random_scenarios(n, args.seed)]
-    variants = [True, False] if args.before else [True]
-    items = [(s.to_dict(), d, v) for d in args.drives for v in variants for s in worlds]
+    items = [(s.to_dict(), d, v) for d in args.drives
+             for v, chosen in ((True, worlds), (False, worlds[:n_before])) for s in chosen]
     keys = [f"seed{args.seed}/{s['name']}/{degraded_recipe(d, dither=v).name}"
             for s, d, v in items]
     t0 = time.perf_counter()
@@ -98,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
                           "tact p50 [s]", "tact p90 [s]", "moves (mean)"]))
     print(f"\n{len(items)} runs in {wall:.1f} s of wall time")
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
-                           "drives": args.drives, "before": args.before, "commissioned": True,
+                           "drives": args.drives, "n_before": n_before, "commissioned": True,
                            "wall_s": wall, "results_file": args.results})
     return 0
 
