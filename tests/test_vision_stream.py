@@ -173,8 +173,7 @@ def test_a_frame_that_is_not_an_image_raises_after_the_frames_before(frames, wor
     bad = np.zeros((4, 4), bool)
     with pytest.raises(InputError) as want:
         detect_marks(bad)
-    stream = [Frame(i, i / 15.0, frames[i], f"frame {i}") for i in range(2)]
-    stream.append(Frame(2, 2 / 15.0, bad, "frame 2"))
+    stream = [Frame(i, i / 15.0, bad if i == 2 else frames[i], f"frame {i}") for i in range(N)]
     got = []
     with pytest.raises(InputError) as err:
         for frame, _ in detect_frames(stream, workers=workers):

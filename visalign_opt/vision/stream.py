@@ -145,16 +145,21 @@ def _pooled(frames: Iterable[Any], detector: MarkDetector,
         pool = ThreadPoolExecutor(max_workers=n)
         detect = detector.detect
     pending: deque[tuple[Any, Future[MarkDetection]]] = deque()
+    source = iter(frames)
     try:
         error: Exception | None = None
-        try:
-            for frame in frames:
-                pending.append((frame, pool.submit(detect, frame.image)))
-                if len(pending) >= 2 * n:
-                    done, future = pending.popleft()
-                    yield done, future.result()
-        except Exception as err:  # a frame that cannot be decoded: the ones before it first
-            error = err
+        while True:
+            try:
+                frame = next(source)
+            except StopIteration:
+                break
+            except Exception as err:  # a frame that cannot be decoded: the ones before it first
+                error = err
+                break
+            pending.append((frame, pool.submit(detect, frame.image)))
+            if len(pending) >= 2 * n:  # a detection's error is raised here, in its turn
+                done, future = pending.popleft()
+                yield done, future.result()
         while pending:
             done, future = pending.popleft()
             yield done, future.result()
@@ -162,6 +167,9 @@ def _pooled(frames: Iterable[Any], detector: MarkDetector,
             raise error
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+        close = getattr(source, "close", None)  # a capture is released now, not at collection
+        if close is not None:
+            close()
 
 
 _worker_detector: MarkDetector | None = None  # the detector of a forked worker process
