@@ -28,7 +28,6 @@ import numpy as np
 from numba import njit
 
 from ..params import PlantParams
-from ._friction import LAW_LUGRE, lugre_kick, stribeck_kick
 from ..stage._kernels import (
     COEF_ALPHA,
     COEF_AX,
@@ -39,6 +38,7 @@ from ..stage._kernels import (
     jacobian_phi,
     null_vector_into,
 )
+from ._friction import LAW_LUGRE, lugre_kick, stribeck_kick
 
 # -- the parameter vector ``prm`` ------------------------------------------------------------
 PRM_PLATFORM_MASS = 0  # [kg]
