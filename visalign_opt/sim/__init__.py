@@ -14,6 +14,8 @@ _LAZY = {
     "Capture": "scene",
     "MujocoStage": "mujoco_model",
     "build_mjcf": "mujoco_model",
+    "FrictionVariant": "friction",
+    "draw_friction": "friction",
 }
 
 __getattr__ = lazy_getattr(__name__, _LAZY)
