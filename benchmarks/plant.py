@@ -1,8 +1,9 @@
 """Plant benchmark of :class:`~visalign_opt.sim.StagePlant`.
 
-Wall time per simulated second at a 1 ms control period, energy drift and sub-step refinement
-error. The MuJoCo peer row needs ``mujoco`` (test extra); without it the row says
-"not installed" and the rest runs.
+Wall time per simulated second at a 1 ms control period (today's Karnopp–Stribeck friction and
+the LuGre law, alone and as a member of the Monte-Carlo friction family), energy drift and
+sub-step refinement error. The MuJoCo peer row needs ``mujoco`` (test extra); without it the
+row says "not installed" and the rest runs.
 
 Run ``python benchmarks/plant.py [--json PATH] [--fast]`` or, from a source checkout,
 ``visalign bench plant``; writes ``results/plant_benchmark.json`` by default.
@@ -21,7 +22,7 @@ from _common import cli_main, parse_args
 
 from visalign_opt.pose import Pose2D
 from visalign_opt.reporting import markdown_table, write_json
-from visalign_opt.sim import PlantParams, StagePlant
+from visalign_opt.sim import PlantParams, StagePlant, draw_friction
 from visalign_opt.stage import paper_stage
 
 DEFAULT_JSON = "results/plant_benchmark.json"
@@ -68,6 +69,9 @@ def speed_rows(fast: bool) -> list[dict]:
         "3 axes (X unpowered)": StagePlant(stage, PlantParams.three_axis()),
         "backlash 2 µm": StagePlant(stage, PlantParams(backlash=2e-6)),
         "frictionless": StagePlant(stage, PlantParams(**FRICTIONLESS)),
+        "LuGre friction": StagePlant(stage, PlantParams(friction_law="lugre")),
+        "LuGre, spread ±30 %, asymmetry, ripple": StagePlant(
+            stage, draw_friction(0, lugre_share=1.0).apply(PlantParams())),
         "sub-step / 4": StagePlant(stage, substep=StagePlant(stage).substep / 4),
     }
     _wall_per_sim_second(variants["default (4 axes, friction on)"], 0.01, closed_loop=False)
@@ -83,6 +87,13 @@ def speed_rows(fast: bool) -> list[dict]:
                          "step_us": wall * 1e6 * DT, "per_substep_ns": wall * 1e9 * DT / n_sub})
     rows.append(_mujoco_row(seconds, repeats))
     return rows
+
+
+def lugre_cost_ratio(speed: list[dict]) -> dict[str, float]:
+    """Wall time of the LuGre plant over the Stribeck (default) one, per loop."""
+    wall = {(r["case"], r["loop"]): r.get("wall_s") for r in speed}
+    return {loop: wall[("LuGre friction", loop)] / wall[("default (4 axes, friction on)", loop)]
+            for loop in ("open", "PD")}
 
 
 def _mujoco_row(seconds: float, repeats: int) -> dict:
@@ -153,7 +164,8 @@ def refinement(fast: bool) -> list[dict]:
     for label, params, scale in (
             ("conservative", PlantParams(**FRICTIONLESS, limb_damping_ratio=0.0), 0.3),
             ("frictionless, damped", PlantParams(**FRICTIONLESS), 0.3),
-            ("friction on", PlantParams(), 1.0)):
+            ("friction on", PlantParams(), 1.0),
+            ("friction on, LuGre", PlantParams(friction_law="lugre"), 1.0)):
         a, b, c = (_trajectory(params, h / d, scale, n) for d in (1, 2, 4))
         e1, e2 = float(np.abs(a - b).max()), float(np.abs(b - c).max())
         rows.append({"case": label, "seconds": n * DT, "err_h_vs_h2_m": e1,
@@ -166,7 +178,8 @@ def run(fast: bool = False) -> dict:
     """Run all parts; return the results dict."""
     speed = speed_rows(fast)
     default = next(r for r in speed if r["case"].startswith("default") and r["loop"] == "open")
-    return {"speed": speed, "energy": energy_drift(fast), "refinement": refinement(fast),
+    return {"speed": speed, "lugre_cost_ratio": lugre_cost_ratio(speed),
+            "energy": energy_drift(fast), "refinement": refinement(fast),
             "wall_per_sim_second": default["wall_s"], "target_wall_per_sim_second":
             TARGET_WALL_PER_SIM_S, "meets_target": default["wall_s"] <= TARGET_WALL_PER_SIM_S,
             "substep_s": StagePlant().substep, "fast": fast}
@@ -192,6 +205,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                                              "err_h2_vs_h4_m", "order", "motion_m"],
                          ["plant", "span [s]", "max Δ(h, h/2) [m]", "max Δ(h/2, h/4) [m]",
                           "order", "motion [m]"]))
+    ratio = res["lugre_cost_ratio"]
+    print(f"\nLuGre / Stribeck plant cost: {ratio['open']:.2f}× open loop, "
+          f"{ratio['PD']:.2f}× under the PD loop")
     verdict = "meets" if res["meets_target"] else "MISSES"
     print(f"\n1 s of stage time at 1 ms: {res['wall_per_sim_second'] * 1e3:.1f} ms wall "
           f"({verdict} the ≤ {TARGET_WALL_PER_SIM_S * 1e3:.0f} ms target)")

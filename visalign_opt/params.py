@@ -13,7 +13,7 @@ Friction (DESIGN §5, §6d). Two laws, chosen by ``friction_law``:
   sign(v)·g(v) + σ2·v with the Stribeck curve g(v) = F_c + (F_s − F_c)·exp(−(v/v_s)²); one at
   rest stays exactly at rest while its net force is within ±F_s.
 * ``"lugre"``: the LuGre model (Canudas de Wit, Olsson, Åström, Lischinsky 1995) with a bristle
-  deflection z per carriage: ż = v − σ0·|v|·z / g(v), F = σ0·z + σ1·ż + σ2·v. At steady
+  deflection z per carriage: ``ż = v − σ0·|v|·z / g(v)``, ``F = σ0·z + σ1·ż + σ2·v``. At steady
   sliding it is the same Stribeck curve; below breakaway the carriage pre-slides like a
   hysteretic spring of initial stiffness σ0 over about g/σ0 (0.5–0.7 µm by default), and the
   force lags a changing velocity (frictional lag).
