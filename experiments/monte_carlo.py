@@ -55,6 +55,11 @@ def main(argv=None) -> int:
     parser.add_argument("--perturbed", action="store_true",
                         help="each world's plant also off the model: limb stiffness and "
                              "friction x0.5-2, masses x0.7-1.3")
+    parser.add_argument("--friction-family", action="store_true",
+                        help="each world's guides also a member of the friction family: "
+                             "Karnopp-Stribeck or LuGre (pre-sliding), per-carriage spread "
+                             "+-30 %%, direction asymmetry, position ripple "
+                             "(visalign_opt.sim.friction.draw_friction)")
     parser.add_argument("--commissioned", action="store_true",
                         help="every machine commissioned first: the controllers position by "
                              "the stage size a known rotation measured on it "
@@ -68,7 +73,8 @@ def main(argv=None) -> int:
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     n = 3 if is_fast(args.fast) else args.n
-    scenarios = random_scenarios(n, args.seed, perturbed=args.perturbed)
+    scenarios = random_scenarios(n, args.seed, perturbed=args.perturbed,
+                                 friction_family=args.friction_family)
     if args.commissioned:
         scenarios = [replace(s, name=f"{s.name}c", commissioned=True) for s in scenarios]
     items = [(s.to_dict(), c) for s in scenarios for c in args.controllers]
@@ -97,7 +103,9 @@ def main(argv=None) -> int:
     print(f"\n{len(items)} runs in {wall:.1f} s of wall time (runs finished earlier and "
           "resumed from the results file cost nothing)")
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
-                           "perturbed": args.perturbed, "commissioned": args.commissioned,
+                           "perturbed": args.perturbed,
+                           "friction_family": args.friction_family,
+                           "commissioned": args.commissioned,
                            "wall_s": wall,
                            "engine": (f"dask:{args.scheduler}" if args.scheduler
                                       else "ray" if args.backend == "ray"

@@ -28,3 +28,26 @@ def test_random_scenarios_reproducible_and_in_range():
     for s in a:
         assert abs(s.dx) <= 1e-3 and abs(s.dy) <= 1e-3 and abs(s.dphi) <= np.radians(0.5)
         assert marks_in_view(s)
+
+
+def test_friction_family_worlds():
+    """The friction family changes only the guides, and reaches the set-up's true plant.
+
+    Both laws are drawn, the rest of each world is kept and the JSON form round-trips.
+    """
+    from dataclasses import replace
+
+    from visalign_opt.scenarios import build_setup
+    from visalign_opt.sim.friction import FrictionVariant
+
+    plain = random_scenarios(40, seed=2, perturbed=True)
+    family = random_scenarios(40, seed=2, perturbed=True, friction_family=True)
+    assert {s.friction.law for s in family} == {"stribeck", "lugre"}
+    assert all(p.friction == FrictionVariant() for p in plain)
+    for p, f in zip(plain, family, strict=True):
+        assert replace(f, name=p.name, friction=FrictionVariant()) == p
+        assert Scenario.from_dict(f.to_dict()) == f
+    lugre = next(s for s in family if s.friction.law == "lugre")
+    plant = build_setup(lugre, "qp4").plant
+    assert plant.params.friction_law == "lugre"
+    assert np.allclose(plant.params.coulomb_scale, lugre.friction.coulomb, rtol=0, atol=0)

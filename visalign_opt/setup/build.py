@@ -49,7 +49,7 @@ def plant_params(scenario: Scenario, controller: str | ControllerRecipe
                    platform_inertia=nominal.platform_inertia * scenario.platform_mass_scale,
                    carriage_mass=nominal.carriage_mass * scenario.carriage_mass_scale,
                    backlash=scenario.backlash)
-    return nominal, true
+    return nominal, scenario.friction.apply(true)
 
 
 def scene_cameras(scenario: Scenario) -> tuple[tuple[Any, ...], tuple[Any, ...]]:

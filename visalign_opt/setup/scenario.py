@@ -18,6 +18,7 @@ from .._validate import as_array, finite, integer, positive
 from .._validate import seed as _seed
 from ..exceptions import ParameterError
 from ..pose import Pose2D
+from ..sim.friction import FrictionVariant, draw_friction
 from .tuning import TUNING, _vector
 
 #: the paper's Fig. 14 rotation: h(cos φ + sin φ − 1)/2 = −617.6 µm at h = 0.15 m
@@ -64,6 +65,11 @@ class Scenario:
             (:func:`~visalign_opt.scenarios.commission`,
             :func:`~visalign_opt.loop.commissioning.calibrate_stage_size`) instead of the
             drawing's.
+        friction: how the true plant's guides differ from the nominal friction beyond
+            ``friction_scale``: the law (Karnopp–Stribeck or LuGre with pre-sliding),
+            per-carriage factors, direction asymmetry, position ripple
+            (:class:`~visalign_opt.sim.friction.FrictionVariant`; a dict of its
+            ``to_dict`` is accepted). The default changes nothing.
     """
 
     name: str = "nominal"
@@ -88,6 +94,7 @@ class Scenario:
     qp_preload: float = 0.0
     seed: int = 0
     commissioned: bool = False
+    friction: FrictionVariant = FrictionVariant()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
@@ -110,6 +117,7 @@ class Scenario:
         if seed is None:  # a scenario's noise is always seeded
             raise ParameterError("seed must be an integer >= 0, got None", name="seed")
         object.__setattr__(self, "seed", seed)
+        object.__setattr__(self, "friction", FrictionVariant.from_dict(self.friction))
 
     @classmethod
     def from_dict(cls, data: Any) -> Scenario:
@@ -136,7 +144,9 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
-        return asdict(self)
+        data = asdict(self)
+        data["friction"] = self.friction.to_dict()
+        return data
 
 
 STANDARD_SCENARIOS: tuple[Scenario, ...] = (
@@ -181,13 +191,18 @@ def marks_in_view(scenario: Scenario, marks: Any = None) -> bool:
                 and np.all(off[:, 1] <= HALF_FOV[1] - FOV_MARGIN))
 
 
-def random_scenarios(n: int, seed: int = 0, *, perturbed: bool = False) -> list[Scenario]:
+def random_scenarios(n: int, seed: int = 0, *, perturbed: bool = False,
+                     friction_family: bool = False) -> list[Scenario]:
     """``n`` random worlds: misalignment ±1 mm, ±0.5°; geometry errors; friction spread.
 
     Worlds that put a mark out of the cameras' view are redrawn (see :func:`marks_in_view`).
     With ``perturbed`` each world's plant also differs from the controller's model: limb
     stiffness and friction ×0.5–2 (log-uniform), platform and carriage masses ×0.7–1.3 — the
-    same worlds otherwise (the extra draws come from their own generator).
+    same worlds otherwise (the extra draws come from their own generator). With
+    ``friction_family`` each world's guides also get a member of the friction family
+    (:func:`~visalign_opt.sim.friction.draw_friction`: Karnopp–Stribeck or LuGre with
+    pre-sliding, half each; per-carriage spread ±30 % of every parameter, direction asymmetry,
+    position ripple), again from a generator of its own, so the worlds are otherwise the same.
 
     Raises:
         ParameterError: ``n`` not an integer >= 0, or ``seed`` not an integer >= 0.
@@ -215,6 +230,10 @@ def random_scenarios(n: int, seed: int = 0, *, perturbed: bool = False) -> list[
                     stiffness_scale=float(2.0 ** plant_rng.uniform(-1.0, 1.0)),
                     platform_mass_scale=float(plant_rng.uniform(0.7, 1.3)),
                     carriage_mass_scale=float(plant_rng.uniform(0.7, 1.3)))
+            if friction_family:
+                candidate = replace(
+                    candidate, name=f"{candidate.name}f", friction=draw_friction(
+                        np.random.default_rng(None if base is None else [base, 2, i])))
             out.append(candidate)
     return out
 
