@@ -15,8 +15,9 @@ import pytest
 
 from visalign_opt import paper_stage
 from visalign_opt.control import RedundantQPController
-from visalign_opt.control.controllers.relief import Phase
+from visalign_opt.control.controllers.relief import Phase, ReliefOptions
 from visalign_opt.control.reference import HoldReference, PoseQuintic
+from visalign_opt.exceptions import ParameterError
 from visalign_opt.loop import track
 from visalign_opt.params import PlantParams
 from visalign_opt.pose import Pose2D
@@ -104,3 +105,11 @@ def test_the_hold_after_alignment_runs_without_the_dither(hold):
         assert moved == 0.0
     else:  # the dither shakes the platform by far more than a count
         assert moved > 10 * COUNT
+
+
+@pytest.mark.parametrize("frequency", [1e-3, 3000.0])
+def test_a_dither_period_outside_2_to_1000_control_periods_is_refused(frequency):
+    """Below 4 Hz or above half the 4 kHz sampling rate: a ParameterError naming it."""
+    with pytest.raises(ParameterError, match="failed-drive dither"):
+        RedundantQPController(STAGE, failed=("X",),
+                              relief_options=ReliefOptions(frequency=frequency))

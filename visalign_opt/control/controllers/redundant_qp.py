@@ -39,7 +39,7 @@ import numpy as np
 from numba import njit
 
 from ..._validate import finite, positive
-from ...exceptions import ControlError
+from ...exceptions import ControlError, ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
@@ -101,6 +101,9 @@ STEADY_FORCE_MIN = 1.0
 
 #: velocity that smooths sign(v) in the kinetic-friction feed-forward [m/s]
 FRICTION_SMOOTHING = 1e-5
+
+#: the longest period of a failed-drive dither [control periods] (0.25 s at 0.25 ms)
+MAX_DITHER_PERIOD = 1000
 
 
 @njit(cache=True)
@@ -252,7 +255,12 @@ class RedundantQPController(ControllerBase):
         #: platform), None without that dither
         self._pose_mean: PeriodMean | None = None
         if self.failed_drive_dither:
-            period = max(1, round(1.0 / (options.frequency * self.dt)))  # [control periods]
+            period = round(1.0 / (options.frequency * self.dt))  # [control periods]
+            if not 2 <= period <= MAX_DITHER_PERIOD:
+                raise ParameterError(
+                    f"relief frequency {options.frequency:g} Hz gives a failed-drive dither of "
+                    f"{period} control periods; it must be 2 to {MAX_DITHER_PERIOD} (at most "
+                    "half the sampling rate)", name="relief_options", value=options.frequency)
             self._relief = InternalForceRelief(
                 replace(options, frequency=1.0 / (period * self.dt),
                         settle_decay=options.moving_decay),
