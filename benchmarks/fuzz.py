@@ -59,9 +59,10 @@ ROOT = Path(__file__).resolve().parents[1]
 TIME_LIMIT = 10.0  # [s] per call
 HARD_LIMIT = 60.0  # [s] a Python-level call is interrupted after this long
 
-HANDLED, FOREIGN, NONFINITE, SILENT, SLOW = ("handled", "foreign exception", "NaN/inf output",
-                                             "silent pass", "over 10 s")
-CATEGORIES = (HANDLED, FOREIGN, NONFINITE, SILENT, SLOW)
+HANDLED, FOREIGN, NONFINITE, SILENT, SLOW, REFUSED = (
+    "handled", "foreign exception", "NaN/inf output", "silent pass", "over 10 s",
+    "valid refused")
+CATEGORIES = (HANDLED, FOREIGN, NONFINITE, SILENT, SLOW, REFUSED)
 nan, inf = float("nan"), float("inf")
 
 
@@ -74,11 +75,13 @@ class Case:
         label: what is called with what.
         call: the call; for command lines it returns ``(exit status, stdout, stderr)``.
         expect: ``"error"`` (a bad input: must raise a library error), ``"any"`` (an odd but
-            acceptable input: a library error or a valid finite result), ``"not_ok"`` (a
+            acceptable input: a library error or a valid finite result), ``"valid"`` (a valid
+            unusual input: a valid finite result, an error is a refusal), ``"not_ok"`` (a
             detection that must not be ``ok``), ``"cli"`` (a command line: see ``codes``).
         check: for a returned result, a reason why it is not valid (None: valid).
         codes: accepted exit statuses of a command line.
         debug: the command line was given ``--debug`` (a traceback is then expected).
+        kind: for a generated case, the kind of its value (see :mod:`_signatures`).
     """
 
     area: str
@@ -88,6 +91,7 @@ class Case:
     check: Callable[[Any], str | None] | None = None
     codes: tuple[int, ...] = (2,)
     debug: bool = False
+    kind: str = ""
 
 
 class _Timeout(BaseException):
@@ -154,6 +158,8 @@ def run_case(case: Case) -> tuple[str, str, float]:
             return FOREIGN, f"{type(err).__name__} escaped: {err}", elapsed
         return (*_classify_cli(case, *out), elapsed)
     if err is not None:
+        if isinstance(err, VisalignError) and case.expect == "valid":
+            return REFUSED, f"{type(err).__name__}: {_clip(err)}", elapsed
         if isinstance(err, VisalignError):
             return HANDLED, f"{type(err).__name__}", elapsed
         return FOREIGN, f"{type(err).__name__}: {_clip(err)}", elapsed
@@ -1385,15 +1391,37 @@ def subprocess_cases(tmp: Path) -> Iterator[Case]:
         yield Case("subprocess", label[:120], call, "cli", codes=codes, debug="--debug" in argv)
 
 
+# -- generated from the signatures ----------------------------------------------------------------
+def signature_cases(tmp: Path) -> tuple[list[Case], dict[str, Any]]:
+    """The cases :mod:`_signatures` derives from the public signatures, and its coverage."""
+    from _signatures import Pool, generate
+
+    generated, coverage = generate(Pool(tmp))
+    cases = [Case("signature", f"{g.entry}({g.parameter}={g.bad.label})", g.call, g.bad.expect,
+                  kind=g.bad.kind) for g in generated]
+    return cases, coverage
+
+
 # -- the run ---------------------------------------------------------------------------------------
-def all_cases(tmp: Path, rng: np.random.Generator, fast: bool) -> list[Case]:
-    """Every case, in a fixed order (``fast``: every fourth, and no real processes)."""
-    cases = list(api_cases(tmp, rng)) + list(cli_cases(tmp))
+def all_cases(tmp: Path, rng: np.random.Generator, fast: bool,
+              part: str = "all") -> tuple[list[Case], dict[str, Any]]:
+    """Every case, in a fixed order (``fast``: every fourth, and no real processes).
+
+    ``part``: ``"all"``, ``"hand"`` (the hand-made cases) or ``"signature"`` (the generated
+    ones). Returns the cases and the signature coverage report (empty without them).
+    """
+    cases: list[Case] = []
+    coverage: dict[str, Any] = {}
+    if part in ("all", "hand"):
+        cases += list(api_cases(tmp, rng)) + list(cli_cases(tmp))
+    if part in ("all", "signature"):
+        generated, coverage = signature_cases(tmp)
+        cases += generated
     if fast:
         cases = cases[::4]
-    else:
+    elif part in ("all", "hand"):
         cases += list(subprocess_cases(tmp))
-    return cases
+    return cases, coverage
 
 
 def summarise_runs(runs: list[tuple[Case, str, str, float]], tmp: str = "") -> dict[str, Any]:
@@ -1416,10 +1444,21 @@ def summarise_runs(runs: list[tuple[Case, str, str, float]], tmp: str = "") -> d
     failures = [{"area": c.area, "label": clean(c.label), "category": cat,
                  "detail": clean(detail), "seconds": round(t, 3)}
                 for c, cat, detail, t in runs if cat != HANDLED]
+    generated = [r for r in runs if r[0].kind]
+    by_kind = {k: counts([r for r in generated if r[0].kind == k])
+               for k in sorted({r[0].kind for r in generated})}
+    by_entry = {e: counts([r for r in generated if _entry(r[0]) == e])
+                for e in sorted({_entry(r[0]) for r in generated})}
     return {"counts": counts(runs), "by_area": by_area, "n_target": len(runs),
+            "signature": {"n": len(generated), "by_kind": by_kind, "by_entry": by_entry},
             "failures": failures,
             "slowest": sorted(({"label": clean(c.label), "seconds": round(t, 3)}
                                for c, _, _, t in runs), key=lambda d: -d["seconds"])[:5]}
+
+
+def _entry(case: Case) -> str:
+    """The entry point of a generated case (its label up to the parenthesis)."""
+    return case.label.split("(", 1)[0]
 
 
 @cli_main("fuzz.py")
@@ -1429,6 +1468,7 @@ def main(argv: list[str] | None = None) -> int:
 
     extra = argparse.ArgumentParser(add_help=False)
     extra.add_argument("--seed", type=int, default=0)
+    extra.add_argument("--part", choices=("all", "hand", "signature"), default="all")
     known, rest = extra.parse_known_args(argv)
     args = parse_args(__doc__.splitlines()[0] if __doc__ else "", rest,
                       default_json=DEFAULT_JSON)
@@ -1438,7 +1478,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="visalign_fuzz_") as folder:
         tmp = Path(folder)
-        cases = all_cases(tmp, rng, args.fast)
+        cases, coverage = all_cases(tmp, rng, args.fast, known.part)
         runs = []
         for case in cases:
             cat, detail, seconds = run_case(case)
@@ -1450,13 +1490,24 @@ def main(argv: list[str] | None = None) -> int:
     print(f"## Fuzz run: {result['n_target']} inputs (seed {known.seed}"
           f"{', fast' if args.fast else ''}, {elapsed:.0f} s)\n")
     print(markdown_table(rows, ["area", *CATEGORIES]))
+    sig = result["signature"]
+    if sig["n"]:
+        print(f"\n## Generated from the signatures: {sig['n']} inputs over "
+              f"{len(sig['by_entry'])} entry points ({coverage.get('parameters', 0)} parameters)"
+              "\n")
+        print(markdown_table([{"kind": k, **c} for k, c in sig["by_kind"].items()],
+                             ["kind", *CATEGORIES]))
+        if coverage.get("broken"):
+            print("\nEntries without a valid call (not fuzzed): "
+                  + ", ".join(sorted(coverage["broken"])))
     if result["failures"]:
         print("\n## Failures\n")
         print(markdown_table(result["failures"], ["area", "label", "category", "detail"]))
     met = all(result["counts"][c] == 0 for c in CATEGORIES if c != HANDLED)
     write_json(args.json or (FAST_JSON if args.fast else DEFAULT_JSON),
                {"benchmark": "fuzz", "seed": known.seed, "fast": args.fast,
-                "elapsed_s": elapsed, "target_met": met, **result})
+                "elapsed_s": elapsed, "target_met": met, **result,
+                "signature_coverage": coverage})
     return 0 if met else 1
 
 

@@ -14,6 +14,12 @@ from deep inside. The policy:
   complex number or ``None``;
 - integers and seeds: an integral number (not a bool and not a float such as ``2.0``); a seed
   is ``None`` or an integer >= 0, a random generator a :class:`numpy.random.Generator` or seed;
+- switches: a bool (see :func:`flag`); counts: an integer in a range (:func:`count`); times:
+  a finite number (:func:`instant`);
+- library objects: an instance of the expected class (:func:`as_stage`,
+  :func:`as_plant_params`, :func:`as_pose`, :func:`as_limits`, :func:`as_reference`, or
+  :func:`as_instance` for any other), so that a dict, None or another class is refused by
+  name and not at its first attribute;
 - output paths: checked before any work starts (see :func:`output_path`).
 """
 
@@ -82,6 +88,8 @@ def as_array(
         if raw.dtype.kind in NUMERIC_KINDS and _holds_bool(value):  # numpy made them ints
             raise InputError(f"{name} must be real numbers (integer or float), got boolean "
                              f"values {_describe(value)}", name=name)
+    if raw.dtype.kind == "O":
+        raw = _plain_numbers(raw, value, name)
     kind = raw.dtype.kind
     if kind not in NUMERIC_KINDS:
         what = _KIND_NAMES.get(kind, str(raw.dtype))
@@ -103,6 +111,19 @@ def as_array(
     return arr
 
 
+def _plain_numbers(raw: np.ndarray, value: Any, name: str) -> np.ndarray:
+    """An object array of plain real numbers as float64 (anything else is refused)."""
+    flat = raw.ravel()
+    if all(isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_) for v in flat):
+        try:
+            return flat.astype(float).reshape(raw.shape)
+        except OverflowError as err:  # an int beyond the float range
+            raise InputError(f"{name} holds a number beyond the float range", name=name) from err
+    what = "" if isinstance(value, np.ndarray) else f" {_describe(value)}"
+    raise InputError(f"{name} must be real numbers (integer or float), got object values{what}",
+                     name=name)
+
+
 def _holds_bool(value: Any, depth: int = 0) -> bool:
     """True when a (nested) list or tuple holds a bool (numpy would convert it to 0 or 1)."""
     if isinstance(value, bool | np.bool_):
@@ -117,16 +138,21 @@ def _holds_bool(value: Any, depth: int = 0) -> bool:
 def as_points(value: Any, name: str, dim: int = 2) -> tuple[np.ndarray, bool]:
     """Points as an (N, dim) float array and whether a single point of shape (dim,) was given.
 
+    No points (an empty list, or an array of shape (0, dim)) is valid: numpy's convention,
+    empty in, empty out.
+
     Raises:
-        InputError: not a finite, non-empty (dim,) or (N, dim) array of real numbers.
+        InputError: not a finite (dim,) or (N, dim) array of real numbers.
     """
+    if isinstance(value, list | tuple) and not value:
+        return np.zeros((0, dim)), False
     if isinstance(value, np.ndarray) and value.ndim == 1:
         return as_array(value, name, (dim,)).reshape(1, dim), True
     if isinstance(value, list | tuple) and value and all(
             isinstance(v, numbers.Real) or (isinstance(v, np.ndarray) and v.ndim == 0)
             for v in value):
         return as_array(value, name, (dim,)).reshape(1, dim), True
-    return as_array(value, name, (None, dim)), False
+    return as_array(value, name, (None, dim), allow_empty=True), False
 
 
 def real(value: object, name: str) -> float:
@@ -216,6 +242,103 @@ def integer(value: object, name: str, *, minimum: int | None = None,
         raise ParameterError(f"{name} must be an integer {' and '.join(s for s in (lo, hi) if s)}"
                              f", got {value!r}", name=name, value=value)
     return v
+
+
+def count(value: object, name: str, *, minimum: int = 1, maximum: int = 10**7) -> int:
+    """A number of samples, steps or repetitions: an integer in [minimum, maximum].
+
+    The upper bound keeps a count from asking for more memory than the machine has.
+    """
+    return integer(value, name, minimum=minimum, maximum=maximum)
+
+
+def instant(value: object, name: str = "t") -> float:
+    """A time [s]: a finite real number (see :func:`real`), else :class:`ParameterError`."""
+    return finite(value, name)
+
+
+def flag(value: object, name: str) -> bool:
+    """A yes/no switch: a Python or numpy bool, else :class:`ParameterError`.
+
+    ``1``, ``"yes"`` or a list are refused: a switch given something else is a mistake the
+    caller should hear about, not a truthiness to guess.
+    """
+    if not isinstance(value, bool | np.bool_):
+        raise ParameterError(f"{name} must be True or False, got {_describe(value)}", name=name,
+                             value=value)
+    return bool(value)
+
+
+def as_instance(value: object, cls: type | tuple[type, ...], name: str, *,
+             optional: bool = False) -> Any:
+    """``value`` if it is an instance of ``cls`` (or None with ``optional``), else raise.
+
+    The check the typed arguments get at the entry, so that a dict, None or an object of
+    another class is refused by name instead of failing at its first attribute.
+
+    Raises:
+        ParameterError: not an instance of ``cls``.
+    """
+    if optional and value is None:
+        return None
+    if not isinstance(value, cls):
+        names = " or ".join(c.__name__ for c in (cls if isinstance(cls, tuple) else (cls,)))
+        raise ParameterError(f"{name} must be a {names}{' or None' if optional else ''}, got "
+                             f"{_describe(value)}", name=name, value=value)
+    return value
+
+
+def as_stage(value: object, name: str = "stage", *, limbs: int | None = None) -> Any:
+    """A :class:`~visalign_opt.stage.Stage` (with ``limbs`` limbs when given), else raise."""
+    from .stage.kinematics import Stage
+
+    st = as_instance(value, Stage, name)
+    if limbs is not None and st.n_limbs != limbs:
+        raise ParameterError(f"{name} must have {limbs} limbs, got {st.n_limbs}", name=name,
+                             value=value)
+    return st
+
+
+def as_plant_params(value: object, name: str = "params", *, optional: bool = False) -> Any:
+    """A :class:`~visalign_opt.params.PlantParams` (or None with ``optional``), else raise."""
+    from .params import PlantParams
+
+    return as_instance(value, PlantParams, name, optional=optional)
+
+
+def as_pose(value: object, name: str = "pose", *, optional: bool = False) -> Any:
+    """A :class:`~visalign_opt.pose.Pose2D` (or None with ``optional``), else raise."""
+    from .pose import Pose2D
+
+    return as_instance(value, Pose2D, name, optional=optional)
+
+
+def as_limits(value: object, name: str = "limits") -> Any:
+    """A :class:`~visalign_opt.control.trajectory.KinematicLimits`, else raise."""
+    from .control.trajectory.limits import KinematicLimits
+
+    return as_instance(value, KinematicLimits, name)
+
+
+def as_reference(value: object, name: str = "reference") -> Any:
+    """Something a controller can follow (the ``Reference`` protocol), else raise."""
+    from .control.reference import Reference
+
+    if not isinstance(value, Reference):
+        raise InputError(f"{name} must implement the Reference protocol (duration, sample(t)),"
+                         f" got {_describe(value)}", name=name)
+    return value
+
+
+def stroke_limit(value: object, st: Any, name: str = "stroke") -> float:
+    """The joint stroke a move may use, ±[m]: None (the stage's full stroke) or (0, stroke].
+
+    One number shared by the planner, the references and the controller (its
+    ``usable_stroke``), so that a move beyond it is refused once, by the first to see it.
+    """
+    if value is None:
+        return float(st.stroke)
+    return in_range(value, name, 0.0, float(st.stroke), lo_open=True)
 
 
 def seed(value: object, name: str = "seed") -> int | None:
@@ -324,5 +447,7 @@ def write_text(path: Path, text: str, name: str) -> None:
                          name=name) from err
 
 
-__all__ = ["MAX_SEED", "NUMERIC_KINDS", "as_array", "as_points", "choice", "finite", "in_range",
-           "integer", "output_path", "positive", "real", "rng", "seed", "write_text"]
+__all__ = ["MAX_SEED", "NUMERIC_KINDS", "as_array", "as_instance", "as_limits",
+           "as_plant_params", "as_points", "as_pose", "as_reference", "as_stage", "choice",
+           "count", "finite", "flag", "in_range", "instant", "integer", "output_path",
+           "positive", "real", "rng", "seed", "stroke_limit", "write_text"]

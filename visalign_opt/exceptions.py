@@ -133,6 +133,22 @@ class TrajectoryInfeasible(ControlError):
         self.diagnostics = diagnostics
 
 
+class StrokeInfeasible(TrajectoryInfeasible, StrokeError):
+    """A move whose end is beyond the (usable) stroke, refused by the planner.
+
+    Both a :class:`TrajectoryInfeasible` (the planner's failure) and a :class:`StrokeError`
+    (its cause, with ``joints``, ``q``, ``excess`` and ``limit``), so that a move is refused
+    once, by the first of planner, reference and controller to see it, with the error the
+    controller's ``reset`` would give.
+    """
+
+    def __init__(self, message: str, *, joints: tuple[str, ...] = (), q: Any = None,
+                 excess: tuple[float, ...] = (), limit: float | None = None,
+                 diagnostics: Any = None) -> None:
+        StrokeError.__init__(self, message, joints=joints, q=q, excess=excess, limit=limit)
+        self.diagnostics = diagnostics
+
+
 class SimulationError(VisalignError):
     """The simulator hit a state it cannot integrate (diverged, non-finite input)."""
 

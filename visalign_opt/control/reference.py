@@ -7,11 +7,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from .._validate import as_array, as_pose, as_stage, instant, positive, stroke_limit
 from ..pose import Pose2D
 from ..stage import Stage
 
@@ -56,11 +58,29 @@ class Reference(Protocol):
 
 
 class HoldReference:
-    """A constant pose held forever (duration 0)."""
+    """A constant pose held forever (duration 0).
 
-    def __init__(self, stage: Stage, pose: Pose2D | None = None) -> None:
-        pose = Pose2D() if pose is None else pose
+    Args:
+        stage: the stage (its IK).
+        pose: the pose held; default home.
+        stroke: the usable stroke the pose must be within, ±[m] (a controller's
+            ``usable_stroke``: the pose is then refused here, not at the controller's
+            ``reset``); default the stage's stroke.
+
+    Raises:
+        ParameterError: ``stage`` not a Stage, ``pose`` not a Pose2D, ``stroke`` not in
+            (0, stage.stroke].
+        StrokeError: the pose beyond the stroke.
+    """
+
+    def __init__(self, stage: Stage, pose: Pose2D | None = None, *,
+                 stroke: float | None = None) -> None:
+        stage = as_stage(stage)
+        pose = Pose2D() if pose is None else as_pose(pose)
+        limit = stroke_limit(stroke, stage)
         q = stage.inverse(pose)
+        if limit < stage.stroke:
+            stage.check_stroke(q, limit=limit)
         zeros3, zeros4 = np.zeros(3), np.zeros(stage.n_limbs)
         self._sample = TrajectorySample(0.0, pose, zeros3, zeros3, q, zeros4, zeros4, zeros4)
 
@@ -70,7 +90,9 @@ class HoldReference:
         return 0.0
 
     def sample(self, t: float) -> TrajectorySample:
-        """The held pose; ``t`` is ignored."""
+        """The held pose at any finite time ``t`` [s]."""
+        if type(t) is not float:
+            instant(t, "t")
         return self._sample
 
 
@@ -90,10 +112,10 @@ class PoseQuintic:
     """
 
     def __init__(self, stage: Stage, start: Pose2D, goal: Pose2D, duration: float) -> None:
-        self.stage = stage
-        self._p0 = start.as_array()
-        self._dp = goal.as_array() - self._p0
-        self._duration = float(duration)
+        self.stage = as_stage(stage)
+        self._p0 = as_array(as_pose(start, "start").as_array(), "start", (3,))
+        self._dp = as_array(as_pose(goal, "goal").as_array(), "goal", (3,)) - self._p0
+        self._duration = positive(duration, "duration")
 
     @property
     def duration(self) -> float:
@@ -102,6 +124,8 @@ class PoseQuintic:
 
     def sample(self, t: float) -> TrajectorySample:
         """The reference at ``t`` [s], held after the end."""
+        if type(t) is not float or not math.isfinite(t):
+            t = instant(t, "t")
         T = self._duration
         tau = min(max(t / T, 0.0), 1.0)
         s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..._validate import as_array, finite, positive
+from ..._validate import as_array, as_plant_params, as_stage, finite, flag, positive
 from ...exceptions import AllocationInfeasible, InputError, ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -65,6 +65,7 @@ from .problem import (
     AllocationResult,
     Constraint,
     Objective,
+    failure_numbers,
 )
 
 # bit of RedundantAllocator._changed, beside CHANGED_H/CHANGED_G: the backend last solved the
@@ -163,13 +164,12 @@ class RedundantAllocator:
                  velocity_limit: float | None = None, strict: bool = False,
                  time_limit: float | None = None,
                  solver_settings: dict[str, Any] | None = None) -> None:
-        if not isinstance(stage, Stage) or stage.n_limbs != 4:
-            raise ParameterError("the allocator needs a 4-limb Stage", name="stage")
-        params = PlantParams() if params is None else params
+        stage = as_stage(stage, limbs=4)
+        params = PlantParams() if params is None else as_plant_params(params)
         self.stage = stage
         self.params = params
         self.dt = positive(dt, "dt")
-        self.strict = bool(strict)
+        self.strict = flag(strict, "strict")
         self.failed = _failed_indices(failed, stage.names)
         reserve = positive(reserve, "reserve", allow_zero=True)
         umax = params.force_limit - reserve
@@ -573,11 +573,11 @@ class RedundantAllocator:
             status = STATUS_SOLVER_FAILED
             detail += ", but the rows do admit a u within the force bounds (active-set check)"
         residual = np.empty(3)
-        active = np.empty(8, dtype=np.bool_)
-        internal, limited, _ = post_kernel(u, d.jac, d.n, d.wrench, d.G, d.bl, d.bu, residual,
-                                           active)
-        result = AllocationResult(False, u, residual, internal, active, _clock() - t0, status,
-                                  limited, _SAFE_NAMES[stage & SAFE_STAGE_MASK], detail)
+        active = np.zeros(8, dtype=np.bool_)
+        _, limited, _ = post_kernel(u, d.jac, d.n, d.wrench, d.G, d.bl, d.bu, residual, active)
+        result = AllocationResult(False, u, *failure_numbers(d.jac, d.n, d.wrench, u), active,
+                                  _clock() - t0, status, limited,
+                                  _SAFE_NAMES[stage & SAFE_STAGE_MASK], detail)
         if self.strict:
             raise AllocationInfeasible(
                 f"allocation not found ({status}): {detail}; use strict=False to apply the safe "

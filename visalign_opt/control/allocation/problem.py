@@ -106,10 +106,10 @@ class AllocationResult:
     Attributes:
         found: a verified solution of the full QP (all constraints).
         u: motor forces [N], shape (4,); always finite and within the force bounds.
-        wrench_residual: Jᵀu − w* [N, N, N·m], shape (3,) (NaN where the request was not
-            finite).
-        internal_force: nᵀu, the internal component of the commanded forces [N] (NaN where
-            the pose was not finite).
+        wrench_residual: Jᵀu − w* [N, N, N·m], shape (3,); None when it is not a number
+            (a request that was not finite).
+        internal_force: nᵀu, the internal component of the commanded forces [N]; None when
+            it is not a number (a pose that was not finite). A result never holds NaN.
         active: which constraints are at a bound, shape (4 + m,): force bounds, then rows.
         solve_time: wall time of the solver call(s) and checks [s].
         status: ``"optimal"`` (found), or why not: ``"nonfinite_input"`` (NaN, inf or complex
@@ -135,8 +135,8 @@ class AllocationResult:
 
     found: bool
     u: np.ndarray
-    wrench_residual: np.ndarray
-    internal_force: float
+    wrench_residual: np.ndarray | None
+    internal_force: float | None
     active: np.ndarray
     solve_time: float
     status: str
@@ -145,7 +145,25 @@ class AllocationResult:
     detail: str = ""
 
 
+def failure_numbers(jac: np.ndarray, n: np.ndarray, wrench: np.ndarray,
+                    u: np.ndarray) -> tuple[np.ndarray | None, float | None]:
+    """(Jᵀu − w*, nᵀu) of the safe command ``u`` of a failed step, each None if not finite.
+
+    Args:
+        jac: J, shape (4, 3).
+        n: the unit internal mode, shape (4,).
+        wrench: the requested wrench [N, N, N·m], shape (3,).
+        u: the safe command [N], shape (4,) (finite).
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        residual = jac.T @ u - wrench
+        internal = float(n @ u)
+    return (residual if np.all(np.isfinite(residual)) else None,
+            internal if np.isfinite(internal) else None)
+
+
 __all__ = ["BIG", "CHANGED_ALL", "CHANGED_G", "CHANGED_H", "SAFE_BRAKING", "SAFE_EXACT",
            "SAFE_ZERO", "STATUSES", "STATUS_CONTRADICTORY", "STATUS_INFEASIBLE",
            "STATUS_NONFINITE", "STATUS_OPTIMAL", "STATUS_SOLVER_FAILED", "STATUS_UNVERIFIED",
-           "AllocationProblem", "AllocationResult", "Constraint", "Objective"]
+           "AllocationProblem", "AllocationResult", "Constraint", "Objective",
+           "failure_numbers"]

@@ -18,7 +18,16 @@ import math
 import numpy as np
 from numba import njit
 
-from ..._validate import as_array, positive, real
+from ..._validate import (
+    as_array,
+    as_plant_params,
+    as_reference,
+    as_stage,
+    flag,
+    instant,
+    positive,
+    real,
+)
 from ...exceptions import ControlError, InputError, ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -29,7 +38,7 @@ from ..reference import Reference
 
 def drive_delay(delay: object) -> int:
     """The drive's computation delay [periods] as an int, 0 or 1; a ParameterError otherwise."""
-    if isinstance(delay, bool) or delay not in (0, 1):
+    if isinstance(delay, bool) or not isinstance(delay, int | np.integer) or delay not in (0, 1):
         raise ParameterError(f"delay must be 0 or 1 periods, got {delay!r}", name="delay",
                              value=delay)
     return int(delay)
@@ -97,10 +106,8 @@ class ControllerBase:
 
     def __init__(self, stage: Stage, params: PlantParams | None, dt: float, *,
                  bandwidth: float, velocity_cutoff: float, settle_max: float) -> None:
-        if not isinstance(stage, Stage) or stage.n_limbs != 4:
-            raise ParameterError("controllers need a 4-limb Stage", name="stage")
-        self.stage = stage
-        self.params = PlantParams() if params is None else params
+        self.stage = as_stage(stage, limbs=4)
+        self.params = PlantParams() if params is None else as_plant_params(params)
         self.dt = positive(dt, "dt")
         self.bandwidth = positive(bandwidth, "bandwidth")
         cutoff = positive(velocity_cutoff, "velocity_cutoff")
@@ -128,10 +135,9 @@ class ControllerBase:
         return self.stage.stroke
 
     def _begin(self, reference: Reference, encoders: object, t: float) -> np.ndarray:
-        if not isinstance(reference, Reference):
-            raise InputError("reference must implement the Reference protocol (duration, "
-                             "sample(t))", name="reference")
+        as_reference(reference)
         enc = as_array(encoders, "encoders", (4,))
+        t = instant(t, "t")
         # a move that ends beyond the usable stroke is refused before it starts (it could only
         # end short, or against the stops)
         end = reference.sample(float(reference.duration))
@@ -201,7 +207,12 @@ class ControllerBase:
                                                    allow_zero=True))
 
     def _move_over(self, t: float) -> bool:
-        return t - self._t0 >= self._duration
+        return instant(t, "t") - self._t0 >= self._duration
+
+    @staticmethod
+    def _relief_flag(relief: object) -> bool | None:
+        """``reset``'s ``relief``: None (the controller's own choice) or a bool."""
+        return None if relief is None else flag(relief, "relief")
 
 
 __all__ = ["ControllerBase", "RestDetector", "drive_delay"]

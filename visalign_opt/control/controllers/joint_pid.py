@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from ..._validate import positive
+from ..._validate import flag, positive
 from ...params import PlantParams
 from ...stage import Stage
 from ..reference import Reference
@@ -59,7 +59,7 @@ class _JointPID(ControllerBase):
         self.delay = delay
         self.axes = axes
         self._axes = np.array(axes)
-        self.integral = bool(integral)
+        self.integral = flag(integral, "integral")
         self._coef = np.ascontiguousarray(design.coef.copy())
         # the integrator holds within half an encoder count; a PD has none
         self._coef[:, COEF_I_DEADBAND] = 0.5 * p.encoder_resolution
@@ -70,7 +70,7 @@ class _JointPID(ControllerBase):
         self.settle_tolerance = positive(settle_tolerance, "settle_tolerance")
         self._tolerance = self.settle_tolerance
         self._err_max = math.inf
-        self.dither = bool(dither)
+        self.dither = flag(dither, "dither")
         self._dithering = self.dither  # this move ends with the dither
         # all carriages powered: each is dithered at a quarter of the sampling rate (1 kHz at
         # the default 0.25 ms; four samples a period, and the settle judges the error averaged
@@ -118,6 +118,7 @@ class _JointPID(ControllerBase):
             relief: this move is the hold after alignment (joint PIDs have no internal-force
                 relief): it runs without the dither, which would move the aligned platform.
         """
+        relief = self._relief_flag(relief)
         enc = self._begin(reference, encoders, t)
         self._rest.reset(enc, float(t))
         self._tolerance = self._move_tolerance(settle_tolerance)

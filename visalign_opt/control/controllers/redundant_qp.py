@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..._validate import finite, positive
+from ..._validate import finite, flag, positive
 from ...exceptions import ControlError
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -221,8 +221,8 @@ class RedundantQPController(ControllerBase):
         self.allocator = RedundantAllocator(stage, p, self.dt * (1 + self.delay),
                                             backend=backend, failed=failed, **allocator_options)
         self.preload = finite(preload, "preload")  # [N]
-        self.relief = bool(relief) and not self.allocator.failed
-        self.integral = bool(integral)
+        self.relief = flag(relief, "relief") and not self.allocator.failed
+        self.integral = flag(integral, "integral")
         self.settle_tolerance = positive(settle_tolerance, "settle_tolerance")
         self._tolerance = self.settle_tolerance
         n0 = stage.internal_mode(Pose2D())
@@ -235,7 +235,7 @@ class RedundantQPController(ControllerBase):
         self._learned = False  # a steady force learned since the move ended
         self._learn_periods = max(1, round(INTEGRAL_LEARN_AFTER / self.dt))
         self._after_move = 0  # control periods since the move ended
-        ff = 1.0 if friction_feedforward else 0.0
+        ff = 1.0 if flag(friction_feedforward, "friction_feedforward") else 0.0
         self._cfg = np.array([self.dt, self._alpha, p.platform_mass, p.inertia, p.carriage_mass,
                               ff * p.friction_coulomb, ff * p.friction_viscous,
                               FRICTION_SMOOTHING, ff * p.friction_static,
@@ -310,6 +310,7 @@ class RedundantQPController(ControllerBase):
             relief: end this move with the relief proper (default the controller's
                 ``relief``); never with a failed actuator.
         """
+        relief = self._relief_flag(relief)
         enc = self._begin(reference, encoders, t)
         self._tolerance = self._move_tolerance(settle_tolerance)
         self._relieve = (self.relief if relief is None else bool(relief)) \

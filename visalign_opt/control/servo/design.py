@@ -54,7 +54,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..._validate import positive
+from ..._validate import as_instance, as_plant_params, as_stage, integer, positive
 from ...exceptions import ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -447,8 +447,9 @@ def design_axis(plant: AxisPlant, dt: float, *, delay: int = 1,
     Returns:
         The :class:`AxisDesign`.
     """
+    plant = as_instance(plant, AxisPlant, "plant")
     dt = positive(dt, "dt")
-    if delay not in (0, 1):
+    if isinstance(delay, bool) or delay not in (0, 1):
         raise ParameterError("delay must be 0 or 1 period", name="delay", value=delay)
     tun = _tuning(tuning, DEFAULT_TUNING)
     gains = place_gains(tun, dt, delay)
@@ -486,7 +487,8 @@ def design_servo(stage: Stage, params: PlantParams | None = None, dt: float = DE
         The :class:`ServoDesign` (kind ``"task"``); the wrench is
         w = diag(nominal_mass) · a (+ friction feed-forward), a from :func:`.law.servo_step`.
     """
-    p = PlantParams() if params is None else params
+    stage = as_stage(stage)
+    p = PlantParams() if params is None else as_plant_params(params)
     tun = _tuning(tuning, DEFAULT_TUNING)
     models = task_axis_plants(stage, p, pose=pose)
     capacity = p.force_limit * np.sum(np.abs(models.jacobian), axis=0)  # [N], [N·m]
@@ -517,8 +519,13 @@ def design_joint_servo(stage: Stage, params: PlantParams | None = None,
     Returns:
         The :class:`ServoDesign` (kind ``"joint"``).
     """
-    p = PlantParams() if params is None else params
+    stage = as_stage(stage)
+    p = PlantParams() if params is None else as_plant_params(params)
     tun = _tuning(tuning, JOINT_TUNING)
+    if not isinstance(joints, tuple | list) or not joints:
+        raise ParameterError(f"joints must be a non-empty tuple of joint indices, got {joints!r}",
+                             name="joints", value=joints)
+    joints = tuple(integer(j, "joints") for j in joints)
     axes = []
     for j in joints:
         plant = joint_axis_plant(stage, p, j)

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from ..._validate import positive
+from ..._validate import as_plant_params, as_pose, as_stage, integer, positive
 from ...exceptions import ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -326,9 +326,10 @@ def task_axis_plants(stage: Stage, params: PlantParams | None = None, *,
     Returns:
         The :class:`TaskAxes`.
     """
-    p = PlantParams() if params is None else params
-    nom = p if nominal is None else nominal
-    jac = stage.jacobian(Pose2D() if pose is None else pose)
+    stage = as_stage(stage)
+    p = PlantParams() if params is None else as_plant_params(params)
+    nom = p if nominal is None else as_plant_params(nominal, "nominal")
+    jac = stage.jacobian(Pose2D() if pose is None else as_pose(pose))
     gram = jac.T @ jac
     diag = np.diag(gram)
     norm = np.sqrt(np.outer(diag, diag))
@@ -371,8 +372,10 @@ def joint_axis_plant(stage: Stage, params: PlantParams | None = None, joint: int
     Returns:
         The joint's :class:`AxisPlant` (units [kg], [N/m]).
     """
-    p = PlantParams() if params is None else params
-    nom = p if nominal is None else nominal
+    stage = as_stage(stage)
+    p = PlantParams() if params is None else as_plant_params(params)
+    nom = p if nominal is None else as_plant_params(nominal, "nominal")
+    joint = integer(joint, "joint")
     if not 0 <= joint < stage.n_limbs:
         raise ParameterError(f"joint must be in 0..{stage.n_limbs - 1}", name="joint",
                              value=joint)

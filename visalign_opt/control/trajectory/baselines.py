@@ -18,7 +18,8 @@ import math
 
 import numpy as np
 
-from ...exceptions import ParameterError, StrokeError, TrajectoryInfeasible
+from ..._validate import as_limits, as_pose, as_stage, finite, real, stroke_limit
+from ...exceptions import ParameterError, StrokeError, StrokeInfeasible
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
@@ -27,35 +28,63 @@ from .limits import STILL, KinematicLimits, check_dynamics, usable_force
 from .trajectory import Trajectory, check_duration, require_paper, z_of_pose
 
 
-def move_ends(stage: Stage, p0: Pose2D, p1: Pose2D) -> tuple[np.ndarray, np.ndarray]:
-    """IK of both ends, (q0, q1) [m] each (4,); TrajectoryInfeasible beyond the stroke."""
+def move_ends(stage: Stage, p0: Pose2D, p1: Pose2D,
+              stroke: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """IK of both ends, (q0, q1) [m] each (4,).
+
+    The start must be within the stage's stroke, the goal within ``stroke`` (the usable
+    stroke a controller can reach, see :func:`~visalign_opt._validate.stroke_limit`;
+    default the stage's).
+
+    Raises:
+        ParameterError: ``stage`` not a Stage, an end not a Pose2D, ``stroke`` not in
+            (0, stage.stroke].
+        StrokeInfeasible: an end beyond its stroke (a TrajectoryInfeasible and a StrokeError).
+    """
+    stage = as_stage(stage)
     require_paper(stage)
-    for name, p in (("p0", p0), ("p1", p1)):
-        if not isinstance(p, Pose2D):
-            raise ParameterError(f"{name} must be a Pose2D, got {type(p).__name__}", name=name)
+    as_pose(p0, "p0")
+    as_pose(p1, "p1")
+    limit = stroke_limit(stroke, stage)
     try:
-        return stage.inverse(p0), stage.inverse(p1)
+        q0, q1 = stage.inverse(p0), stage.inverse(p1)
+        if limit < stage.stroke:
+            stage.check_stroke(q1, limit=limit)
     except StrokeError as err:
-        raise TrajectoryInfeasible(f"move end is beyond the stroke: {err}",
-                                   diagnostics={"joints": err.joints, "q": err.q}) from err
+        raise StrokeInfeasible(f"move end is beyond the stroke: {err}", joints=err.joints,
+                               q=err.q, excess=err.excess, limit=err.limit,
+                               diagnostics={"joints": err.joints, "q": err.q}) from err
+    return q0, q1
 
 
 def quintic_trajectory(stage: Stage, p0: Pose2D, p1: Pose2D, duration: float = 0.6, *,
-                       dynamics: PlantParams | None = None) -> Trajectory:
+                       dynamics: PlantParams | None = None,
+                       stroke: float | None = None) -> Trajectory:
     """The paper's reference: a rest-to-rest quintic of ``duration`` [s] (rise time 0.6 s).
 
     The quintic is applied in joint space with one common profile,
     q(t) = q0 + σ(t/T)(q1 − q0), which keeps U + W = V + X (per-joint profiles of different
     durations would not).
 
+    Args:
+        stage: the paper-geometry stage.
+        p0: start pose.
+        p1: goal pose.
+        duration: the move time [s].
+        dynamics: the nominal model for ``u_ff`` (None: zeros).
+        stroke: the usable stroke the goal must be within, ±[m] (a controller's
+            ``usable_stroke``, so that the move is refused here and not at its ``reset``);
+            default the stage's stroke.
+
     Raises:
         ParameterError: ``duration`` not a finite number in (0, 3600] s (see
             :data:`~.trajectory.MAX_DURATION`), an end that is not a :class:`Pose2D`, or
             ``dynamics`` not a :class:`~visalign_opt.params.PlantParams`.
-        TrajectoryInfeasible: an end beyond the stroke.
+        StrokeInfeasible: an end beyond the stroke (a TrajectoryInfeasible and a
+            StrokeError).
     """
     T = check_duration(duration)
-    q0, q1 = move_ends(stage, p0, p1)
+    q0, q1 = move_ends(stage, p0, p1, stroke)
     return Trajectory(stage, p0, p1, q0, q1, QuinticLaw(T), check_dynamics(dynamics), "quintic")
 
 
@@ -97,13 +126,16 @@ def _max_scale(a: np.ndarray, n: np.ndarray, usable: np.ndarray, powered: np.nda
 
 
 def fastest_quintic(stage: Stage, p0: Pose2D, p1: Pose2D, limits: KinematicLimits, *,
-                    dynamics: PlantParams | None = None) -> Trajectory:
+                    dynamics: PlantParams | None = None,
+                    stroke: float | None = None) -> Trajectory:
     """The shortest joint-space quintic (as :func:`quintic_trajectory`) within ``limits``.
 
     Its duration is the largest of 15/8·D/v, √(10/√3·D/a), ∛(60·D/j) over the joints (D = ``|Δqᵢ|``)
     and, with ``dynamics``, √(10/√3 / s̈_max) for the motor-force capacity s̈_max at the ends.
+    ``stroke``: as for :func:`quintic_trajectory`.
     """
-    q0, q1 = move_ends(stage, p0, p1)
+    as_limits(limits)
+    q0, q1 = move_ends(stage, p0, p1, stroke)
     dynamics = check_dynamics(dynamics)
     T = _quintic_duration(q1 - q0, limits)
     if dynamics is not None and T > 0:
@@ -142,9 +174,11 @@ def min_time_1d(distance: float, velocity: float, acceleration: float, jerk: flo
 
     The classic 7-phase jerk-limited profile (some phases of zero length): a cruise phase if
     ``distance`` allows reaching ``velocity``, a constant-acceleration phase if the peak
-    velocity exceeds a²/j.
+    velocity exceeds a²/j. The limits are > 0; inf means none.
     """
-    d, v, a, j = abs(distance), velocity, acceleration, jerk
+    d = abs(finite(distance, "distance"))
+    v, a, j = (_limit(x, name) for x, name in ((velocity, "velocity"),
+                                               (acceleration, "acceleration"), (jerk, "jerk")))
     if d == 0:
         return 0.0
     if v * j >= a * a:  # the acceleration limit is reached on the way to v
@@ -162,6 +196,15 @@ def min_time_1d(distance: float, velocity: float, acceleration: float, jerk: flo
     return 4.0 * math.sqrt(vp / j)
 
 
+def _limit(value: object, name: str) -> float:
+    """A kinematic limit: a real number > 0, inf allowed (no limit)."""
+    v = real(value, name)
+    if not v > 0:  # NaN too
+        raise ParameterError(f"{name} must be > 0 (inf: no limit), got {value!r}", name=name,
+                             value=value)
+    return v
+
+
 def kinematic_bound(stage: Stage, p0: Pose2D, p1: Pose2D, limits: KinematicLimits) -> float:
     """A lower bound on the duration of any rest-to-rest move p0 → p1 under per-joint limits [s].
 
@@ -169,6 +212,7 @@ def kinematic_bound(stage: Stage, p0: Pose2D, p1: Pose2D, limits: KinematicLimit
     With limits equal for all joints the straight joint-space line attains it (it is then the
     ruckig phase-synchronised duration).
     """
+    as_limits(limits)
     q0, q1 = move_ends(stage, p0, p1)
     v, a, j = limits.as_matrix()
     return max(min_time_1d(d, *lim) for d, lim in zip(q1 - q0, zip(v, a, j, strict=True),

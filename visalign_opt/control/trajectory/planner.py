@@ -16,7 +16,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..._validate import integer, positive
+from ..._validate import as_limits, as_stage, integer, positive, stroke_limit
 from ...exceptions import ParameterError, TrajectoryInfeasible
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -131,6 +131,10 @@ class TrajectoryPlanner:
             ``max_iter`` (100000, ~1 s on the minimum-jerk QP); qrqp by ``max_iter`` 1000;
             another plugin by whatever limit ``solver_options`` gives it. A plan therefore
             returns or raises within about ``time_limit`` plus one solve.
+        stroke: the usable stroke a plan's goal must be within, ±[m]: give the controller's
+            ``usable_stroke`` and a goal it would refuse at ``reset`` is refused here
+            instead, by :class:`~visalign_opt.exceptions.StrokeInfeasible` (a
+            TrajectoryInfeasible and a StrokeError); default the stage's stroke.
 
     Every plan is bounded: at most ``max_iterations`` solves, each with the limits above, and
     the ``time_limit`` budget; hitting any of them raises :class:`TrajectoryInfeasible`.
@@ -140,10 +144,10 @@ class TrajectoryPlanner:
                  dynamics: PlantParams | None = None, *, objective: str = "min_time",
                  duration: float | None = None, n_intervals: int = 40, solver: str | None = None,
                  solver_options: dict[str, Any] | None = None, tol: float = 1e-6,
-                 max_iterations: int = 30, time_limit: float = 10.0) -> None:
-        self.h = require_paper(stage)
-        if not isinstance(limits, KinematicLimits):
-            raise ParameterError("limits must be a KinematicLimits", name="limits")
+                 max_iterations: int = 30, time_limit: float = 10.0,
+                 stroke: float | None = None) -> None:
+        self.h = require_paper(as_stage(stage))
+        as_limits(limits)
         if objective not in _OBJECTIVES:
             raise ParameterError(f"objective must be one of {_OBJECTIVES}, got {objective!r}",
                                  name="objective", value=objective)
@@ -157,6 +161,8 @@ class TrajectoryPlanner:
         self.tol = positive(tol, "tol")
         self.max_iterations = integer(max_iterations, "max_iterations", minimum=1)
         self.time_limit = positive(time_limit, "time_limit")
+        #: the usable stroke a goal must be within, ±[m]
+        self.stroke = stroke_limit(stroke, stage)
         if dynamics is not None:  # fail early if friction leaves no force at all
             usable_force(dynamics, stage, limits.velocity)
         self._scale = (1.0, 1.0, 1.0) if objective == "min_time" else (
@@ -320,7 +326,7 @@ class TrajectoryPlanner:
         t_start = time.perf_counter()
         if duration is not None:
             duration = check_duration(duration)
-        q0, q1 = move_ends(self.stage, p0, p1)
+        q0, q1 = move_ends(self.stage, p0, p1, self.stroke)
         dq = q1 - q0
         if not np.any(np.abs(dq) > 0):
             return Trajectory(self.stage, p0, p1, q0, q1, QuinticLaw(0.0), self.dynamics,

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..._validate import as_array, in_range
+from ..._validate import as_array, count, in_range, instant
 from ...exceptions import ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -135,7 +135,7 @@ class Trajectory:
         Without dynamics this is a scalar fast path (a few µs, once per control period);
         it equals ``sample_many([t])``.
         """
-        t = float(t)
+        t = t if type(t) is float and math.isfinite(t) else instant(t, "t")
         if self.dynamics is not None:
             arr = self.sample_many(np.array([t]))
             return TrajectorySample(t, Pose2D(*arr.pose[0]), arr.velocity[0],
@@ -194,8 +194,9 @@ class Trajectory:
         return replace(self, dynamics=check_dynamics(dynamics))
 
     def closure_drift(self, n_samples: int = 1001) -> float:
-        """Largest ``|U + W − V − X|`` over ``n_samples`` instants [m]."""
-        q = self.sample_many(np.linspace(0.0, self.duration, n_samples)).q
+        """Largest ``|U + W − V − X|`` over ``n_samples`` (1 to 10⁷) instants [m]."""
+        n = count(n_samples, "n_samples")
+        q = self.sample_many(np.linspace(0.0, self.duration, n)).q
         return float(np.max(np.abs(q[:, 0] + q[:, 2] - q[:, 1] - q[:, 3])))
 
 
