@@ -59,7 +59,7 @@ RESULT_TYPES = frozenset({
     "ServoDesign", "PlantState", "Capture", "SourceCapture", "Frame", "RenderTruth",
     "CameraCalibration", "StopReport", "StickSlip", "StageSizeCalibration", "LookReplay",
     "ReplayReport", "RecordedLook", "RecordedRun", "Setup", "Family", "ControllerRecipe",
-    "BackendError", "Run",
+    "BackendError", "Run", "MarkDetection",
 })
 
 #: abstract bases, numba kernels and thread-starting calls: not called by the fuzz (why)
@@ -153,7 +153,23 @@ def _plan(stage: Any, p0: Any, p1: Any) -> Any:
 
 
 def _imports() -> dict[str, Any]:
-    return dict(locals())
+    """The library names the makers below use, by name."""
+    from visalign_opt import Pose2D
+    from visalign_opt.control.controllers import FourAxisPID, ReliefOptions, ThreeAxisPID
+    from visalign_opt.control.reference import HoldReference
+    from visalign_opt.control.servo import DEFAULT_TUNING, joint_axis_plant
+    from visalign_opt.control.trajectory import KinematicLimits, quintic_trajectory
+    from visalign_opt.loop import Tolerance
+    from visalign_opt.params import PlantParams
+    from visalign_opt.sim import StagePlant
+    from visalign_opt.vision import Camera, MarkSpec
+
+    return {"Pose2D": Pose2D, "FourAxisPID": FourAxisPID, "ReliefOptions": ReliefOptions,
+            "ThreeAxisPID": ThreeAxisPID, "HoldReference": HoldReference,
+            "DEFAULT_TUNING": DEFAULT_TUNING, "joint_axis_plant": joint_axis_plant,
+            "KinematicLimits": KinematicLimits, "quintic_trajectory": quintic_trajectory,
+            "Tolerance": Tolerance, "PlantParams": PlantParams, "StagePlant": StagePlant,
+            "Camera": Camera, "MarkSpec": MarkSpec}
 
 
 _MAKERS: dict[str, Callable[[Pool], Any]] = {}
@@ -735,7 +751,8 @@ def generate(pool: Pool) -> tuple[list[Generated], dict[str, Any]]:
             annotation = str(param.annotation)
             value = valid.get(pname, param.default)
             optional = "None" in annotation or param.default is None
-            if value is None or value is inspect.Parameter.empty:
+            annotated = value is None or value is inspect.Parameter.empty
+            if annotated:  # only the type is known: wrong types only
                 value = _annotated_value(annotation, pool)
                 if value is None:
                     continue
@@ -745,10 +762,13 @@ def generate(pool: Pool) -> tuple[list[Generated], dict[str, Any]]:
             params_seen += 1
             short = entry.name.split(".")[-1] if "." in entry.name else entry.name
             key = (entry.name, pname)
-            for bad in bad_values(kind, value, optional=optional, pool=pool,
-                                  empty_ok=key in EMPTY_OK or (short, pname) in EMPTY_OK,
-                                  nonfinite_ok=key in NONFINITE_OK
-                                  or (short, pname) in NONFINITE_OK):
+            values = bad_values(kind, value, optional=optional, pool=pool,
+                                empty_ok=key in EMPTY_OK or (short, pname) in EMPTY_OK,
+                                nonfinite_ok=key in NONFINITE_OK
+                                or (short, pname) in NONFINITE_OK)
+            for bad in values:
+                if annotated and bad.kind != WRONG:
+                    continue
                 cases.append(Generated(entry.name, pname, bad,
                                        _caller(entry, pname, bad.value)))
     report = {"entries": len(found) - len(broken), "parameters": params_seen,

@@ -55,7 +55,7 @@ def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
             peak_motor_N=float(np.max(np.abs(traces.u))),
             stroke_margin_um=float((setup.stage.stroke - np.max(np.abs(traces.encoders))) * 1e6),
         )
-        qp_times = traces.qp_time[np.isfinite(traces.qp_time)]
+        qp_times = traces.qp_time[traces.qp_time > 0]  # 0: no QP in that step
         if qp_times.size:
             out["qp_median_us"] = float(np.median(qp_times) * 1e6)
     if result.hold is not None and result.hold.t.size:

@@ -91,7 +91,7 @@ class HoldReference:
 
     def sample(self, t: float) -> TrajectorySample:
         """The held pose at any finite time ``t`` [s]."""
-        if type(t) is not float:
+        if type(t) is not float or not math.isfinite(t):
             instant(t, "t")
         return self._sample
 

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._validate import in_range, integer, positive
+from .._validate import as_instance, as_reference, finite, flag, in_range, integer, positive
 from ..control.reference import HoldReference, Reference
 from ..exceptions import (
     AlignmentFailed,
@@ -293,6 +293,9 @@ def align(
         t0 = time.perf_counter()
         try:
             reference = plan(stage, pose_est, target)
+        except StrokeError as err:  # a planner given the usable stroke refused the goal
+            reason, message = Reason.STROKE, str(err)
+            break
         except TrajectoryInfeasible as err:
             reason, message = Reason.PLAN_INFEASIBLE, str(err)
             break
@@ -380,8 +383,12 @@ def track(plant: Plant, controller: Controller, reference: Reference, *, dt: flo
     Raises:
         ParameterError: ``dt`` not in (0, 10 ms] or ``timeout`` not in [0, 3600] s.
     """
+    as_instance(plant, Plant, "plant")
+    as_instance(controller, Controller, "controller")
+    as_reference(reference)
     dt = in_range(dt, "dt", 0.0, MAX_PERIOD, lo_open=True)
     timeout = in_range(timeout, "timeout", 0.0, MAX_WAIT)
+    stop_when_done = flag(stop_when_done, "stop_when_done")
     state = plant.state
     t_start = state.t
     controller.reset(reference, state.encoders, t=t_start, settle_tolerance=settle_tolerance,
@@ -412,7 +419,7 @@ def track(plant: Plant, controller: Controller, reference: Reference, *, dt: flo
         rec["limb_forces"].append(state.limb_forces)
         rec["internal_force"].append(state.internal_force)
         allocation = controller.last_allocation
-        rec["qp_time"].append(np.nan if allocation is None else allocation.solve_time)
+        rec["qp_time"].append(0.0 if allocation is None else allocation.solve_time)
         if controller.fault is not None:  # the controller has put the stage in its safe stop
             break
     traces = Traces(**{k: np.asarray(v, dtype=float) for k, v in rec.items()})
@@ -440,6 +447,10 @@ def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_en
         :class:`RunSummary` of the run, with the full :class:`TrackResult`.
     """
     t_end = in_range(t_end, "t_end", 0.0, MAX_WAIT)
+    as_instance(plant, Plant, "plant")
+    as_instance(controller, Controller, "controller")
+    as_reference(reference)
+    hold_from = None if hold_from is None else finite(hold_from, "hold_from")
     dt = controller.dt if dt is None else dt
     plant.reset()
     run = track(plant, controller, reference, dt=dt,
@@ -458,6 +469,7 @@ def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_en
 def hold_pose(plant: Plant, controller: Controller, pose: Pose2D, *, dt: float,
               duration: float) -> Traces:
     """Hold ``pose`` for ``duration`` [s], with the controller's internal-force relief."""
+    as_instance(controller, Controller, "controller")
     if not isinstance(pose, Pose2D):
         raise ParameterError(f"pose must be a Pose2D, got {pose!r}", name="pose")
     duration = in_range(duration, "duration", 0.0, MAX_WAIT)

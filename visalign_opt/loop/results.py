@@ -131,7 +131,7 @@ class Traces:
         u: motor forces applied [N], (N, 4).
         limb_forces: limb forces [N], (N, 4).
         internal_force: nᵀf [N], (N,).
-        qp_time: the allocation QP's solve time per step [s], (N,); NaN for controllers
+        qp_time: the allocation QP's solve time per step [s], (N,); 0 for controllers
             without one.
         step_time: wall time of each ``controller.step`` call inside the loop [s], (N,).
     """

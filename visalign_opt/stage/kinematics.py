@@ -57,7 +57,7 @@ def _pose_array(pose: object) -> np.ndarray:
         ndim = 2 if isinstance(first, list | tuple | np.ndarray) else 1
     if ndim == 1:
         return as_array(pose, "pose", (3,))
-    return as_array(pose, "poses", (None, 3))
+    return as_array(pose, "poses", (None, 3), allow_empty=True)  # no poses: no joints
 
 
 class Stage:
@@ -156,7 +156,7 @@ class Stage:
                 np.cos(p[:, 2], out=feats[:, 2])
                 np.sin(p[:, 2], out=feats[:, 3])
                 q = feats @ self._ik_matrix.T - self._k
-        if check and (q.max() > self.stroke or q.min() < -self.stroke):
+        if check and q.size and (q.max() > self.stroke or q.min() < -self.stroke):
             self.check_stroke(q)
         return q
 
@@ -206,7 +206,9 @@ class Stage:
         ndim = q.ndim if isinstance(q, np.ndarray) else (
             2 if isinstance(q, list | tuple) and q and isinstance(q[0], list | tuple | np.ndarray)
             else 1)
-        return as_array(q, "q", (self.n_limbs,) if ndim == 1 else (None, self.n_limbs))
+        if ndim == 1:
+            return as_array(q, "q", (self.n_limbs,))
+        return as_array(q, "q", (None, self.n_limbs), allow_empty=True)
 
     def stroke_excess(self, q: object, limit: float | None = None) -> np.ndarray:
         """How far each joint is beyond ±``limit`` [m] (0 inside), same shape as ``q``.
@@ -218,7 +220,7 @@ class Stage:
         Raises:
             InputError: ``q`` of the wrong shape, not real or not finite.
         """
-        bound = self.stroke if limit is None else float(limit)
+        bound = self.stroke if limit is None else positive(limit, "limit")
         return np.maximum(np.abs(self._joints(q)) - bound, 0.0)
 
     def check_stroke(self, q: object, limit: float | None = None) -> None:
@@ -234,7 +236,7 @@ class Stage:
             InputError: ``q`` of the wrong shape (L,) or (N, L), not real or not finite.
         """
         qa = self._joints(q)
-        bound = self.stroke if limit is None else float(limit)
+        bound = self.stroke if limit is None else positive(limit, "limit")
         excess = self.stroke_excess(qa, bound)
         if not np.any(excess > 0):
             return

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..._validate import finite, flag, positive
+from ..._validate import finite, flag, instant, positive
 from ...exceptions import ControlError
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -391,7 +391,9 @@ class RedundantQPController(ControllerBase):
         return res.u
 
     def finished(self, t: float) -> bool:
-        """Move over, settled, dither decayed and the encoders at rest."""
+        """Move over, settled, dither decayed and the encoders at rest (``t`` [s] finite)."""
+        if type(t) is not float or not math.isfinite(t):
+            instant(t, "t")
         return self._relief.phase == Phase.DONE and self._at_rest
 
     # -- phases ----------------------------------------------------------------------------
