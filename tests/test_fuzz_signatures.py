@@ -150,7 +150,7 @@ def test_closure_drift_of_a_valid_count_is_the_paper_stage_closure():
     (lambda e: STAGE.stroke_excess(e((0, 4))), (0, 4)),
 ])
 def test_empty_point_and_pose_arrays_give_empty_results(call, shape):
-    """numpy's convention: no points in, no points out (of the right width)."""
+    """No points in, no points out, of the right width (numpy's convention)."""
     out, err = outcome(lambda: call(np.zeros))
     assert err is None and out.shape == shape
 

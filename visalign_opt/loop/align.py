@@ -249,10 +249,9 @@ def align(
     dt = positive(controller.dt if dt is None else dt, "dt")
     coarse_fraction = in_range(coarse_fraction, "coarse_fraction", 0.0, 1.0, lo_open=True)
     final_hold = in_range(final_hold, "final_hold", 0.0, 60.0)
-    for name, flag in (("free_running", free_running), ("strict", strict),
-                       ("keep_images", keep_images)):
-        if not isinstance(flag, bool | np.bool_):
-            raise ParameterError(f"{name} must be a bool, got {flag!r}", name=name)
+    free_running = flag(free_running, "free_running")
+    strict = flag(strict, "strict")
+    keep_images = flag(keep_images, "keep_images")
     if record is not None:
         if not keep_images:
             raise ParameterError("record needs keep_images=True (a recorded run keeps its "
