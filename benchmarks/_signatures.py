@@ -80,8 +80,21 @@ EMPTY_OK = frozenset({
     ("Pose2D.apply", "points"), ("Stage.inverse", "pose"), ("Camera.to_stage", "px"),
     ("Camera.to_pixel", "points_m"), ("Stage.stroke_excess", "q"),
 })
+#: (entry, parameter) pairs not fuzzed (why)
+NOT_FUZZED = {
+    ("JointTolerance", "xy"): "derived from joint (the argument is overwritten)",
+    ("JointTolerance", "phi"): "derived from joint (the argument is overwritten)",
+}
+#: 1-D arrays whose length is free (one entry fewer is still valid)
+FREE_LENGTH = frozenset({("summary_us", "samples_s"), ("Trajectory.sample_many", "t"),
+                         ("stick_slip", "t"), ("stick_slip", "reference"),
+                         ("stick_slip", "encoder")})
+#: a controller's step given a non-finite time or reading: a fault, whose safe stop (zero
+#: force) is the valid result (see the hand-made controller cases)
+_STEPS = ("FourAxisPID.step", "ThreeAxisPID.step", "RedundantQPController.step",
+          "AbortableController.step")
 #: (entry, parameter) pairs where NaN or inf is a meaningful value
-NONFINITE_OK = frozenset({
+NONFINITE_OK = frozenset({*((s, p) for s in _STEPS for p in ("t", "encoders")),
     ("design_axis", "accel_capacity"), ("calibrate_camera", "pixels"),
     ("write_json", "results"), ("min_time_1d", "velocity"), ("min_time_1d", "acceleration"),
     ("min_time_1d", "jerk"),
@@ -271,13 +284,15 @@ def slot_kind(value: Any, annotation: str) -> str | None:
 
 
 def bad_values(kind: str, valid: Any, *, optional: bool, pool: Pool,
-               empty_ok: bool = False, nonfinite_ok: bool = False) -> list[Bad]:
+               empty_ok: bool = False, nonfinite_ok: bool = False,
+               free_length: bool = False) -> list[Bad]:
     """The generated values for one parameter of ``kind`` whose valid value is ``valid``."""
     out: list[Bad] = []
     if not optional:
         out.append(Bad(WRONG, "None", None, "error"))
     lib = pool.other(type(valid).__name__ if kind == "object" else "")
-    common = [Bad(WRONG, "dict", {"a": 1}, "error"), Bad(WRONG, "bytes", b"x", "error"),
+    common = [*([] if kind == "mapping" else [Bad(WRONG, "dict", {"a": 1}, "error")]),
+              Bad(WRONG, "bytes", b"x", "error"),
               Bad(WRONG, "object()", object(), "error"),
               Bad(WRONG, type(lib).__name__, lib, "error")]
     if kind not in ("text", "path"):
@@ -314,7 +329,8 @@ def bad_values(kind: str, valid: Any, *, optional: bool, pool: Pool,
         out += [Bad(WRONG, "5", 5, "error"), Bad(WRONG, "list", [str(valid)], "error"),
                 Bad(RANGE, "''", "", "error")]
     elif kind == "array":
-        out += _bad_arrays(valid, empty_ok=empty_ok, nonfinite_ok=nonfinite_ok)
+        out += _bad_arrays(valid, empty_ok=empty_ok, nonfinite_ok=nonfinite_ok,
+                           free_length=free_length)
     elif kind == "object":
         out += [Bad(WRONG, "5", 5, "error"), Bad(WRONG, "str", "x", "error")]
         if dataclasses.is_dataclass(valid):
@@ -333,9 +349,13 @@ def bad_values(kind: str, valid: Any, *, optional: bool, pool: Pool,
     return out
 
 
-def _bad_arrays(valid: Any, *, empty_ok: bool, nonfinite_ok: bool) -> list[Bad]:
+def _bad_arrays(valid: Any, *, empty_ok: bool, nonfinite_ok: bool,
+                free_length: bool) -> list[Bad]:
     v = np.asarray(valid, dtype=float)
-    fixed = v.ndim >= 2 or v.size <= 4  # a pose, point or joint vector: its length is fixed
+    image = v.ndim >= 2 and v.size > 100  # an image or a trace: any size, its own dtypes
+    # a pose, point or joint vector, or the columns of a point array: their length is fixed
+    fixed = not free_length and not image and (v.ndim >= 2 or v.size <= 4)
+    empty = np.zeros((0, v.shape[-1]) if empty_ok and v.ndim == 1 else (0, *v.shape[1:]))
     out = [Bad(WRONG, "complex array", v + 1j, "error"),
            Bad(WRONG, "bool array", v.astype(bool), "error"),
            Bad(WRONG, "str array", v.astype(str), "error"),
@@ -345,10 +365,10 @@ def _bad_arrays(valid: Any, *, empty_ok: bool, nonfinite_ok: bool) -> list[Bad]:
            Bad(SHAPE, "extra axes", v[None, None], "error"),
            Bad(SHAPE, "one entry short", v[..., :-1], "error" if fixed else "any"),
            Bad(SHAPE, "ragged", [v.ravel().tolist(), [1.0]], "error"),
-           Bad(EMPTY, "empty", np.zeros((0, *v.shape[1:])), "valid" if empty_ok else "any"),
+           Bad(EMPTY, "empty", empty, "valid" if empty_ok else "any"),
            Bad(RANGE, "x 1e300", v * 1e300 + 1e300, "any"),
-           Bad(UNUSUAL, "object dtype", v.astype(object), "valid"),
-           Bad(UNUSUAL, "nested list", v.tolist(), "valid")]
+           Bad(UNUSUAL, "object dtype", v.astype(object), "any" if image else "valid"),
+           Bad(UNUSUAL, "nested list", v.tolist(), "any" if image else "valid")]
     if not nonfinite_ok:
         for label, bad in (("nan", math.nan), ("inf", math.inf), ("-inf", -math.inf)):
             w = v.copy()
@@ -600,9 +620,13 @@ def _valid_table(pool: Pool) -> dict[str, Callable[[], dict[str, Any]]]:
         "write_image": lambda: {"path": str(pool.tmp / "w.png"), "image": _image(pool)},
         "SourceRig": lambda: {"cameras": g("Scene").cameras, "specs": g("Scene").specs,
                               "sources": [str(_frames_folder(pool))] * 2},
-        "load_run": lambda: {"path": str(pool.tmp / "none")},
-        "replay_run": lambda: {"run": str(pool.tmp / "none")},
-        "write_run": lambda: {"result": _result(pool), "path": str(pool.tmp / "run"),
+        "load_run": lambda: {"path": str(_recorded(pool))},
+        "replay_run": lambda: {"run": str(_recorded(pool))},
+        "ObservedPlant": lambda: {"plant": g("StagePlant"), "sink": lambda *a, **k: None},
+        "measure_misalignment": lambda: {"rig": g("Scene"), "images": [_image(pool)] * 2,
+                                         "detectors": [lambda im: _detection(pool)] * 2,
+                                         "pose_estimate": Pose2D()},
+        "write_run": lambda: {"result": _result(pool), "path": str(_fresh_dir(pool, "run")),
                               "rig": g("Scene")},
         "Pose2D.compose": lambda: {"other": Pose2D(1e-3, 0, 0)},
         "Pose2D.apply": lambda: {"points": [[0.0, 1.0], [2.0, 3.0]]},
@@ -711,6 +735,22 @@ def _two_detections(pool: Pool) -> tuple[Any, Any]:
     return (_detection(pool), _detection(pool))
 
 
+def _recorded(pool: Pool) -> Path:
+    """A recorded run (written once from the pool's alignment result)."""
+    if "_recorded" not in pool._cache:
+        from visalign_opt.loop import write_run
+        pool._cache["_recorded"] = write_run(_result(pool), _fresh_dir(pool, "recorded"),
+                                             pool.get("Setup").scene)
+    return pool._cache["_recorded"]
+
+
+def _fresh_dir(pool: Pool, stem: str) -> Path:
+    """A folder name not used before in this run (for calls that refuse to overwrite)."""
+    n = pool._cache.get("_dirs", 0) + 1
+    pool._cache["_dirs"] = n
+    return pool.tmp / f"{stem}{n}"
+
+
 def _frames_folder(pool: Pool) -> Path:
     folder = pool.tmp / "sig_frames"
     if not folder.exists():
@@ -742,11 +782,13 @@ def generate(pool: Pool) -> tuple[list[Generated], dict[str, Any]]:
             fn = entry.target()
             sig = inspect.signature(fn)
             valid = entry.valid()
+            _consume(fn(**valid))  # the baseline: the valid call itself must succeed
         except Exception as err:  # noqa: BLE001 - reported, not hidden
-            broken[entry.name] = f"no valid call: {type(err).__name__}: {err}"
+            broken[entry.name] = f"no valid call: {type(err).__name__}: {str(err)[:120]}"
             continue
         for pname, param in sig.parameters.items():
-            if param.kind in (param.VAR_POSITIONAL, param.VAR_KEYWORD) or pname in entry.skip:
+            if (param.kind in (param.VAR_POSITIONAL, param.VAR_KEYWORD) or pname in entry.skip
+                    or (entry.name, pname) in NOT_FUZZED):
                 continue
             annotation = str(param.annotation)
             value = valid.get(pname, param.default)
@@ -765,14 +807,16 @@ def generate(pool: Pool) -> tuple[list[Generated], dict[str, Any]]:
             values = bad_values(kind, value, optional=optional, pool=pool,
                                 empty_ok=key in EMPTY_OK or (short, pname) in EMPTY_OK,
                                 nonfinite_ok=key in NONFINITE_OK
-                                or (short, pname) in NONFINITE_OK)
+                                or (short, pname) in NONFINITE_OK,
+                                free_length=key in FREE_LENGTH)
             for bad in values:
                 if annotated and bad.kind != WRONG:
                     continue
                 cases.append(Generated(entry.name, pname, bad,
                                        _caller(entry, pname, bad.value)))
     report = {"entries": len(found) - len(broken), "parameters": params_seen,
-              "not_called": skipped, "broken": broken}
+              "not_called": skipped, "broken": broken,
+              "not_fuzzed": {f"{e}.{p}": why for (e, p), why in NOT_FUZZED.items()}}
     return cases, report
 
 

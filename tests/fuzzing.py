@@ -110,7 +110,8 @@ _BAD_DTYPES: dict[Any, st.SearchStrategy[Any]] = {
     np.dtype(np.bool_): st.booleans(),
     np.dtype(np.complex128): st.complex_numbers(max_magnitude=1.0),
     np.dtype("U3"): st.text(alphabet="ab1.-", max_size=3),  # numpy strips NUL characters
-    np.dtype("O"): st.one_of(st.floats(), st.none(), st.text(max_size=2)),
+    # object arrays of plain numbers are valid (converted); these hold something else
+    np.dtype("O"): st.one_of(st.none(), st.text(max_size=2), st.booleans()),
     np.dtype("datetime64[s]"): st.integers(0, 10**9).map(lambda i: np.datetime64(i, "s")),
 }
 

@@ -68,17 +68,25 @@ def test_stage_refuses_bad_poses(bad):
 
 
 def test_issue_cases_of_the_stage():
-    """The issue's examples: complex is not truncated, NaN strokes and NaN limits are refused."""
+    """The issue's examples: complex is not truncated, NaN strokes and NaN limits are refused.
+
+    No poses (shape (0, 3)) give no joints (shape (0, 4)), numpy's convention.
+    """
+    assert STAGE.inverse(np.zeros((0, 3))).shape == (0, 4)
     refused(lambda: STAGE.inverse([1e-4 + 1j, 0, 0]))
     refused(lambda: STAGE.check_stroke([np.nan, 0, 0, 0]))
     refused(lambda: STAGE.forward([1e-4, 0, 0, 0], max_inconsistency=np.nan))
-    refused(lambda: STAGE.inverse(np.zeros((0, 3))))
     with pytest.raises(InputError, match="q"):
         STAGE.check_stroke([0.0, 0.0, 0.0])
 
 
+def _no_readings(v) -> bool:
+    """An empty (0, 4) array: no readings, a valid input (empty in, empty out)."""
+    return isinstance(v, np.ndarray) and v.shape == (0, 4)
+
+
 @FUZZ
-@given(one=bad_array((4,)), many=bad_array((4,), (None, 4)))
+@given(one=bad_array((4,)), many=bad_array((4,), (None, 4)).filter(lambda v: not _no_readings(v)))
 def test_stage_refuses_bad_readings(one, many):
     """Stage.forward, closure_residual (one reading) and the stroke checks refuse bad input."""
     for fn in (STAGE.forward, STAGE.closure_residual):

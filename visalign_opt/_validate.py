@@ -111,6 +111,18 @@ def as_array(
     return arr
 
 
+def as_numbers(value: Any, name: str, *, finite: bool = True) -> np.ndarray:
+    """``value`` as a float array of any shape (a scalar, a vector, ...), else InputError."""
+    if isinstance(value, np.ndarray) and value.dtype == float and (
+            not finite or np.all(np.isfinite(value))):
+        return value
+    try:
+        ndim = 0 if isinstance(value, str | bytes | dict) else np.ndim(value)
+    except ValueError:  # ragged nesting
+        ndim = 1
+    return as_array(value, name, (None,) * ndim, finite=finite, allow_empty=True)
+
+
 def _plain_numbers(raw: np.ndarray, value: Any, name: str) -> np.ndarray:
     """An object array of plain real numbers as float64 (anything else is refused)."""
     flat = raw.ravel()
@@ -447,7 +459,7 @@ def write_text(path: Path, text: str, name: str) -> None:
                          name=name) from err
 
 
-__all__ = ["MAX_SEED", "NUMERIC_KINDS", "as_array", "as_instance", "as_limits",
+__all__ = ["MAX_SEED", "NUMERIC_KINDS", "as_array", "as_instance", "as_limits", "as_numbers",
            "as_plant_params", "as_points", "as_pose", "as_reference", "as_stage", "choice",
            "count", "finite", "flag", "in_range", "instant", "integer", "output_path",
            "positive", "real", "rng", "seed", "stroke_limit", "write_text"]

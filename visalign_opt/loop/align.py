@@ -21,10 +21,21 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._validate import as_instance, as_reference, finite, flag, in_range, integer, positive
+from .._validate import (
+    as_instance,
+    as_pose,
+    as_reference,
+    choice,
+    finite,
+    flag,
+    in_range,
+    integer,
+    positive,
+)
 from ..control.reference import HoldReference, Reference
 from ..exceptions import (
     AlignmentFailed,
+    InputError,
     MarkNotFound,
     MisalignmentError,
     ParameterError,
@@ -58,6 +69,8 @@ FITS = ("rigid", "paper")
 def default_detectors(rig: CameraRig) -> tuple[Detector, ...]:
     """The sub-pixel detector per camera, each for the mark spec in that camera's pixels."""
     from ..vision import detect_marks
+
+    as_instance(rig, CameraRig, "rig")
 
     def make(spec: Any) -> Detector:
         return lambda image: detect_marks(image, spec)
@@ -134,6 +147,15 @@ def fit_misalignment(cameras: Sequence[Camera], detections: Sequence[Any],
         MarkNotFound: a camera's detection lacks a mark (the first such camera).
         MisalignmentError: the marks cannot define a correction.
     """
+    from ..vision import Camera, MarkDetection
+
+    as_pose(pose_estimate, "pose_estimate")
+    choice(fit, "fit", FITS)
+    cameras = _sequence_of(cameras, Camera, "cameras")
+    detections = _sequence_of(detections, MarkDetection, "detections")
+    if len(cameras) != len(detections):
+        raise InputError(f"one detection per camera: {len(cameras)} cameras, "
+                         f"{len(detections)} detections", name="detections")
     mask, panel = [], []
     for camera, det in zip(cameras, detections, strict=True):
         if not det.ok or det.circle is None or det.cross is None:
@@ -145,6 +167,16 @@ def fit_misalignment(cameras: Sequence[Camera], detections: Sequence[Any],
         return misalignment_paper(np.array(panel), np.array(mask))
     return misalignment(np.array(panel), np.array(mask),
                         center=(pose_estimate.x, pose_estimate.y))
+
+
+def _sequence_of(items: object, cls: type, name: str) -> tuple[Any, ...]:
+    """``items`` as a tuple of ``cls`` instances (a list or tuple of them), else raise."""
+    if not isinstance(items, list | tuple):
+        raise InputError(f"{name} must be a list or tuple of {cls.__name__}, got "
+                         f"{type(items).__name__}", name=name)
+    for item in items:
+        as_instance(item, cls, name)
+    return tuple(items)
 
 
 def align(

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import in_range, integer
+from .._validate import as_instance, as_stage, in_range, integer, positive
 from ..exceptions import CalibrationError, ParameterError
 from ..pose import Pose2D
 from ..stage import Stage, paper_stage
@@ -65,6 +65,8 @@ class StageSizeCalibration:
 
 def scaled_stage(stage: Stage, h_scale: float) -> Stage:
     """``stage`` with its size scaled by ``h_scale`` (the paper's geometry stays closed form)."""
+    stage = as_stage(stage)
+    h_scale = positive(h_scale, "h_scale")
     if stage.paper_h is not None:
         return paper_stage(h=stage.paper_h * h_scale, stroke=stage.stroke)
     return stage.perturbed(h_scale=h_scale)
@@ -99,6 +101,12 @@ def calibrate_stage_size(plant: Plant, rig: CameraRig, controller: Controller, p
         ParameterError: an argument out of range.
         CalibrationError: the marks were lost at a look, or a move did not rotate the platform.
     """
+    as_instance(plant, Plant, "plant")
+    as_instance(rig, CameraRig, "rig")
+    as_instance(controller, Controller, "controller")
+    for name, fn in (("plan", plan), ("estimator", estimator)):
+        if fn is not None and not callable(fn):
+            raise ParameterError(f"{name} must be callable, got {fn!r}", name=name)
     rotation = in_range(rotation, "rotation", 0.0, 0.05, lo_open=True)
     looks = integer(looks, "looks", minimum=1, maximum=100)
     if not callable(plan):

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import as_instance
 from .._version import __version__
 from ..exceptions import InputError, ParameterError
 from ..pose import Pose2D
@@ -139,6 +140,7 @@ def write_run(result: AlignmentResult, path: str | os.PathLike[str], rig: Camera
     if not isinstance(result, AlignmentResult):
         raise ParameterError(f"result must be an AlignmentResult, got {type(result).__name__}",
                              name="result")
+    as_instance(rig, CameraRig, "rig")
     looks = list(result.cycles) + ([result.final_look] if result.final_look else [])
     n_cameras = len(rig.cameras)
     if any(len(c.images) != n_cameras for c in looks):

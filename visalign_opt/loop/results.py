@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._validate import positive
+from .._validate import as_pose, positive
 from ..exceptions import ParameterError
 from ..pose import Pose2D
 
@@ -61,11 +61,13 @@ class Tolerance:
 
     def met(self, d: Pose2D) -> bool:
         """True when the measured misalignment ``d`` is inside the guard-banded tolerance."""
+        as_pose(d, "d")
         xy, phi = self.xy - self.uncertainty_xy, self.phi - self.uncertainty_phi
         return abs(d.x) <= xy and abs(d.y) <= xy and abs(d.phi) <= phi
 
     def contains(self, d: Pose2D) -> bool:
         """True when a (true) misalignment ``d`` is inside the tolerance itself."""
+        as_pose(d, "d")
         return abs(d.x) <= self.xy and abs(d.y) <= self.xy and abs(d.phi) <= self.phi
 
 

@@ -17,12 +17,35 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from .._validate import output_path
-from ..exceptions import InputError
+from .._validate import as_instance, integer, output_path
+from ..exceptions import InputError, ParameterError
 from ..stage.geometry import JOINT_NAMES
 
 if TYPE_CHECKING:
     from ..loop import AlignmentResult, Traces
+
+
+def _result(result: object) -> AlignmentResult:
+    """``result`` if it is an :class:`~visalign_opt.loop.AlignmentResult`, else raise."""
+    from ..loop import AlignmentResult
+
+    return as_instance(result, AlignmentResult, "result")
+
+
+def check_results(results: object) -> Mapping[str, AlignmentResult]:
+    """A mapping of label (str) to AlignmentResult, else :class:`ParameterError`."""
+    if not isinstance(results, Mapping):
+        raise ParameterError(f"results must be a mapping of label -> AlignmentResult, got "
+                             f"{type(results).__name__}", name="results")
+    for name, res in results.items():
+        as_instance(name, str, "results (label)")
+        _result(res)
+    return results
+
+
+def check_title(title: object) -> str:
+    """A figure's or report's title: a string, else :class:`ParameterError`."""
+    return as_instance(title, str, "title")
 
 
 def _figure(figsize: tuple[float, float]) -> Figure:
@@ -51,6 +74,7 @@ def plot_frames(result: AlignmentResult, path: str | Path) -> Path:
 
     Ring: circle + dot; cross: its two bars at the detected angle.
     """
+    result = _result(result)
     looks = [result.cycles[0], result.cycles[-1]] if len(result.cycles) > 1 else result.cycles
     looks = [c for c in looks if c.images]
     fig = _figure(figsize=(10, 3.8 * max(len(looks), 1)))
@@ -81,7 +105,7 @@ def plot_misalignment(results: Mapping[str, AlignmentResult], path: str | Path) 
     """True ``|Δx|``, ``|Δy|`` [µm], ``|Δφ|`` [µrad] at each look; a line per controller, log y."""
     fig = _figure(figsize=(12, 3.6))
     axes = fig.subplots(1, 3)
-    for name, res in results.items():
+    for name, res in check_results(results).items():
         known = [c for c in res.cycles if c.true is not None]  # a real rig's are unknown
         looks = [c.index for c in known]
         for ax, attr, scale in zip(axes, ("x", "y", "phi"), (1e6, 1e6, 1e6), strict=True):
@@ -103,6 +127,8 @@ def plot_joints(result: AlignmentResult, path: str | Path, *, title: str = "") -
 
     Below them, the joint tracking errors [µm] (paper Fig. 15).
     """
+    result = _result(result)
+    title = check_title(title)
     tr = result.traces()
     fig = _figure(figsize=(9, 6))
     axes = fig.subplots(2, 1, sharex=True)
@@ -135,6 +161,17 @@ def plot_joint_errors(traces: Traces, path: str | Path, *, joints: tuple[int, ..
             (:func:`visalign_opt.stick_slip.stick_slip`).
         title: the figure's title.
     """
+    from ..loop import Traces
+
+    traces = as_instance(traces, Traces, "traces")
+    title = check_title(title)
+    if not isinstance(joints, tuple | list) or not joints:
+        raise ParameterError(f"joints must be a non-empty tuple of joint indices, got {joints!r}",
+                             name="joints")
+    joints = tuple(integer(i, "joints", minimum=0, maximum=len(JOINT_NAMES) - 1) for i in joints)
+    if sticks is not None and not isinstance(sticks, Mapping):
+        raise ParameterError(f"sticks must be a mapping of joint -> intervals, got {sticks!r}",
+                             name="sticks")
     fig = _figure(figsize=(9, 2.4 * len(joints)))
     axes = fig.subplots(len(joints), 1, sharex=True, squeeze=False)[:, 0]
     t = traces.t - traces.t[0] if traces.t.size else traces.t
@@ -153,7 +190,7 @@ def plot_internal_force(results: Mapping[str, AlignmentResult], path: str | Path
     """Internal force nᵀf [N] over time, one line per controller."""
     fig = _figure(figsize=(9, 3.6))
     ax = fig.subplots()
-    for name, res in results.items():
+    for name, res in check_results(results).items():
         tr = res.traces()
         if tr is not None and tr.t.size:
             ax.plot(tr.t, tr.internal_force, lw=1.0, label=name)

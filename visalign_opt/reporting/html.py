@@ -9,7 +9,14 @@ from typing import TYPE_CHECKING
 
 from .._validate import output_path, write_text
 from ..exceptions import InputError, ParameterError
-from .figures import plot_frames, plot_internal_force, plot_joints, plot_misalignment
+from .figures import (
+    check_results,
+    check_title,
+    plot_frames,
+    plot_internal_force,
+    plot_joints,
+    plot_misalignment,
+)
 
 if TYPE_CHECKING:
     from ..loop import AlignmentResult
@@ -30,6 +37,8 @@ def write_report(results: Mapping[str, AlignmentResult], out_dir: str | Path, *,
     if not isinstance(results, Mapping) or not results:
         raise ParameterError("results must be a non-empty mapping of label -> "
                              "AlignmentResult", name="results")
+    check_results(results)
+    check_title(title)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:

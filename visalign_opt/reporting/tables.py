@@ -11,13 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import as_array, integer, output_path, write_text
+from .._validate import as_array, count, flag, output_path, write_text
 from ..exceptions import ParameterError
 
 
 def is_fast(argv_fast: bool = False) -> bool:
     """True when asked for a smoke run: ``--fast`` or the environment variable VISALIGN_FAST=1."""
-    return argv_fast or os.environ.get("VISALIGN_FAST", "") not in ("", "0")
+    return flag(argv_fast, "argv_fast") or os.environ.get("VISALIGN_FAST", "") not in ("", "0")
 
 
 def time_calls(fn: Callable[[], Any], repeats: int, *, warmup: int = 3) -> np.ndarray:
@@ -37,8 +37,8 @@ def time_calls(fn: Callable[[], Any], repeats: int, *, warmup: int = 3) -> np.nd
     """
     if not callable(fn):
         raise ParameterError(f"fn must be callable, got {type(fn).__name__}", name="fn")
-    repeats = integer(repeats, "repeats", minimum=1)
-    warmup = integer(warmup, "warmup", minimum=0)
+    repeats = count(repeats, "repeats")
+    warmup = count(warmup, "warmup", minimum=0)
     for _ in range(warmup):
         fn()
     out = np.empty(repeats)

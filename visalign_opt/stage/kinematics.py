@@ -12,7 +12,7 @@ from typing import Literal, overload
 
 import numpy as np
 
-from .._validate import as_array, positive
+from .._validate import as_array, flag, positive
 from ..exceptions import (
     InputError,
     KinematicsError,
@@ -156,7 +156,9 @@ class Stage:
                 np.cos(p[:, 2], out=feats[:, 2])
                 np.sin(p[:, 2], out=feats[:, 3])
                 q = feats @ self._ik_matrix.T - self._k
-        if check and q.size and (q.max() > self.stroke or q.min() < -self.stroke):
+        if check is not True and not flag(check, "check"):
+            return q
+        if q.size and (q.max() > self.stroke or q.min() < -self.stroke):
             self.check_stroke(q)
         return q
 
@@ -285,6 +287,8 @@ class Stage:
             pose, iters = self._forward_paper(qa), 0
         else:
             pose, iters = self._gauss_newton(qa, np.arange(self.n_limbs))
+        if return_report is not False:
+            return_report = flag(return_report, "return_report")
         if not return_report and max_inconsistency is None:
             return pose
         residual = qa - self.inverse(pose, check=False)

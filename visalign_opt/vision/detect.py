@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import choice, integer
+from .._validate import choice, flag, integer
 from ..exceptions import MarkNotFound, ParameterError
 from .marks import MarkSpec
 from .methods import REGISTRY
@@ -118,6 +118,7 @@ def detect_marks(image: np.ndarray, spec: MarkSpec | None = None, *, method: str
     if not isinstance(spec, MarkSpec):
         raise ParameterError(f"spec must be a MarkSpec, got {type(spec).__name__}", name="spec")
     choice(method, "method", METHODS)
+    strict = flag(strict, "strict")
     unknown = sorted(set(options) - {"factor", "n_rays"})
     if unknown:
         raise ParameterError(f"unknown detector option(s) {unknown}; the options are factor "

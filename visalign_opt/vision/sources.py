@@ -19,7 +19,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .._validate import integer, positive
+from .._validate import choice, integer, positive
 from ..exceptions import InputError
 from .detect import detect_marks
 from .imageio import SUFFIXES, _quiet_codecs, read_image
@@ -180,6 +180,9 @@ def detect_frames(frames: Any, spec: Any = None, *, method: str = "subpixel",
     from collections import deque
     from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 
+    from .detect import METHODS
+
+    choice(method, "method", METHODS)
     n = integer(os.cpu_count() or 1 if workers is None else workers, "workers", minimum=1,
                 maximum=256)
     if n == 1:

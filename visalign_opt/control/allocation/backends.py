@@ -48,6 +48,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ..._validate import count
 from ...exceptions import ControlError, ParameterError
 from .active_set import ActiveSetBackend
 from .problem import BIG, CHANGED_ALL, CHANGED_G, CHANGED_H
@@ -409,6 +410,8 @@ def make_backend(name: str | Backend, n: int = 4, m: int = 4, *,
         raise ParameterError(f"backend must be a name, got {name!r}", name="backend", value=name)
     key = backend_name(name)
     factory = _REGISTRY.get(key)
+    n = count(n, "n", maximum=1000)
+    m = count(m, "m", minimum=0, maximum=1000)
     limit = _time_limit(time_limit)  # checked here for every backend, used where it can be
     if factory is not None:
         return factory(n, m, time_limit=limit, **settings)

@@ -47,7 +47,7 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
-from ..._validate import positive
+from ..._validate import as_instance, flag, instant, positive
 from ...exceptions import ParameterError
 
 
@@ -116,9 +116,9 @@ class InternalForceRelief:
 
     def __init__(self, options: ReliefOptions, slip_force: float, *,
                  enabled: bool = True) -> None:
-        self.options = options
+        self.options = as_instance(options, ReliefOptions, "options")
         self.slip_force = positive(slip_force, "slip_force")
-        self.enabled = bool(enabled)
+        self.enabled = flag(enabled, "enabled")
         self.amplitude = options.amplitude * self.slip_force  # [N]
         self.floor = options.floor * self.slip_force  # [N]
         self.frequency = options.frequency
@@ -133,6 +133,7 @@ class InternalForceRelief:
 
     def decay_time(self, relieve: bool) -> float:
         """Duration of the decay [s] after a move (``relieve``: the relief proper)."""
+        relieve = flag(relieve, "relieve")
         if not self.enabled:
             return 0.0
         span = self.options.relief_decay if relieve else self.options.settle_decay
@@ -145,8 +146,8 @@ class InternalForceRelief:
 
     def begin_move(self, t: float) -> None:
         """A move starts at ``t`` [s]."""
+        self._t0 = instant(t, "t")
         self.phase = Phase.MOVE
-        self._t0 = float(t)
         self._within_since = None
 
     def update(self, t: float, *, reference_over: bool, within: bool, timed_out: bool,
@@ -160,6 +161,13 @@ class InternalForceRelief:
             timed_out: the settle phase has lasted the controller's ``settle_max``.
             relieve: this move ends with the relief proper (the long decay).
         """
+        if not (type(t) is float and math.isfinite(t) and type(reference_over) is bool
+                and type(within) is bool and type(timed_out) is bool
+                and type(relieve) is bool):  # the controllers' calls take none of this
+            t = instant(t, "t")
+            for name, value in (("reference_over", reference_over), ("within", within),
+                                ("timed_out", timed_out), ("relieve", relieve)):
+                flag(value, name)
         if self.phase == Phase.MOVE and reference_over:
             self.phase = Phase.SETTLE
         if self.phase == Phase.SETTLE:
@@ -181,6 +189,8 @@ class InternalForceRelief:
 
     def dither(self, t: float) -> float:
         """The dither on the internal-force command at ``t`` [s] [N] (0 when off)."""
+        if type(t) is not float or not math.isfinite(t):
+            t = instant(t, "t")
         if not self.enabled or self.phase in (Phase.IDLE, Phase.MOVE, Phase.DONE):
             return 0.0
         if self.phase != Phase.RELIEF:

@@ -54,7 +54,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..._validate import as_instance, as_plant_params, as_stage, integer, positive
+from ..._validate import as_instance, as_plant_params, as_stage, finite, integer, positive, real
 from ...exceptions import ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -99,7 +99,7 @@ class ServoTuning:
         for name in ("bandwidth", "real_pole", "observer", "observer_damping", "filter_pole",
                      "filter_pole_damping", "filter_zero_damping", "integral_share"):
             positive(getattr(self, name), name)
-        if not 0.0 < self.damping < 1.0:
+        if not 0.0 < finite(self.damping, "damping") < 1.0:
             raise ParameterError("damping must be in (0, 1)", name="damping",
                                  value=self.damping)
         if self.filter_zero is not None:
@@ -452,6 +452,10 @@ def design_axis(plant: AxisPlant, dt: float, *, delay: int = 1,
     if isinstance(delay, bool) or delay not in (0, 1):
         raise ParameterError("delay must be 0 or 1 period", name="delay", value=delay)
     tun = _tuning(tuning, DEFAULT_TUNING)
+    accel_capacity = real(accel_capacity, "accel_capacity")
+    if not accel_capacity > 0:
+        raise ParameterError("accel_capacity must be > 0 (inf: no clamp)",
+                             name="accel_capacity", value=accel_capacity)
     gains = place_gains(tun, dt, delay)
     ki = gains[2]
     i_limit = (tun.integral_share * accel_capacity / ki

@@ -43,6 +43,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..._validate import as_array
+
 # -- state layout (per axis) ------------------------------------------------------------------
 ST_POS = 0  #: prior position estimate p̂ for the current step [m] or [rad]
 ST_VEL = 1  #: prior velocity estimate v̂ [m/s] or [rad/s]
@@ -201,12 +203,12 @@ def initial_state(y: np.ndarray, *, velocity: np.ndarray | None = None,
         previous: a running state to carry the integrators, filter states and last
             command over from (so a new move does not zero them into a bump); default none.
     """
-    y = np.asarray(y, dtype=float)
+    y = as_array(y, "y", (None,))
     state = np.zeros((y.size, N_STATE))
     if previous is not None:
-        state[:] = previous
+        state[:] = as_array(previous, "previous", (y.size, N_STATE))
     state[:, ST_POS] = y
-    state[:, ST_VEL] = 0.0 if velocity is None else velocity
+    state[:, ST_VEL] = 0.0 if velocity is None else as_array(velocity, "velocity", (y.size,))
     return state
 
 

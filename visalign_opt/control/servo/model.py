@@ -137,7 +137,8 @@ class AxisPlant:
             The sampled model; its states are (s, ṡ, p, ṗ, then the delay register, oldest
             first: the command applied during the current period is the first register).
         """
-        return _sampled(self, float(dt), int(delay))
+        return _sampled(self, positive(dt, "dt"), integer(delay, "delay", minimum=0,
+                                                         maximum=100))
 
     def scaled(self, *, stiffness: float = 1.0, drive_mass: float = 1.0,
                load_mass: float = 1.0) -> AxisPlant:
@@ -146,6 +147,9 @@ class AxisPlant:
         The damper follows the simulator's rule d = 2ζ√(k m_c): it scales with
         √(stiffness · drive_mass).
         """
+        stiffness = positive(stiffness, "stiffness")
+        drive_mass = positive(drive_mass, "drive_mass")
+        load_mass = positive(load_mass, "load_mass")
         return replace(self, stiffness=self.stiffness * stiffness,
                        drive_mass=self.drive_mass * drive_mass,
                        load_mass=self.load_mass * load_mass,

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from ..._validate import as_array, positive
-from ...exceptions import ParameterError, TrajectoryInfeasible
+from ..._validate import as_array, as_numbers, as_plant_params, as_stage, positive
+from ...exceptions import InputError, ParameterError, TrajectoryInfeasible
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
@@ -87,6 +87,8 @@ def nominal_friction(v: Any, params: PlantParams) -> np.ndarray:
 
     F(v) = F_c tanh(v / v_s) + b v, with v_s the Stribeck velocity; same shape as ``v``.
     """
+    as_plant_params(params)
+    v = as_numbers(v, "v")
     return (params.friction_coulomb * np.tanh(v / params.stribeck_velocity)
             + params.friction_viscous * v)
 
@@ -108,9 +110,15 @@ def usable_force(params: PlantParams, stage: Stage, velocity: np.ndarray,
     Raises:
         TrajectoryInfeasible: the friction reserve leaves no force on a powered axis.
     """
+    as_plant_params(params)
+    stage = as_stage(stage, limbs=4)
+    velocity = as_numbers(velocity, "velocity")
+    if velocity.shape not in ((), (4,)):
+        raise InputError(f"velocity must be a number or shape (4,), got {velocity.shape}",
+                         name="velocity")
     moving = np.ones(4, dtype=bool) if moving is None else np.asarray(moving, dtype=bool)
     worst = np.where(moving, params.friction_static + params.friction_viscous
-                     * np.asarray(velocity), 0.0)
+                     * velocity, 0.0)
     powered = np.array(params.powered)
     reserve = np.where(powered, worst, 0.0)
     jac = stage.jacobian(Pose2D())
