@@ -622,7 +622,7 @@ def _valid_table(pool: Pool) -> dict[str, Callable[[], dict[str, Any]]]:
                               "sources": [str(_frames_folder(pool))] * 2},
         "load_run": lambda: {"path": str(_recorded(pool))},
         "replay_run": lambda: {"run": str(_recorded(pool))},
-        "ObservedPlant": lambda: {"plant": g("StagePlant"), "sink": lambda *a, **k: None},
+        "ObservedPlant": lambda: {"plant": g("StagePlant"), "sink": _Sink()},
         "measure_misalignment": lambda: {"rig": g("Scene"), "images": [_image(pool)] * 2,
                                          "detectors": [lambda im: _detection(pool)] * 2,
                                          "pose_estimate": Pose2D()},
@@ -733,6 +733,16 @@ def _detection(pool: Pool) -> Any:
 
 def _two_detections(pool: Pool) -> tuple[Any, Any]:
     return (_detection(pool), _detection(pool))
+
+
+class _Sink:
+    """A telemetry sink that keeps nothing."""
+
+    def sample(self, state: Any, q_ref: Any) -> None:
+        """One state (dropped)."""
+
+    def live(self, images: Any, t: float) -> None:
+        """Live frames (dropped)."""
 
 
 def _recorded(pool: Pool) -> Path:

@@ -332,6 +332,15 @@ def as_limits(value: object, name: str = "limits") -> Any:
     return as_instance(value, KinematicLimits, name)
 
 
+def as_plant(value: object, name: str = "plant") -> Any:
+    """A plant to wrap or drive: it has ``state`` and callable ``step`` and ``reset``."""
+    if not (callable(getattr(value, "step", None)) and callable(getattr(value, "reset", None))
+            and hasattr(value, "state")):
+        raise ParameterError(f"{name} must be a plant (state, step(u, dt), reset()), got "
+                             f"{_describe(value)}", name=name, value=value)
+    return value
+
+
 def as_reference(value: object, name: str = "reference") -> Any:
     """Something a controller can follow (the ``Reference`` protocol), else raise."""
     from .control.reference import Reference
@@ -460,6 +469,6 @@ def write_text(path: Path, text: str, name: str) -> None:
 
 
 __all__ = ["MAX_SEED", "NUMERIC_KINDS", "as_array", "as_instance", "as_limits", "as_numbers",
-           "as_plant_params", "as_points", "as_pose", "as_reference", "as_stage", "choice",
-           "count", "finite", "flag", "in_range", "instant", "integer", "output_path",
-           "positive", "real", "rng", "seed", "stroke_limit", "write_text"]
+           "as_plant", "as_plant_params", "as_points", "as_pose", "as_reference", "as_stage",
+           "choice", "count", "finite", "flag", "in_range", "instant", "integer",
+           "output_path", "positive", "real", "rng", "seed", "stroke_limit", "write_text"]

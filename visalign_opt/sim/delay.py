@@ -13,8 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import as_array
-from ..exceptions import ParameterError
+from .._validate import as_array, as_plant, count
+
+#: the longest delay a CommandDelay holds [periods] (10 s at 1 kHz)
+MAX_PERIODS = 10_000
 
 
 class CommandDelay:
@@ -23,19 +25,16 @@ class CommandDelay:
     Args:
         plant: the plant (``state``, ``step(u, dt)``, ``reset(...)``); its other attributes
             are reachable through the wrapper.
-        periods: whole control periods of delay, ≥ 0 (0 passes commands straight through).
+        periods: whole control periods of delay, 0 to :data:`MAX_PERIODS` (0 passes commands
+            straight through).
 
     Raises:
-        ParameterError: ``periods`` not a non-negative integer.
+        ParameterError: ``plant`` not a plant, ``periods`` not an integer in that range.
     """
 
     def __init__(self, plant: Any, periods: int = 1) -> None:
-        if isinstance(periods, bool) or not isinstance(periods, int | np.integer) \
-                or periods < 0:
-            raise ParameterError(f"periods must be an integer >= 0, got {periods!r}",
-                                 name="periods", value=periods)
-        self.plant = plant
-        self.periods = int(periods)
+        self.plant = as_plant(plant)
+        self.periods = count(periods, "periods", minimum=0, maximum=MAX_PERIODS)
         self._pending: deque[np.ndarray] = deque(np.zeros(4) for _ in range(self.periods))
 
     @property
@@ -57,7 +56,9 @@ class CommandDelay:
         return self.plant.reset(*args, **kwargs)
 
     def __getattr__(self, name: str) -> Any:
+        if name == "plant":  # not set yet (a copy being built): no recursion through it
+            raise AttributeError(name)
         return getattr(self.plant, name)
 
 
-__all__ = ["CommandDelay"]
+__all__ = ["MAX_PERIODS", "CommandDelay"]

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import as_array, finite, positive
+from .._validate import as_array, as_plant, finite, instant, positive
 from ..exceptions import ParameterError
 
 
@@ -35,13 +35,14 @@ class ProcessForce:
 
     def __init__(self, plant: Any, force: object, *, frequency: float = 0.0,
                  start: float = 0.0) -> None:
-        self.plant = plant
+        self.plant = as_plant(plant)
         self.force = np.array(as_array(force, "force", (3,)))
         self.frequency = positive(frequency, "frequency", allow_zero=True)
         self.start = finite(start, "start")
 
     def wrench(self, t: float) -> np.ndarray:
         """The wrench acting at plant time ``t`` [s], shape (3,)."""
+        t = instant(t, "t")
         if t < self.start:
             return np.zeros(3)
         if self.frequency == 0.0:
@@ -66,6 +67,8 @@ class ProcessForce:
         return self.plant.reset(*args, **kwargs)
 
     def __getattr__(self, name: str) -> Any:
+        if name == "plant":  # not set yet (a copy being built): no recursion through it
+            raise AttributeError(name)
         return getattr(self.plant, name)
 
 

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_array, positive
+from .._validate import as_array, flag, positive
 from .._validate import rng as as_rng
 from ..exceptions import InputError, ParameterError, SimulationError, StrokeError
 from ..params import PlantParams
@@ -244,7 +244,7 @@ class StagePlant:
         self._stop_hit[:] = False
         self._u[:] = 0.0
         self._t, self._t_base, self._k, self._dt = 0.0, 0.0, 0, math.nan
-        if settle:
+        if flag(settle, "settle"):
             zero = np.zeros(4)
             for _ in range(50):
                 self.step(zero, 1e-3)

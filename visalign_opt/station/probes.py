@@ -24,14 +24,13 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from .._validate import in_range, positive
+from .._validate import as_array, as_instance, as_reference, count, in_range, instant, positive
 from ..exceptions import ParameterError
-from ..loop.protocols import PlantState
+from ..loop.protocols import CameraRig, Controller, Plant, PlantState
 
 if TYPE_CHECKING:
     from ..control.allocation import AllocationResult
     from ..control.reference import Reference
-    from ..loop.protocols import CameraRig, Controller, Plant
     from ..stage import Stage
 
 #: why an aborted controller reports a fault (the loop ends its run with reason "fault")
@@ -65,7 +64,7 @@ class Pacer:
     """
 
     def __init__(self, speed: float = 1.0, *, slack: float = 2e-3) -> None:
-        if speed != math.inf:
+        if not (isinstance(speed, float) and speed == math.inf):
             speed = in_range(speed, "speed", 0.0, 100.0, lo_open=True)
         self.speed = float(speed)
         self.slack = positive(slack, "slack")
@@ -84,7 +83,7 @@ class Pacer:
 
     def advance(self, dt: float) -> None:
         """Count ``dt`` [s] of simulated time; sleep while the simulation is ahead."""
-        self.simulated += dt
+        self.simulated += in_range(dt, "dt", 0.0, 3600.0)
         if self.speed == math.inf:
             return
         ahead = self.simulated / self.speed - self.wall
@@ -119,10 +118,11 @@ class ObservedPlant:
                  decimation: int = 4, live_rig: CameraRig | None = None,
                  live_fps: float = 15.0,
                  q_ref: Callable[[], np.ndarray | None] | None = None) -> None:
-        if isinstance(decimation, bool) or not isinstance(decimation, int) or decimation < 1:
-            raise ParameterError(f"decimation must be an integer >= 1, got {decimation!r}",
-                                 name="decimation")
-        self.plant = plant
+        decimation = count(decimation, "decimation", maximum=10**6)
+        self.plant = as_instance(plant, Plant, "plant")
+        if not (callable(getattr(sink, "sample", None)) and callable(getattr(sink, "live", None))):
+            raise ParameterError(f"sink must have sample(state, q_ref) and live(images, t), got "
+                                 f"{sink!r}", name="sink")
         self.sink = sink
         self.pacer = pacer
         self.decimation = decimation
@@ -179,10 +179,7 @@ class Brake:
         self.dt = positive(dt, "dt")
         self.damping = positive(damping, "damping")
         self.force_limit = positive(force_limit, "force_limit")
-        if isinstance(window, bool) or not isinstance(window, int) or window < 1:
-            raise ParameterError(f"window must be an integer >= 1, got {window!r}",
-                                 name="window")
-        self.window = window
+        self.window = count(window, "window", maximum=10**4)
         # at rest: no encoder moved by more than a count (with a margin) for rest_time
         self._count = 1.5 * positive(resolution, "resolution")
         self.rest_time = positive(rest_time, "rest_time")
@@ -194,18 +191,20 @@ class Brake:
 
     def start(self, encoders: np.ndarray, t: float) -> None:
         """Begin braking from ``encoders`` [m], (4,), read at ``t`` [s]."""
-        enc = np.array(encoders, dtype=float)
+        enc = np.array(as_array(encoders, "encoders", (4,)))
+        t = instant(t, "t")
         self._history.clear()
         self._history.append(enc)
-        self._anchor, self._still_since = enc, float(t)
-        self.started_at = float(t)
+        self._anchor, self._still_since = enc, t
+        self.started_at = t
         self.at_rest = False
 
     def step(self, t: float, encoders: np.ndarray) -> np.ndarray:
         """Motor forces [N], (4,), for ``encoders`` [m] read at ``t`` [s]."""
         if self.started_at is None:
             self.start(encoders, t)
-        enc = np.array(encoders, dtype=float)
+        enc = np.array(as_array(encoders, "encoders", (4,)))
+        t = instant(t, "t")
         self._history.append(enc)
         if np.max(np.abs(enc - self._anchor)) > self._count:
             self._anchor, self._still_since = enc, float(t)
@@ -233,8 +232,11 @@ class AbortableController:
 
     def __init__(self, controller: Controller, brake: Brake | None = None, *,
                  on_reset: Callable[[Reference, float], None] | None = None) -> None:
-        self.controller = controller
-        self.brake = Brake(controller.dt) if brake is None else brake
+        self.controller = as_instance(controller, Controller, "controller")
+        self.brake = Brake(controller.dt) if brake is None else as_instance(brake, Brake, "brake")
+        if on_reset is not None and not callable(on_reset):
+            raise ParameterError(f"on_reset must be callable, got {on_reset!r}",
+                                 name="on_reset")
         self._aborted = threading.Event()
         self._on_reset = on_reset
         self.reference: Reference | None = None
@@ -289,7 +291,7 @@ class AbortableController:
     def reset(self, reference: Reference, encoders: np.ndarray, t: float = 0.0, *,
               settle_tolerance: float | None = None, relief: bool | None = None) -> None:
         """Start a move (nothing is started once aborted: the next step brakes)."""
-        self.reference, self._t0 = reference, float(t)
+        self.reference, self._t0 = as_reference(reference), instant(t, "t")
         if self._on_reset is not None:
             self._on_reset(reference, float(t))
         if not self.aborted:
@@ -300,8 +302,8 @@ class AbortableController:
         """The servo's forces [N], (4,), or the brake's after an abort."""
         if self.aborted:
             if self.aborted_at is None:
-                self.aborted_at = float(t)
                 self.brake.start(encoders, t)
+                self.aborted_at = float(t)
             return self.brake.step(t, encoders)
         if self.reference is not None:
             self._q_ref = self.reference.sample(t - self._t0).q
@@ -380,6 +382,9 @@ def safe_stop(plant: Plant, controller: AbortableController, *, confirm: float =
     Raises:
         ParameterError: the controller was not aborted.
     """
+    as_instance(plant, Plant, "plant")
+    as_instance(controller, AbortableController, "controller")
+    max_time = in_range(max_time, "max_time", 0.0, 3600.0, lo_open=True)
     if not controller.aborted:
         raise ParameterError("safe_stop needs an aborted controller (call abort() first)",
                              name="controller")
