@@ -88,7 +88,9 @@ NOT_FUZZED = {
 #: 1-D arrays whose length is free (one entry fewer is still valid)
 FREE_LENGTH = frozenset({("summary_us", "samples_s"), ("Trajectory.sample_many", "t"),
                          ("stick_slip", "t"), ("stick_slip", "reference"),
-                         ("stick_slip", "encoder")})
+                         ("stick_slip", "encoder"), ("initial_state", "y")})
+#: arrays of any shape (broadcast elementwise): an extra axis is valid too
+ANY_SHAPE = frozenset({("nominal_friction", "v")})
 #: a controller's step given a non-finite time or reading: a fault, whose safe stop (zero
 #: force) is the valid result (see the hand-made controller cases)
 _STEPS = ("FourAxisPID.step", "ThreeAxisPID.step", "RedundantQPController.step",
@@ -285,7 +287,7 @@ def slot_kind(value: Any, annotation: str) -> str | None:
 
 def bad_values(kind: str, valid: Any, *, optional: bool, pool: Pool,
                empty_ok: bool = False, nonfinite_ok: bool = False,
-               free_length: bool = False) -> list[Bad]:
+               free_length: bool = False, any_shape: bool = False) -> list[Bad]:
     """The generated values for one parameter of ``kind`` whose valid value is ``valid``."""
     out: list[Bad] = []
     if not optional:
@@ -327,10 +329,10 @@ def bad_values(kind: str, valid: Any, *, optional: bool, pool: Pool,
                 Bad(RANGE, "'no-such'", "no-such", "any"), Bad(RANGE, "''", "", "any")]
     elif kind == "path":
         out += [Bad(WRONG, "5", 5, "error"), Bad(WRONG, "list", [str(valid)], "error"),
-                Bad(RANGE, "''", "", "error")]
+                Bad(RANGE, "''", "", "any")]
     elif kind == "array":
         out += _bad_arrays(valid, empty_ok=empty_ok, nonfinite_ok=nonfinite_ok,
-                           free_length=free_length)
+                           free_length=free_length, any_shape=any_shape)
     elif kind == "object":
         out += [Bad(WRONG, "5", 5, "error"), Bad(WRONG, "str", "x", "error")]
         if dataclasses.is_dataclass(valid):
@@ -350,8 +352,9 @@ def bad_values(kind: str, valid: Any, *, optional: bool, pool: Pool,
 
 
 def _bad_arrays(valid: Any, *, empty_ok: bool, nonfinite_ok: bool,
-                free_length: bool) -> list[Bad]:
-    v = np.asarray(valid, dtype=float)
+                free_length: bool, any_shape: bool) -> list[Bad]:
+    raw = np.asarray(valid)  # its own dtype: joint indices stay integers in the valid variants
+    v = raw.astype(float)
     image = v.ndim >= 2 and v.size > 100  # an image or a trace: any size, its own dtypes
     # a pose, point or joint vector, or the columns of a point array: their length is fixed
     fixed = not free_length and not image and (v.ndim >= 2 or v.size <= 4)
@@ -362,13 +365,13 @@ def _bad_arrays(valid: Any, *, empty_ok: bool, nonfinite_ok: bool,
            Bad(WRONG, "datetime array", v.astype("datetime64[s]"), "error"),
            Bad(WRONG, "True inside", [*v.ravel().tolist()[:-1], True] if v.ndim == 1
                else [[*r[:-1], True] for r in v.tolist()], "error"),
-           Bad(SHAPE, "extra axes", v[None, None], "error"),
+           Bad(SHAPE, "extra axes", v[None, None], "any" if any_shape or image else "error"),
            Bad(SHAPE, "one entry short", v[..., :-1], "error" if fixed else "any"),
            Bad(SHAPE, "ragged", [v.ravel().tolist(), [1.0]], "error"),
            Bad(EMPTY, "empty", empty, "valid" if empty_ok else "any"),
            Bad(RANGE, "x 1e300", v * 1e300 + 1e300, "any"),
-           Bad(UNUSUAL, "object dtype", v.astype(object), "any" if image else "valid"),
-           Bad(UNUSUAL, "nested list", v.tolist(), "any" if image else "valid")]
+           Bad(UNUSUAL, "object dtype", raw.astype(object), "any" if image else "valid"),
+           Bad(UNUSUAL, "nested list", raw.tolist(), "any" if image else "valid")]
     if not nonfinite_ok:
         for label, bad in (("nan", math.nan), ("inf", math.inf), ("-inf", -math.inf)):
             w = v.copy()
@@ -818,7 +821,7 @@ def generate(pool: Pool) -> tuple[list[Generated], dict[str, Any]]:
                                 empty_ok=key in EMPTY_OK or (short, pname) in EMPTY_OK,
                                 nonfinite_ok=key in NONFINITE_OK
                                 or (short, pname) in NONFINITE_OK,
-                                free_length=key in FREE_LENGTH)
+                                free_length=key in FREE_LENGTH, any_shape=key in ANY_SHAPE)
             for bad in values:
                 if annotated and bad.kind != WRONG:
                     continue
@@ -831,10 +834,11 @@ def generate(pool: Pool) -> tuple[list[Generated], dict[str, Any]]:
 
 
 def _annotated_value(annotation: str, pool: Pool) -> Any:
-    for name in _ANNOTATED:
-        if name in annotation:
-            return pool.get(name)
-    if "float" in annotation:
+    """A valid value for a parameter known by its annotation only (None: not fuzzed)."""
+    bare = annotation.replace(" | None", "")
+    if bare in _ANNOTATED:
+        return pool.get(bare)
+    if bare == "float":
         return 1.0
     return None
 

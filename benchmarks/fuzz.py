@@ -232,16 +232,23 @@ def bad_seed() -> list[Any]:
     return [-1, -2**40, 1.5, "0", True, nan, 2**70, [1], 1j, np.float64(1.0)]
 
 
-def bad_array(valid: Any, *, allow_nan: bool = False, rows: bool = False) -> list[Any]:
+def bad_array(valid: Any, *, allow_nan: bool = False, rows: bool = False,
+              empty_ok: bool = False) -> list[Any]:
     """Arrays that differ from the valid ``valid`` in dtype, shape, finiteness or type.
+
+    An object array of plain numbers is valid (it is converted); the object array here holds
+    None.
 
     Args:
         valid: a valid value (its shape and values are varied).
         allow_nan: NaN and inf are acceptable in this slot.
-        rows: the first axis has free length (an empty array is then wrong too).
+        rows: the first axis has free length (an empty array is then wrong too, unless
+            ``empty_ok``: no points in, no points out).
+        empty_ok: with ``rows``, an array of no rows is valid.
     """
     v = np.asarray(valid, dtype=float)
-    out: list[Any] = [v + 1j, v.astype(bool), v.astype(object), v.astype(str), "abc", None,
+    nones = np.full(v.shape, None, dtype=object)
+    out: list[Any] = [v + 1j, v.astype(bool), nones, v.astype(str), "abc", None,
                       {"x": 1}, v[None, None], np.float64(1.0), v.astype("datetime64[s]"),
                       np.array(v.tolist() + [v.tolist()], dtype=object),
                       [*v.tolist()[:-1], True] if v.ndim == 1 else [[*r[:-1], True]
@@ -257,7 +264,7 @@ def bad_array(valid: Any, *, allow_nan: bool = False, rows: bool = False) -> lis
             w = v.copy()
             w.flat[0] = bad
             out.append(w)
-    if rows:
+    if rows and not empty_ok:
         out.append(np.zeros((0, *v.shape[1:])))
     return out
 
@@ -307,7 +314,7 @@ def api_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
                      {"p": bad_array(pose)})
     yield from slots("pose", "Pose2D.apply", lambda p: Pose2D(1e-3, 0, 0.1).apply(p),
                      {"p": [[0.0, 1.0], [2.0, 3.0]]},
-                     {"p": bad_array([[0.0, 1.0], [2.0, 3.0]], rows=True)})
+                     {"p": bad_array([[0.0, 1.0], [2.0, 3.0]], rows=True, empty_ok=True)})
     yield from slots("pose", "Pose2D.compose", lambda o: Pose2D().compose(o), {"o": Pose2D()},
                      {"o": [None, [1, 2, 3], "x", 3.0]})
     yield from slots("pose", "rotation", lambda phi: rotation(phi), {"phi": 0.1},
@@ -323,7 +330,7 @@ def api_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
                      {"h": 0.15, "stroke": 3e-3},
                      {"h": bad_positive(), "stroke": bad_positive()})
     yield from slots("stage", "Stage.inverse", lambda p: stage.inverse(p), {"p": pose},
-                     {"p": bad_array(pose) + bad_array([pose, pose], rows=True)})
+                     {"p": bad_array(pose) + bad_array([pose, pose], rows=True, empty_ok=True)})
     yield from slots("stage", "Stage.jacobian", lambda p: stage.jacobian(p), {"p": pose},
                      {"p": bad_array(pose)})
     yield from slots("stage", "Stage.internal_mode", lambda p: stage.internal_mode(p),
@@ -716,9 +723,10 @@ def vision_api_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
         "flip_y": ["no", 1, None]})
     cam = Camera()
     yield from slots("vision", "Camera.to_stage", lambda p: cam.to_stage(p), {"p": [1.0, 2.0]},
-                     {"p": bad_array([[1.0, 2.0], [3.0, 4.0]], rows=True) + [[1.0, 2.0, 3.0]]})
+                     {"p": bad_array([[1.0, 2.0], [3.0, 4.0]], rows=True, empty_ok=True)
+                      + [[1.0, 2.0, 3.0]]})
     yield from slots("vision", "Camera.to_pixel", lambda p: cam.to_pixel(p), {"p": [0.0, 0.0]},
-                     {"p": bad_array([[1.0, 2.0], [3.0, 4.0]], rows=True)})
+                     {"p": bad_array([[1.0, 2.0], [3.0, 4.0]], rows=True, empty_ok=True)})
     poses = np.array([[0, 0, 0], [1e-4, 0, 0], [0, 1e-4, 0], [0, 0, 1e-3], [1e-4, 1e-4, -1e-3]])
     pixels = np.array([[320, 240], [330, 240], [320, 230], [321, 239], [331, 229]], float)
     yield from slots("vision", "calibrate_camera", lambda **k: calibrate_camera(**k),

@@ -13,8 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ._validate import count
-from ._validate import seed as seed_of
+from ._validate import MAX_SEED, count, integer
 from .exceptions import ParameterError
 from .loop import JointTolerance
 from .params import PlantParams
@@ -177,7 +176,7 @@ def family_worlds(family: Family, n_random: int, seed: int = 0) -> list[Scenario
         raise ParameterError(f"family must be a Family, got {type(family).__name__}",
                              name="family")
     draws = random_scenarios(count(n_random, "n_random", minimum=0, maximum=10**6),
-                             seed_of(seed))
+                             integer(seed, "seed", minimum=0, maximum=MAX_SEED))
     out = []
     for variant in family.variants:
         out.append(replace(variant, name=f"{variant.name} / fig14"))

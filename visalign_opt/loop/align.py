@@ -116,7 +116,8 @@ def measure_misalignment(rig: CameraRig, images: Sequence[np.ndarray],
         MisalignmentError: the marks cannot define a correction.
     """
     detections = detect_all(images, detectors)
-    return fit_misalignment(rig.cameras, detections, pose_estimate, fit=fit), detections
+    return fit_misalignment(as_instance(rig, CameraRig, "rig").cameras, detections,
+                            pose_estimate, fit=fit), detections
 
 
 def detect_all(images: Sequence[np.ndarray], detectors: Sequence[Detector]) -> tuple[Any, ...]:

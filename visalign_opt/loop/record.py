@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import as_instance
+from .._validate import as_instance, choice, flag
 from .._version import __version__
 from ..exceptions import InputError, ParameterError
 from ..pose import Pose2D
@@ -140,7 +140,11 @@ def write_run(result: AlignmentResult, path: str | os.PathLike[str], rig: Camera
     if not isinstance(result, AlignmentResult):
         raise ParameterError(f"result must be an AlignmentResult, got {type(result).__name__}",
                              name="result")
+    from .align import FITS
+
     as_instance(rig, CameraRig, "rig")
+    choice(fit, "fit", FITS)
+    flag(custom_detector, "custom_detector")
     looks = list(result.cycles) + ([result.final_look] if result.final_look else [])
     n_cameras = len(rig.cameras)
     if any(len(c.images) != n_cameras for c in looks):

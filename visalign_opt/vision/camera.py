@@ -23,6 +23,9 @@ from .._validate import as_array, as_points, positive
 from ..exceptions import CalibrationError, InputError
 from ..pose import Pose2D, rotation
 
+#: the largest sensor side a camera may have [px] (beyond any real sensor)
+MAX_SENSOR_SIDE = 100_000
+
 #: largest stage move and pixel coordinate :func:`calibrate_camera` accepts [m], [px]
 MAX_MOVE = 1.0
 MAX_PIXEL = 1e6
@@ -53,7 +56,7 @@ class Camera:
         object.__setattr__(self, "rotation", rot)
         object.__setattr__(self, "pixel_pitch", positive(self.pixel_pitch, "pixel_pitch"))
         shp = as_array(self.shape, "shape", (2,))
-        if np.any(shp < 1) or np.any(shp != np.round(shp)):
+        if np.any(shp < 1) or np.any(shp > MAX_SENSOR_SIDE) or np.any(shp != np.round(shp)):
             raise InputError(f"shape must be two positive integers, got {self.shape!r}",
                              name="shape")
         object.__setattr__(self, "shape", (int(shp[0]), int(shp[1])))

@@ -387,7 +387,7 @@ def render_marks(
     blur_sigma = in_range(blur_sigma, "blur_sigma", 0.0, MAX_BLUR)
     noise_sigma = in_range(noise_sigma, "noise_sigma", 0.0, MAX_NOISE)
     vignetting = _vignetting(vignetting)
-    _gradient(gradient)
+    gx, gy = _gradient(gradient)
     dust = integer(dust, "dust", minimum=0, maximum=MAX_DUST)
     rng = as_rng(rng, "rng")
     bg = ((200.0 if spec.dark else 40.0) if background is None
@@ -400,7 +400,7 @@ def render_marks(
     img = np.float32(fg - bg) * union.astype(np.float32) + np.float32(bg)
     if dust:
         img *= _dust_field(shape, int(dust), rng)
-    if gradient or vignetting:
+    if gx or gy or vignetting:
         img *= illumination(shape, gradient, vignetting)
     if blur_sigma > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur_sigma, borderType=cv2.BORDER_REPLICATE)

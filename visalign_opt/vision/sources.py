@@ -55,6 +55,9 @@ class FolderFrames:
     """
 
     def __init__(self, folder: str | os.PathLike[str], *, fps: float = 15.0) -> None:
+        if not isinstance(folder, str | os.PathLike):
+            raise InputError(f"folder must be a path, got {type(folder).__name__}",
+                             name="source")
         self.folder = Path(folder)
         if not self.folder.is_dir():
             raise InputError(f"no such folder: {self.folder}", name="source")

@@ -298,6 +298,8 @@ class RedundantAllocator:
         """
         d = self._live
         rows_on = q is not None
+        if type(phi) is bool or type(internal_target) is bool:  # the kernel would take 0/1
+            self._coerced(phi, wrench, internal_target, q, qd)  # raises, naming it
         try:
             code = fill_kernel(phi, wrench, internal_target, q if rows_on else self._zeros4,
                                qd if rows_on else self._zeros4, rows_on, self._coef, self._w,

@@ -54,13 +54,22 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..._validate import as_instance, as_plant_params, as_stage, finite, integer, positive, real
+from ..._validate import (
+    as_instance,
+    as_plant_params,
+    as_stage,
+    finite,
+    in_range,
+    integer,
+    positive,
+    real,
+)
 from ...exceptions import ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
 from . import law
-from .model import AxisPlant, SampledModel, joint_axis_plant, sample, task_axis_plants
+from .model import MAX_DT, AxisPlant, SampledModel, joint_axis_plant, sample, task_axis_plants
 
 #: default control period [s] (4 kHz)
 DEFAULT_DT = 2.5e-4
@@ -448,7 +457,7 @@ def design_axis(plant: AxisPlant, dt: float, *, delay: int = 1,
         The :class:`AxisDesign`.
     """
     plant = as_instance(plant, AxisPlant, "plant")
-    dt = positive(dt, "dt")
+    dt = in_range(dt, "dt", 0.0, MAX_DT, lo_open=True)
     if isinstance(delay, bool) or delay not in (0, 1):
         raise ParameterError("delay must be 0 or 1 period", name="delay", value=delay)
     tun = _tuning(tuning, DEFAULT_TUNING)

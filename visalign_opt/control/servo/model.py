@@ -42,11 +42,22 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from ..._validate import as_plant_params, as_pose, as_stage, integer, positive
+from ..._validate import (
+    as_instance,
+    as_plant_params,
+    as_pose,
+    as_stage,
+    in_range,
+    integer,
+    positive,
+)
 from ...exceptions import ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
+
+#: the longest control period a servo is designed or sampled for [s]
+MAX_DT = 1.0
 
 #: names of the task axes, in the order the law uses
 TASK_AXES = ("x", "y", "phi")
@@ -77,6 +88,7 @@ class AxisPlant:
     nominal_mass: float
 
     def __post_init__(self) -> None:
+        as_instance(self.name, str, "name")
         for field in ("drive_mass", "load_mass", "stiffness", "nominal_mass"):
             positive(getattr(self, field), field)
         positive(self.damping, "damping", allow_zero=True)
@@ -137,8 +149,8 @@ class AxisPlant:
             The sampled model; its states are (s, ṡ, p, ṗ, then the delay register, oldest
             first: the command applied during the current period is the first register).
         """
-        return _sampled(self, positive(dt, "dt"), integer(delay, "delay", minimum=0,
-                                                         maximum=100))
+        return _sampled(self, in_range(dt, "dt", 0.0, MAX_DT, lo_open=True),
+                        integer(delay, "delay", minimum=0, maximum=100))
 
     def scaled(self, *, stiffness: float = 1.0, drive_mass: float = 1.0,
                load_mass: float = 1.0) -> AxisPlant:
@@ -432,6 +444,6 @@ def full_task_response(stage: Stage, params: PlantParams, omega: np.ndarray, *,
     return res
 
 
-__all__ = ["TASK_AXES", "AxisPlant", "Resolvent", "SampledModel", "TaskAxes", "frequency_response",
-           "full_task_response", "joint_axis_plant", "limb_damping", "nominal_joint_masses",
-           "sample", "task_axis_plants"]
+__all__ = ["MAX_DT", "TASK_AXES", "AxisPlant", "Resolvent", "SampledModel", "TaskAxes",
+           "frequency_response", "full_task_response", "joint_axis_plant", "limb_damping",
+           "nominal_joint_masses", "sample", "task_axis_plants"]

@@ -151,9 +151,7 @@ class TrajectoryPlanner:
         if objective not in _OBJECTIVES:
             raise ParameterError(f"objective must be one of {_OBJECTIVES}, got {objective!r}",
                                  name="objective", value=objective)
-        if not (isinstance(n_intervals, int) and 4 <= n_intervals <= 1000):
-            raise ParameterError(f"n_intervals must be an int in [4, 1000], got {n_intervals!r}",
-                                 name="n_intervals", value=n_intervals)
+        n_intervals = integer(n_intervals, "n_intervals", minimum=4, maximum=1000)
         dynamics = check_dynamics(dynamics)
         self.stage, self.limits, self.dynamics = stage, limits, dynamics
         self.objective, self.n = objective, n_intervals
