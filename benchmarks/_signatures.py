@@ -91,13 +91,18 @@ FREE_LENGTH = frozenset({("summary_us", "samples_s"), ("Trajectory.sample_many",
                          ("stick_slip", "encoder"), ("initial_state", "y")})
 #: arrays of any shape (broadcast elementwise): an extra axis is valid too
 ANY_SHAPE = frozenset({("nominal_friction", "v")})
+#: numbers that may also be given as a pair (a list or an array of two)
+PAIR_OK = frozenset({("render_marks", "gradient"), ("illumination", "gradient")})
+#: the per-period path, whose documented refusal of a bad value is a failure result
+#: (``found`` False, the safe command) rather than an exception
+LENIENT = frozenset({"RedundantAllocator.allocate_fast"})
 #: a controller's step given a non-finite time or reading: a fault, whose safe stop (zero
 #: force) is the valid result (see the hand-made controller cases)
 _STEPS = ("FourAxisPID.step", "ThreeAxisPID.step", "RedundantQPController.step",
           "AbortableController.step")
 #: (entry, parameter) pairs where NaN or inf is a meaningful value
 NONFINITE_OK = frozenset({*((s, p) for s in _STEPS for p in ("t", "encoders")),
-    ("design_axis", "accel_capacity"), ("calibrate_camera", "pixels"),
+    ("design_axis", "accel_capacity"), ("calibrate_camera", "pixels"), ("Pacer", "speed"),
     ("write_json", "results"), ("min_time_1d", "velocity"), ("min_time_1d", "acceleration"),
     ("min_time_1d", "jerk"),
 })
@@ -357,7 +362,8 @@ def _bad_arrays(valid: Any, *, empty_ok: bool, nonfinite_ok: bool,
     v = raw.astype(float)
     image = v.ndim >= 2 and v.size > 100  # an image or a trace: any size, its own dtypes
     # a pose, point or joint vector, or the columns of a point array: their length is fixed
-    fixed = not free_length and not image and (v.ndim >= 2 or v.size <= 4)
+    fixed = (not free_length and not any_shape and not image
+             and (v.ndim >= 2 or v.size <= 4))
     empty = np.zeros((0, v.shape[-1]) if empty_ok and v.ndim == 1 else (0, *v.shape[1:]))
     out = [Bad(WRONG, "complex array", v + 1j, "error"),
            Bad(WRONG, "bool array", v.astype(bool), "error"),
@@ -782,6 +788,7 @@ class Generated:
     parameter: str
     bad: Bad
     call: Callable[[], Any]
+    check: Callable[[Any], str | None] | None = None
 
 
 def generate(pool: Pool) -> tuple[list[Generated], dict[str, Any]]:
@@ -825,12 +832,22 @@ def generate(pool: Pool) -> tuple[list[Generated], dict[str, Any]]:
             for bad in values:
                 if annotated and bad.kind != WRONG:
                     continue
+                if key in PAIR_OK and bad.label in ("list", "array(2)"):
+                    bad = dataclasses.replace(bad, expect="any")
+                check = None
+                if entry.name in LENIENT and bad.expect == "error":
+                    bad, check = dataclasses.replace(bad, expect="any"), _refused_by_result
                 cases.append(Generated(entry.name, pname, bad,
-                                       _caller(entry, pname, bad.value)))
+                                       _caller(entry, pname, bad.value), check))
     report = {"entries": len(found) - len(broken), "parameters": params_seen,
               "not_called": skipped, "broken": broken,
               "not_fuzzed": {f"{e}.{p}": why for (e, p), why in NOT_FUZZED.items()}}
     return cases, report
+
+
+def _refused_by_result(result: Any) -> str | None:
+    """A lenient entry's refusal: a result that says it found nothing (else the reason)."""
+    return None if getattr(result, "found", True) is False else "bad input gave found=True"
 
 
 def _annotated_value(annotation: str, pool: Pool) -> Any:

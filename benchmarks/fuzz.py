@@ -1406,7 +1406,7 @@ def signature_cases(tmp: Path) -> tuple[list[Case], dict[str, Any]]:
 
     generated, coverage = generate(Pool(tmp))
     cases = [Case("signature", f"{g.entry}({g.parameter}={g.bad.label})", g.call, g.bad.expect,
-                  kind=g.bad.kind) for g in generated]
+                  check=g.check, kind=g.bad.kind) for g in generated]
     return cases, coverage
 
 

@@ -264,6 +264,24 @@ def count(value: object, name: str, *, minimum: int = 1, maximum: int = 10**7) -
     return integer(value, name, minimum=minimum, maximum=maximum)
 
 
+def indices(value: object, name: str, n: int) -> tuple[int, ...]:
+    """A non-empty sequence of distinct indices into ``n`` things (joints, axes), as a tuple.
+
+    A list, a tuple or a 1-D array (integer, or object of plain integers) of integers in
+    [0, n); floats such as ``1.0`` and bools are refused, as for :func:`integer`.
+    """
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        value = value.tolist()
+    if not isinstance(value, list | tuple) or not value:
+        raise ParameterError(f"{name} must be a non-empty sequence of indices in 0..{n - 1}, "
+                             f"got {_describe(value)}", name=name, value=value)
+    out = tuple(integer(i, name, minimum=0, maximum=n - 1) for i in value)
+    if len(set(out)) != len(out):
+        raise ParameterError(f"{name} must not repeat an index, got {out}", name=name,
+                             value=value)
+    return out
+
+
 def instant(value: object, name: str = "t") -> float:
     """A time [s]: a finite real number (see :func:`real`), else :class:`ParameterError`."""
     return finite(value, name)
@@ -470,5 +488,5 @@ def write_text(path: Path, text: str, name: str) -> None:
 
 __all__ = ["MAX_SEED", "NUMERIC_KINDS", "as_array", "as_instance", "as_limits", "as_numbers",
            "as_plant", "as_plant_params", "as_points", "as_pose", "as_reference", "as_stage",
-           "choice", "count", "finite", "flag", "in_range", "instant", "integer",
+           "choice", "count", "finite", "flag", "in_range", "indices", "instant", "integer",
            "output_path", "positive", "real", "rng", "seed", "stroke_limit", "write_text"]

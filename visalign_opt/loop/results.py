@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._validate import as_pose, positive
+from .._validate import as_pose, indices, positive
 from ..exceptions import ParameterError
 from ..pose import Pose2D
 
@@ -98,10 +98,7 @@ class JointTolerance(Tolerance):
         if not isinstance(self.stage, Stage):
             raise ParameterError(f"stage must be a Stage, got {type(self.stage).__name__}",
                                  name="stage")
-        axes = tuple(self.axes) if isinstance(self.axes, tuple | list) else ()
-        if not axes or not all(isinstance(i, int) and not isinstance(i, bool)
-                               and 0 <= i < self.stage.n_limbs for i in axes):
-            raise ParameterError(f"axes must be joint indices, got {self.axes!r}", name="axes")
+        axes = indices(self.axes, "axes", self.stage.n_limbs)
         object.__setattr__(self, "axes", axes)
         object.__setattr__(self, "xy", float(self.joint))
         lever = float(np.max(np.abs(self.stage.jacobian(Pose2D())[list(axes), 2])))

@@ -17,7 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from .._validate import as_instance, integer, output_path
+from .._validate import as_instance, indices, output_path
 from ..exceptions import InputError, ParameterError
 from ..stage.geometry import JOINT_NAMES
 
@@ -165,10 +165,7 @@ def plot_joint_errors(traces: Traces, path: str | Path, *, joints: tuple[int, ..
 
     traces = as_instance(traces, Traces, "traces")
     title = check_title(title)
-    if not isinstance(joints, tuple | list) or not joints:
-        raise ParameterError(f"joints must be a non-empty tuple of joint indices, got {joints!r}",
-                             name="joints")
-    joints = tuple(integer(i, "joints", minimum=0, maximum=len(JOINT_NAMES) - 1) for i in joints)
+    joints = indices(joints, "joints", len(JOINT_NAMES))
     if sticks is not None and not isinstance(sticks, Mapping):
         raise ParameterError(f"sticks must be a mapping of joint -> intervals, got {sticks!r}",
                              name="sticks")

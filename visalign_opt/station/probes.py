@@ -185,7 +185,7 @@ class Brake:
         self.rest_time = positive(rest_time, "rest_time")
         self._anchor = np.zeros(4)
         self._still_since = 0.0
-        self._history: deque[np.ndarray] = deque(maxlen=window + 1)
+        self._history: deque[np.ndarray] = deque(maxlen=self.window + 1)
         self.started_at: float | None = None
         self.at_rest = False
 

@@ -451,6 +451,9 @@ class RedundantAllocator:
             return float(as_array(value, name, (), finite=False))
 
         def array(value: Any, name: str, shape: tuple[int]) -> np.ndarray:
+            if isinstance(value, list | tuple) and any(isinstance(v, list | tuple)
+                                                        for v in value):  # ragged or nested
+                return np.array(as_array(value, name, shape, finite=False), dtype=_F64)
             if np.iscomplexobj(value):
                 if np.shape(value) != shape:  # raise the shape error
                     as_array(np.zeros(np.shape(value)), name, shape)

@@ -49,6 +49,7 @@ the ≤ 0.9 target with the margins kept.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -60,7 +61,7 @@ from ..._validate import (
     as_stage,
     finite,
     in_range,
-    integer,
+    indices,
     positive,
     real,
 )
@@ -382,6 +383,10 @@ def closed_loop_matrix(model: SampledModel, coef: np.ndarray) -> np.ndarray:
     return a
 
 
+#: the integrator limit that clamps nothing (the largest float: coefficients stay finite)
+NO_CLAMP = sys.float_info.max
+
+
 def _coefficients(tuning: ServoTuning, dt: float, delay: int, gains: tuple[float, float, float],
                   i_limit: float = math.inf) -> np.ndarray:
     coef = np.zeros(law.N_COEF)
@@ -391,7 +396,7 @@ def _coefficients(tuning: ServoTuning, dt: float, delay: int, gains: tuple[float
     coef[law.COEF_DT] = dt
     coef[law.COEF_DELAY] = float(delay)
     coef[law.COEF_B0:law.COEF_A2 + 1] = filter_coefficients(tuning, dt)
-    coef[law.COEF_I_LIMIT] = i_limit
+    coef[law.COEF_I_LIMIT] = min(i_limit, NO_CLAMP)  # finite: the coefficients hold no inf
     coef[law.COEF_I_DEADBAND] = 0.0
     return coef
 
@@ -535,10 +540,7 @@ def design_joint_servo(stage: Stage, params: PlantParams | None = None,
     stage = as_stage(stage)
     p = PlantParams() if params is None else as_plant_params(params)
     tun = _tuning(tuning, JOINT_TUNING)
-    if not isinstance(joints, tuple | list) or not joints:
-        raise ParameterError(f"joints must be a non-empty tuple of joint indices, got {joints!r}",
-                             name="joints", value=joints)
-    joints = tuple(integer(j, "joints") for j in joints)
+    joints = indices(joints, "joints", stage.n_limbs)
     axes = []
     for j in joints:
         plant = joint_axis_plant(stage, p, j)
