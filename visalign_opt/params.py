@@ -92,6 +92,7 @@ class PlantParams:
 
     def with_friction(self, factor: float) -> PlantParams:
         """These parameters with Coulomb, static and viscous friction all times ``factor``."""
+        factor = positive(factor, "factor", allow_zero=True)
         return replace(self, friction_coulomb=self.friction_coulomb * factor,
                        friction_static=self.friction_static * factor,
                        friction_viscous=self.friction_viscous * factor)
