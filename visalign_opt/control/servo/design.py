@@ -189,7 +189,8 @@ class AxisDesign:
         rigid: the rigid sampled model the gains were placed on.
         coef: the law's coefficients, shape (N_COEF,) (see :mod:`.law`).
         poles: the placed continuous-time poles [rad/s], shape (3,).
-        accel_capacity: acceleration the motors can give on this axis [m/s²] or [rad/s²].
+        accel_capacity: acceleration the motors can give on this axis [m/s²] or [rad/s²];
+            None when unlimited (the integrator is not clamped).
     """
 
     plant: AxisPlant
@@ -197,7 +198,7 @@ class AxisDesign:
     rigid: SampledModel
     coef: np.ndarray
     poles: np.ndarray
-    accel_capacity: float
+    accel_capacity: float | None
 
     @property
     def name(self) -> str:
@@ -476,7 +477,8 @@ def design_axis(plant: AxisPlant, dt: float, *, delay: int = 1,
                if ki > 0 and math.isfinite(accel_capacity) else math.inf)
     coef = _coefficients(tun, dt, delay, gains, i_limit)
     return AxisDesign(plant, plant.sampled(dt, delay), rigid_model(dt, delay), coef,
-                      tun.target_poles(), float(accel_capacity))
+                      tun.target_poles(),
+                      float(accel_capacity) if math.isfinite(accel_capacity) else None)
 
 
 def _pack(axes: list[AxisDesign], dt: float, delay: int, tuning: ServoTuning, kind: str,
