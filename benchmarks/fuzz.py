@@ -17,13 +17,20 @@ Each call is put in one category:
 - ``NaN/inf output``: a result containing NaN or inf;
 - ``silent pass``: a bad input accepted without an error (exit status 0 on the command line),
   or a detector saying "ok" on a frame without both marks (or with a centre far from truth);
-- ``over 10 s``: any call that took longer than 10 s.
+- ``over 10 s``: any call that took longer than 10 s;
+- ``valid refused``: a valid but unusual input (numpy scalars, object arrays of plain
+  numbers, empty point arrays) refused with an error.
+
+Besides the hand-made cases, :mod:`_signatures` generates cases from the public signatures
+themselves (every public constructor, function and method; see its docstring): area
+``signature``, counted by kind of value and by entry point in the JSON.
 
 The target is 0 in all but the first. A controller's ``step`` given a non-finite time or
 reading, or one beyond the stroke, is not a caller's error but a fault: its valid result is the
 safe stop (zero force, ``fault`` set; ``ControlError`` with ``raise_on_fault``).
 
-Run ``python benchmarks/fuzz.py [--json PATH] [--fast] [--seed N]`` or, from a source checkout,
+Run ``python benchmarks/fuzz.py [--json PATH] [--fast] [--seed N] [--part all|hand|signature]``
+or, from a source checkout,
 ``visalign bench fuzz``; writes ``results/fuzz.json`` by default (a smoke run, ``--fast`` or
 VISALIGN_FAST=1, ``results/fuzz_fast.json``). Exit status 0 when the target is met, 1 if not.
 """
