@@ -1412,6 +1412,7 @@ def signature_cases(tmp: Path) -> tuple[list[Case], dict[str, Any]]:
     from _signatures import Pool, generate
 
     generated, coverage = generate(Pool(tmp))
+    coverage["broken"] = {k: v.replace(str(tmp), "TMP") for k, v in coverage["broken"].items()}
     cases = [Case("signature", f"{g.entry}({g.parameter}={g.bad.label})", g.call, g.bad.expect,
                   check=g.check, kind=g.bad.kind) for g in generated]
     return cases, coverage
