@@ -394,7 +394,9 @@ def public_names() -> dict[str, Any]:
         mod = importlib.import_module(module)
         for name in getattr(mod, "__all__", ()):
             obj = getattr(mod, name)
-            if name in names or not callable(obj) or name.isupper():
+            if (name in names or not callable(obj) or name.isupper()
+                    or not (inspect.isclass(obj) or inspect.isroutine(obj)
+                            or hasattr(obj, "py_func"))):  # type aliases (Detector, PlanFn)
                 continue
             if inspect.isclass(obj) and (issubclass(obj, BaseException | enum.Enum)
                                          or getattr(obj, "_is_protocol", False)):
@@ -663,6 +665,7 @@ def _valid_table(pool: Pool) -> dict[str, Callable[[], dict[str, Any]]]:
                                                      "internal_target": 0.0, "q": None,
                                                      "qd": None},
         "RedundantAllocator.reset": lambda: {"u_prev": np.zeros(4)},
+        "RedundantAllocator.solve_problem": lambda: {"problem": _problem(pool)},
         **{f"{c}.reset": lambda: {"reference": g("HoldReference"), "encoders": np.zeros(4)}
            for c in ("FourAxisPID", "ThreeAxisPID", "RedundantQPController",
                      "AbortableController")},
@@ -702,6 +705,13 @@ def _valid_table(pool: Pool) -> dict[str, Callable[[], dict[str, Any]]]:
         "Scenario.from_dict": lambda: {"data": _scenario_dict()},
         "RunRequest.from_json": lambda: {"data": {"world": "paper"}},
     }
+
+
+def _problem(pool: Pool) -> Any:
+    """One step's allocation problem (as ``RedundantAllocator.build`` makes it)."""
+    from visalign_opt import Pose2D
+    from visalign_opt.control.allocation import RedundantAllocator
+    return RedundantAllocator(pool.get("Stage")).build(Pose2D(), [1.0, 0.0, 0.0])
 
 
 def _scenario() -> Any:
