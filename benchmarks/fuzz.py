@@ -17,13 +17,20 @@ Each call is put in one category:
 - ``NaN/inf output``: a result containing NaN or inf;
 - ``silent pass``: a bad input accepted without an error (exit status 0 on the command line),
   or a detector saying "ok" on a frame without both marks (or with a centre far from truth);
-- ``over 10 s``: any call that took longer than 10 s.
+- ``over 10 s``: any call that took longer than 10 s;
+- ``valid refused``: a valid but unusual input (numpy scalars, object arrays of plain
+  numbers, empty point arrays) refused with an error.
+
+Besides the hand-made cases, :mod:`_signatures` generates cases from the public signatures
+themselves (every public constructor, function and method; see its docstring): area
+``signature``, counted by kind of value and by entry point in the JSON.
 
 The target is 0 in all but the first. A controller's ``step`` given a non-finite time or
 reading, or one beyond the stroke, is not a caller's error but a fault: its valid result is the
 safe stop (zero force, ``fault`` set; ``ControlError`` with ``raise_on_fault``).
 
-Run ``python benchmarks/fuzz.py [--json PATH] [--fast] [--seed N]`` or, from a source checkout,
+Run ``python benchmarks/fuzz.py [--json PATH] [--fast] [--seed N] [--part all|hand|signature]``
+or, from a source checkout,
 ``visalign bench fuzz``; writes ``results/fuzz.json`` by default (a smoke run, ``--fast`` or
 VISALIGN_FAST=1, ``results/fuzz_fast.json``). Exit status 0 when the target is met, 1 if not.
 """
@@ -59,9 +66,10 @@ ROOT = Path(__file__).resolve().parents[1]
 TIME_LIMIT = 10.0  # [s] per call
 HARD_LIMIT = 60.0  # [s] a Python-level call is interrupted after this long
 
-HANDLED, FOREIGN, NONFINITE, SILENT, SLOW = ("handled", "foreign exception", "NaN/inf output",
-                                             "silent pass", "over 10 s")
-CATEGORIES = (HANDLED, FOREIGN, NONFINITE, SILENT, SLOW)
+HANDLED, FOREIGN, NONFINITE, SILENT, SLOW, REFUSED = (
+    "handled", "foreign exception", "NaN/inf output", "silent pass", "over 10 s",
+    "valid refused")
+CATEGORIES = (HANDLED, FOREIGN, NONFINITE, SILENT, SLOW, REFUSED)
 nan, inf = float("nan"), float("inf")
 
 
@@ -74,11 +82,13 @@ class Case:
         label: what is called with what.
         call: the call; for command lines it returns ``(exit status, stdout, stderr)``.
         expect: ``"error"`` (a bad input: must raise a library error), ``"any"`` (an odd but
-            acceptable input: a library error or a valid finite result), ``"not_ok"`` (a
+            acceptable input: a library error or a valid finite result), ``"valid"`` (a valid
+            unusual input: a valid finite result, an error is a refusal), ``"not_ok"`` (a
             detection that must not be ``ok``), ``"cli"`` (a command line: see ``codes``).
         check: for a returned result, a reason why it is not valid (None: valid).
         codes: accepted exit statuses of a command line.
         debug: the command line was given ``--debug`` (a traceback is then expected).
+        kind: for a generated case, the kind of its value (see :mod:`_signatures`).
     """
 
     area: str
@@ -88,6 +98,7 @@ class Case:
     check: Callable[[Any], str | None] | None = None
     codes: tuple[int, ...] = (2,)
     debug: bool = False
+    kind: str = ""
 
 
 class _Timeout(BaseException):
@@ -154,6 +165,8 @@ def run_case(case: Case) -> tuple[str, str, float]:
             return FOREIGN, f"{type(err).__name__} escaped: {err}", elapsed
         return (*_classify_cli(case, *out), elapsed)
     if err is not None:
+        if isinstance(err, VisalignError) and case.expect == "valid":
+            return REFUSED, f"{type(err).__name__}: {_clip(err)}", elapsed
         if isinstance(err, VisalignError):
             return HANDLED, f"{type(err).__name__}", elapsed
         return FOREIGN, f"{type(err).__name__}: {_clip(err)}", elapsed
@@ -226,16 +239,23 @@ def bad_seed() -> list[Any]:
     return [-1, -2**40, 1.5, "0", True, nan, 2**70, [1], 1j, np.float64(1.0)]
 
 
-def bad_array(valid: Any, *, allow_nan: bool = False, rows: bool = False) -> list[Any]:
+def bad_array(valid: Any, *, allow_nan: bool = False, rows: bool = False,
+              empty_ok: bool = False) -> list[Any]:
     """Arrays that differ from the valid ``valid`` in dtype, shape, finiteness or type.
+
+    An object array of plain numbers is valid (it is converted); the object array here holds
+    None.
 
     Args:
         valid: a valid value (its shape and values are varied).
         allow_nan: NaN and inf are acceptable in this slot.
-        rows: the first axis has free length (an empty array is then wrong too).
+        rows: the first axis has free length (an empty array is then wrong too, unless
+            ``empty_ok``: no points in, no points out).
+        empty_ok: with ``rows``, an array of no rows is valid.
     """
     v = np.asarray(valid, dtype=float)
-    out: list[Any] = [v + 1j, v.astype(bool), v.astype(object), v.astype(str), "abc", None,
+    nones = np.full(v.shape, None, dtype=object)
+    out: list[Any] = [v + 1j, v.astype(bool), nones, v.astype(str), "abc", None,
                       {"x": 1}, v[None, None], np.float64(1.0), v.astype("datetime64[s]"),
                       np.array(v.tolist() + [v.tolist()], dtype=object),
                       [*v.tolist()[:-1], True] if v.ndim == 1 else [[*r[:-1], True]
@@ -251,7 +271,7 @@ def bad_array(valid: Any, *, allow_nan: bool = False, rows: bool = False) -> lis
             w = v.copy()
             w.flat[0] = bad
             out.append(w)
-    if rows:
+    if rows and not empty_ok:
         out.append(np.zeros((0, *v.shape[1:])))
     return out
 
@@ -301,7 +321,7 @@ def api_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
                      {"p": bad_array(pose)})
     yield from slots("pose", "Pose2D.apply", lambda p: Pose2D(1e-3, 0, 0.1).apply(p),
                      {"p": [[0.0, 1.0], [2.0, 3.0]]},
-                     {"p": bad_array([[0.0, 1.0], [2.0, 3.0]], rows=True)})
+                     {"p": bad_array([[0.0, 1.0], [2.0, 3.0]], rows=True, empty_ok=True)})
     yield from slots("pose", "Pose2D.compose", lambda o: Pose2D().compose(o), {"o": Pose2D()},
                      {"o": [None, [1, 2, 3], "x", 3.0]})
     yield from slots("pose", "rotation", lambda phi: rotation(phi), {"phi": 0.1},
@@ -317,7 +337,7 @@ def api_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
                      {"h": 0.15, "stroke": 3e-3},
                      {"h": bad_positive(), "stroke": bad_positive()})
     yield from slots("stage", "Stage.inverse", lambda p: stage.inverse(p), {"p": pose},
-                     {"p": bad_array(pose) + bad_array([pose, pose], rows=True)})
+                     {"p": bad_array(pose) + bad_array([pose, pose], rows=True, empty_ok=True)})
     yield from slots("stage", "Stage.jacobian", lambda p: stage.jacobian(p), {"p": pose},
                      {"p": bad_array(pose)})
     yield from slots("stage", "Stage.internal_mode", lambda p: stage.internal_mode(p),
@@ -710,9 +730,10 @@ def vision_api_cases(tmp: Path, rng: np.random.Generator) -> Iterator[Case]:
         "flip_y": ["no", 1, None]})
     cam = Camera()
     yield from slots("vision", "Camera.to_stage", lambda p: cam.to_stage(p), {"p": [1.0, 2.0]},
-                     {"p": bad_array([[1.0, 2.0], [3.0, 4.0]], rows=True) + [[1.0, 2.0, 3.0]]})
+                     {"p": bad_array([[1.0, 2.0], [3.0, 4.0]], rows=True, empty_ok=True)
+                      + [[1.0, 2.0, 3.0]]})
     yield from slots("vision", "Camera.to_pixel", lambda p: cam.to_pixel(p), {"p": [0.0, 0.0]},
-                     {"p": bad_array([[1.0, 2.0], [3.0, 4.0]], rows=True)})
+                     {"p": bad_array([[1.0, 2.0], [3.0, 4.0]], rows=True, empty_ok=True)})
     poses = np.array([[0, 0, 0], [1e-4, 0, 0], [0, 1e-4, 0], [0, 0, 1e-3], [1e-4, 1e-4, -1e-3]])
     pixels = np.array([[320, 240], [330, 240], [320, 230], [321, 239], [331, 229]], float)
     yield from slots("vision", "calibrate_camera", lambda **k: calibrate_camera(**k),
@@ -1386,15 +1407,38 @@ def subprocess_cases(tmp: Path) -> Iterator[Case]:
         yield Case("subprocess", label[:120], call, "cli", codes=codes, debug="--debug" in argv)
 
 
+# -- generated from the signatures ----------------------------------------------------------------
+def signature_cases(tmp: Path) -> tuple[list[Case], dict[str, Any]]:
+    """The cases :mod:`_signatures` derives from the public signatures, and its coverage."""
+    from _signatures import Pool, generate
+
+    generated, coverage = generate(Pool(tmp))
+    coverage["broken"] = {k: v.replace(str(tmp), "TMP") for k, v in coverage["broken"].items()}
+    cases = [Case("signature", f"{g.entry}({g.parameter}={g.bad.label})", g.call, g.bad.expect,
+                  check=g.check, kind=g.bad.kind) for g in generated]
+    return cases, coverage
+
+
 # -- the run ---------------------------------------------------------------------------------------
-def all_cases(tmp: Path, rng: np.random.Generator, fast: bool) -> list[Case]:
-    """Every case, in a fixed order (``fast``: every fourth, and no real processes)."""
-    cases = list(api_cases(tmp, rng)) + list(cli_cases(tmp))
+def all_cases(tmp: Path, rng: np.random.Generator, fast: bool,
+              part: str = "all") -> tuple[list[Case], dict[str, Any]]:
+    """Every case, in a fixed order (``fast``: every fourth, and no real processes).
+
+    ``part``: ``"all"``, ``"hand"`` (the hand-made cases) or ``"signature"`` (the generated
+    ones). Returns the cases and the signature coverage report (empty without them).
+    """
+    cases: list[Case] = []
+    coverage: dict[str, Any] = {}
+    if part in ("all", "hand"):
+        cases += list(api_cases(tmp, rng)) + list(cli_cases(tmp))
+    if part in ("all", "signature"):
+        generated, coverage = signature_cases(tmp)
+        cases += generated
     if fast:
         cases = cases[::4]
-    else:
+    elif part in ("all", "hand"):
         cases += list(subprocess_cases(tmp))
-    return cases
+    return cases, coverage
 
 
 def summarise_runs(runs: list[tuple[Case, str, str, float]], tmp: str = "") -> dict[str, Any]:
@@ -1417,10 +1461,21 @@ def summarise_runs(runs: list[tuple[Case, str, str, float]], tmp: str = "") -> d
     failures = [{"area": c.area, "label": clean(c.label), "category": cat,
                  "detail": clean(detail), "seconds": round(t, 3)}
                 for c, cat, detail, t in runs if cat != HANDLED]
+    generated = [r for r in runs if r[0].kind]
+    by_kind = {k: counts([r for r in generated if r[0].kind == k])
+               for k in sorted({r[0].kind for r in generated})}
+    by_entry = {e: counts([r for r in generated if _entry(r[0]) == e])
+                for e in sorted({_entry(r[0]) for r in generated})}
     return {"counts": counts(runs), "by_area": by_area, "n_target": len(runs),
+            "signature": {"n": len(generated), "by_kind": by_kind, "by_entry": by_entry},
             "failures": failures,
             "slowest": sorted(({"label": clean(c.label), "seconds": round(t, 3)}
                                for c, _, _, t in runs), key=lambda d: -d["seconds"])[:5]}
+
+
+def _entry(case: Case) -> str:
+    """The entry point of a generated case (its label up to the parenthesis)."""
+    return case.label.split("(", 1)[0]
 
 
 @cli_main("fuzz.py")
@@ -1430,6 +1485,7 @@ def main(argv: list[str] | None = None) -> int:
 
     extra = argparse.ArgumentParser(add_help=False)
     extra.add_argument("--seed", type=int, default=0)
+    extra.add_argument("--part", choices=("all", "hand", "signature"), default="all")
     known, rest = extra.parse_known_args(argv)
     args = parse_args(__doc__.splitlines()[0] if __doc__ else "", rest,
                       default_json=DEFAULT_JSON)
@@ -1439,7 +1495,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="visalign_fuzz_") as folder:
         tmp = Path(folder)
-        cases = all_cases(tmp, rng, args.fast)
+        cases, coverage = all_cases(tmp, rng, args.fast, known.part)
         runs = []
         for case in cases:
             cat, detail, seconds = run_case(case)
@@ -1451,13 +1507,24 @@ def main(argv: list[str] | None = None) -> int:
     print(f"## Fuzz run: {result['n_target']} inputs (seed {known.seed}"
           f"{', fast' if args.fast else ''}, {elapsed:.0f} s)\n")
     print(markdown_table(rows, ["area", *CATEGORIES]))
+    sig = result["signature"]
+    if sig["n"]:
+        print(f"\n## Generated from the signatures: {sig['n']} inputs over "
+              f"{len(sig['by_entry'])} entry points ({coverage.get('parameters', 0)} parameters)"
+              "\n")
+        print(markdown_table([{"kind": k, **c} for k, c in sig["by_kind"].items()],
+                             ["kind", *CATEGORIES]))
+        if coverage.get("broken"):
+            print("\nEntries without a valid call (not fuzzed): "
+                  + ", ".join(sorted(coverage["broken"])))
     if result["failures"]:
         print("\n## Failures\n")
         print(markdown_table(result["failures"], ["area", "label", "category", "detail"]))
     met = all(result["counts"][c] == 0 for c in CATEGORIES if c != HANDLED)
     write_json(args.json or (FAST_JSON if args.fast else DEFAULT_JSON),
                {"benchmark": "fuzz", "seed": known.seed, "fast": args.fast,
-                "elapsed_s": elapsed, "target_met": met, **result})
+                "elapsed_s": elapsed, "target_met": met, **result,
+                "signature_coverage": coverage})
     return 0 if met else 1
 
 

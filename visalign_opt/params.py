@@ -172,6 +172,7 @@ class PlantParams:
         either law the friction of any motion is ``factor`` times as large (the LuGre
         pre-sliding distance g/σ0 stays the same).
         """
+        factor = positive(factor, "factor", allow_zero=True)
         return replace(self, friction_coulomb=self.friction_coulomb * factor,
                        friction_static=self.friction_static * factor,
                        friction_viscous=self.friction_viscous * factor,

@@ -21,10 +21,21 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._validate import in_range, integer, positive
+from .._validate import (
+    as_instance,
+    as_pose,
+    as_reference,
+    choice,
+    finite,
+    flag,
+    in_range,
+    integer,
+    positive,
+)
 from ..control.reference import HoldReference, Reference
 from ..exceptions import (
     AlignmentFailed,
+    InputError,
     MarkNotFound,
     MisalignmentError,
     ParameterError,
@@ -58,6 +69,8 @@ FITS = ("rigid", "paper")
 def default_detectors(rig: CameraRig) -> tuple[Detector, ...]:
     """The sub-pixel detector per camera, each for the mark spec in that camera's pixels."""
     from ..vision import detect_marks
+
+    as_instance(rig, CameraRig, "rig")
 
     def make(spec: Any) -> Detector:
         return lambda image: detect_marks(image, spec)
@@ -103,7 +116,8 @@ def measure_misalignment(rig: CameraRig, images: Sequence[np.ndarray],
         MisalignmentError: the marks cannot define a correction.
     """
     detections = detect_all(images, detectors)
-    return fit_misalignment(rig.cameras, detections, pose_estimate, fit=fit), detections
+    return fit_misalignment(as_instance(rig, CameraRig, "rig").cameras, detections,
+                            pose_estimate, fit=fit), detections
 
 
 def detect_all(images: Sequence[np.ndarray], detectors: Sequence[Detector]) -> tuple[Any, ...]:
@@ -134,6 +148,15 @@ def fit_misalignment(cameras: Sequence[Camera], detections: Sequence[Any],
         MarkNotFound: a camera's detection lacks a mark (the first such camera).
         MisalignmentError: the marks cannot define a correction.
     """
+    from ..vision import Camera, MarkDetection
+
+    as_pose(pose_estimate, "pose_estimate")
+    choice(fit, "fit", FITS)
+    cameras = _sequence_of(cameras, Camera, "cameras")
+    detections = _sequence_of(detections, MarkDetection, "detections")
+    if len(cameras) != len(detections):
+        raise InputError(f"one detection per camera: {len(cameras)} cameras, "
+                         f"{len(detections)} detections", name="detections")
     mask, panel = [], []
     for camera, det in zip(cameras, detections, strict=True):
         if not det.ok or det.circle is None or det.cross is None:
@@ -145,6 +168,16 @@ def fit_misalignment(cameras: Sequence[Camera], detections: Sequence[Any],
         return misalignment_paper(np.array(panel), np.array(mask))
     return misalignment(np.array(panel), np.array(mask),
                         center=(pose_estimate.x, pose_estimate.y))
+
+
+def _sequence_of(items: object, cls: type, name: str) -> tuple[Any, ...]:
+    """``items`` as a tuple of ``cls`` instances (a list or tuple of them), else raise."""
+    if not isinstance(items, list | tuple):
+        raise InputError(f"{name} must be a list or tuple of {cls.__name__}, got "
+                         f"{type(items).__name__}", name=name)
+    for item in items:
+        as_instance(item, cls, name)
+    return tuple(items)
 
 
 def align(
@@ -249,10 +282,9 @@ def align(
     dt = positive(controller.dt if dt is None else dt, "dt")
     coarse_fraction = in_range(coarse_fraction, "coarse_fraction", 0.0, 1.0, lo_open=True)
     final_hold = in_range(final_hold, "final_hold", 0.0, 60.0)
-    for name, flag in (("free_running", free_running), ("strict", strict),
-                       ("keep_images", keep_images)):
-        if not isinstance(flag, bool | np.bool_):
-            raise ParameterError(f"{name} must be a bool, got {flag!r}", name=name)
+    free_running = flag(free_running, "free_running")
+    strict = flag(strict, "strict")
+    keep_images = flag(keep_images, "keep_images")
     if record is not None:
         if not keep_images:
             raise ParameterError("record needs keep_images=True (a recorded run keeps its "
@@ -293,6 +325,9 @@ def align(
         t0 = time.perf_counter()
         try:
             reference = plan(stage, pose_est, target)
+        except StrokeError as err:  # a planner given the usable stroke refused the goal
+            reason, message = Reason.STROKE, str(err)
+            break
         except TrajectoryInfeasible as err:
             reason, message = Reason.PLAN_INFEASIBLE, str(err)
             break
@@ -380,8 +415,12 @@ def track(plant: Plant, controller: Controller, reference: Reference, *, dt: flo
     Raises:
         ParameterError: ``dt`` not in (0, 10 ms] or ``timeout`` not in [0, 3600] s.
     """
+    as_instance(plant, Plant, "plant")
+    as_instance(controller, Controller, "controller")
+    as_reference(reference)
     dt = in_range(dt, "dt", 0.0, MAX_PERIOD, lo_open=True)
     timeout = in_range(timeout, "timeout", 0.0, MAX_WAIT)
+    stop_when_done = flag(stop_when_done, "stop_when_done")
     state = plant.state
     t_start = state.t
     controller.reset(reference, state.encoders, t=t_start, settle_tolerance=settle_tolerance,
@@ -412,7 +451,7 @@ def track(plant: Plant, controller: Controller, reference: Reference, *, dt: flo
         rec["limb_forces"].append(state.limb_forces)
         rec["internal_force"].append(state.internal_force)
         allocation = controller.last_allocation
-        rec["qp_time"].append(np.nan if allocation is None else allocation.solve_time)
+        rec["qp_time"].append(0.0 if allocation is None else allocation.solve_time)
         if controller.fault is not None:  # the controller has put the stage in its safe stop
             break
     traces = Traces(**{k: np.asarray(v, dtype=float) for k, v in rec.items()})
@@ -440,6 +479,10 @@ def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_en
         :class:`RunSummary` of the run, with the full :class:`TrackResult`.
     """
     t_end = in_range(t_end, "t_end", 0.0, MAX_WAIT)
+    as_instance(plant, Plant, "plant")
+    as_instance(controller, Controller, "controller")
+    as_reference(reference)
+    hold_from = None if hold_from is None else finite(hold_from, "hold_from")
     dt = controller.dt if dt is None else dt
     plant.reset()
     run = track(plant, controller, reference, dt=dt,
@@ -458,6 +501,7 @@ def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_en
 def hold_pose(plant: Plant, controller: Controller, pose: Pose2D, *, dt: float,
               duration: float) -> Traces:
     """Hold ``pose`` for ``duration`` [s], with the controller's internal-force relief."""
+    as_instance(controller, Controller, "controller")
     if not isinstance(pose, Pose2D):
         raise ParameterError(f"pose must be a Pose2D, got {pose!r}", name="pose")
     duration = in_range(duration, "duration", 0.0, MAX_WAIT)

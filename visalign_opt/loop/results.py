@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._validate import positive
+from .._validate import as_pose, indices, positive
 from ..exceptions import ParameterError
 from ..pose import Pose2D
 
@@ -61,11 +61,13 @@ class Tolerance:
 
     def met(self, d: Pose2D) -> bool:
         """True when the measured misalignment ``d`` is inside the guard-banded tolerance."""
+        as_pose(d, "d")
         xy, phi = self.xy - self.uncertainty_xy, self.phi - self.uncertainty_phi
         return abs(d.x) <= xy and abs(d.y) <= xy and abs(d.phi) <= phi
 
     def contains(self, d: Pose2D) -> bool:
         """True when a (true) misalignment ``d`` is inside the tolerance itself."""
+        as_pose(d, "d")
         return abs(d.x) <= self.xy and abs(d.y) <= self.xy and abs(d.phi) <= self.phi
 
 
@@ -96,10 +98,7 @@ class JointTolerance(Tolerance):
         if not isinstance(self.stage, Stage):
             raise ParameterError(f"stage must be a Stage, got {type(self.stage).__name__}",
                                  name="stage")
-        axes = tuple(self.axes) if isinstance(self.axes, tuple | list) else ()
-        if not axes or not all(isinstance(i, int) and not isinstance(i, bool)
-                               and 0 <= i < self.stage.n_limbs for i in axes):
-            raise ParameterError(f"axes must be joint indices, got {self.axes!r}", name="axes")
+        axes = indices(self.axes, "axes", self.stage.n_limbs)
         object.__setattr__(self, "axes", axes)
         object.__setattr__(self, "xy", float(self.joint))
         lever = float(np.max(np.abs(self.stage.jacobian(Pose2D())[list(axes), 2])))
@@ -131,7 +130,7 @@ class Traces:
         u: motor forces applied [N], (N, 4).
         limb_forces: limb forces [N], (N, 4).
         internal_force: nᵀf [N], (N,).
-        qp_time: the allocation QP's solve time per step [s], (N,); NaN for controllers
+        qp_time: the allocation QP's solve time per step [s], (N,); 0 for controllers
             without one.
         step_time: wall time of each ``controller.step`` call inside the loop [s], (N,).
     """

@@ -12,7 +12,7 @@ from typing import Literal, overload
 
 import numpy as np
 
-from .._validate import as_array, positive
+from .._validate import as_array, flag, positive
 from ..exceptions import (
     InputError,
     KinematicsError,
@@ -57,7 +57,7 @@ def _pose_array(pose: object) -> np.ndarray:
         ndim = 2 if isinstance(first, list | tuple | np.ndarray) else 1
     if ndim == 1:
         return as_array(pose, "pose", (3,))
-    return as_array(pose, "poses", (None, 3))
+    return as_array(pose, "poses", (None, 3), allow_empty=True)  # no poses: no joints
 
 
 class Stage:
@@ -156,7 +156,9 @@ class Stage:
                 np.cos(p[:, 2], out=feats[:, 2])
                 np.sin(p[:, 2], out=feats[:, 3])
                 q = feats @ self._ik_matrix.T - self._k
-        if check and (q.max() > self.stroke or q.min() < -self.stroke):
+        if check is not True and not flag(check, "check"):
+            return q
+        if q.size and (q.max() > self.stroke or q.min() < -self.stroke):
             self.check_stroke(q)
         return q
 
@@ -206,7 +208,9 @@ class Stage:
         ndim = q.ndim if isinstance(q, np.ndarray) else (
             2 if isinstance(q, list | tuple) and q and isinstance(q[0], list | tuple | np.ndarray)
             else 1)
-        return as_array(q, "q", (self.n_limbs,) if ndim == 1 else (None, self.n_limbs))
+        if ndim == 1:
+            return as_array(q, "q", (self.n_limbs,))
+        return as_array(q, "q", (None, self.n_limbs), allow_empty=True)
 
     def stroke_excess(self, q: object, limit: float | None = None) -> np.ndarray:
         """How far each joint is beyond ±``limit`` [m] (0 inside), same shape as ``q``.
@@ -218,7 +222,7 @@ class Stage:
         Raises:
             InputError: ``q`` of the wrong shape, not real or not finite.
         """
-        bound = self.stroke if limit is None else float(limit)
+        bound = self.stroke if limit is None else positive(limit, "limit")
         return np.maximum(np.abs(self._joints(q)) - bound, 0.0)
 
     def check_stroke(self, q: object, limit: float | None = None) -> None:
@@ -234,7 +238,7 @@ class Stage:
             InputError: ``q`` of the wrong shape (L,) or (N, L), not real or not finite.
         """
         qa = self._joints(q)
-        bound = self.stroke if limit is None else float(limit)
+        bound = self.stroke if limit is None else positive(limit, "limit")
         excess = self.stroke_excess(qa, bound)
         if not np.any(excess > 0):
             return
@@ -283,6 +287,8 @@ class Stage:
             pose, iters = self._forward_paper(qa), 0
         else:
             pose, iters = self._gauss_newton(qa, np.arange(self.n_limbs))
+        if return_report is not False:
+            return_report = flag(return_report, "return_report")
         if not return_report and max_inconsistency is None:
             return pose
         residual = qa - self.inverse(pose, check=False)

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import choice, integer
+from .._validate import choice, flag, integer
 from ..exceptions import MarkNotFound, ParameterError
 from .marks import MarkSpec
 from .methods import REGISTRY
@@ -141,6 +141,7 @@ def detect_marks(image: np.ndarray, spec: MarkSpec | None = None, *, method: str
         ParameterError: unknown method or option.
         MarkNotFound: ``strict`` and the marks were not found.
     """
+    strict = flag(strict, "strict")
     result = cached_detector(spec, method=method, **options).detect(image)
     if strict and not result.ok:
         raise MarkNotFound(f"marks not found ({result.status}): {result.message}",

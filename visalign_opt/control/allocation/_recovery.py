@@ -45,6 +45,7 @@ from .problem import (
     STATUS_SOLVER_FAILED,
     AllocationProblem,
     AllocationResult,
+    failure_numbers,
 )
 
 _clock = time.perf_counter
@@ -145,11 +146,11 @@ class _Recovery:
             status = STATUS_SOLVER_FAILED
             detail += ", but the rows do admit a u within the force bounds (active-set check)"
         residual = np.empty(3)
-        active = np.empty(8, dtype=np.bool_)
-        internal, limited, _ = post_kernel(u, d.jac, d.n, d.wrench, d.G, d.bl, d.bu, residual,
-                                           active)
-        result = AllocationResult(False, u, residual, internal, active, _clock() - t0, status,
-                                  limited, _SAFE_NAMES[stage & SAFE_STAGE_MASK], detail)
+        active = np.zeros(8, dtype=np.bool_)
+        _, limited, _ = post_kernel(u, d.jac, d.n, d.wrench, d.G, d.bl, d.bu, residual, active)
+        result = AllocationResult(False, u, *failure_numbers(d.jac, d.n, d.wrench, u), active,
+                                  _clock() - t0, status, limited,
+                                  _SAFE_NAMES[stage & SAFE_STAGE_MASK], detail)
         if self.strict:
             raise AllocationInfeasible(
                 f"allocation not found ({status}): {detail}; use strict=False to apply the safe "

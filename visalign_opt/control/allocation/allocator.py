@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ..._validate import as_array, finite, positive
+from ..._validate import as_array, as_plant_params, as_stage, finite, flag, positive
 from ...exceptions import InputError, ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -96,13 +96,12 @@ class RedundantAllocator(_Recovery):
                  velocity_limit: float | None = None, strict: bool = False,
                  time_limit: float | None = None,
                  solver_settings: dict[str, Any] | None = None) -> None:
-        if not isinstance(stage, Stage) or stage.n_limbs != 4:
-            raise ParameterError("the allocator needs a 4-limb Stage", name="stage")
-        params = PlantParams() if params is None else params
+        stage = as_stage(stage, limbs=4)
+        params = PlantParams() if params is None else as_plant_params(params)
         self.stage = stage
         self.params = params
         self.dt = positive(dt, "dt")
-        self.strict = bool(strict)
+        self.strict = flag(strict, "strict")
         self.failed = _failed_indices(failed, stage.names)
         reserve = positive(reserve, "reserve", allow_zero=True)
         umax = params.force_limit - reserve
@@ -231,6 +230,8 @@ class RedundantAllocator(_Recovery):
         """
         d = self._live
         rows_on = q is not None
+        if type(phi) is bool or type(internal_target) is bool:  # the kernel would take 0/1
+            self._coerced(phi, wrench, internal_target, q, qd)  # raises, naming it
         try:
             code = fill_kernel(phi, wrench, internal_target, q if rows_on else self._zeros4,
                                qd if rows_on else self._zeros4, rows_on, self._coef, self._w,
@@ -382,6 +383,9 @@ class RedundantAllocator(_Recovery):
             return float(as_array(value, name, (), finite=False))
 
         def array(value: Any, name: str, shape: tuple[int]) -> np.ndarray:
+            if isinstance(value, list | tuple) and any(isinstance(v, list | tuple)
+                                                        for v in value):  # ragged or nested
+                return np.array(as_array(value, name, shape, finite=False), dtype=_F64)
             if np.iscomplexobj(value):
                 if np.shape(value) != shape:  # raise the shape error
                     as_array(np.zeros(np.shape(value)), name, shape)

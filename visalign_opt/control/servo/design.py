@@ -49,18 +49,26 @@ the ≤ 0.9 target with the margins kept.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 
-from ..._validate import positive
+from ..._validate import (
+    as_instance,
+    as_plant_params,
+    as_stage,
+    in_range,
+    indices,
+    real,
+)
 from ...exceptions import ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
 from . import law
-from .model import AxisPlant, SampledModel, joint_axis_plant, sample, task_axis_plants
+from .model import MAX_DT, AxisPlant, SampledModel, joint_axis_plant, sample, task_axis_plants
 from .tunings import (
     DEFAULT_DT,
     DEFAULT_TUNING,
@@ -81,7 +89,8 @@ class AxisDesign:
         rigid: the rigid sampled model the gains were placed on.
         coef: the law's coefficients, shape (N_COEF,) (see :mod:`.law`).
         poles: the placed continuous-time poles [rad/s], shape (3,).
-        accel_capacity: acceleration the motors can give on this axis [m/s²] or [rad/s²].
+        accel_capacity: acceleration the motors can give on this axis [m/s²] or [rad/s²];
+            None when unlimited (the integrator is not clamped).
     """
 
     plant: AxisPlant
@@ -89,7 +98,7 @@ class AxisDesign:
     rigid: SampledModel
     coef: np.ndarray
     poles: np.ndarray
-    accel_capacity: float
+    accel_capacity: float | None
 
     @property
     def name(self) -> str:
@@ -275,6 +284,10 @@ def closed_loop_matrix(model: SampledModel, coef: np.ndarray) -> np.ndarray:
     return a
 
 
+#: the integrator limit that clamps nothing (the largest float: coefficients stay finite)
+NO_CLAMP = sys.float_info.max
+
+
 def _coefficients(tuning: ServoTuning, dt: float, delay: int, gains: tuple[float, float, float],
                   i_limit: float = math.inf) -> np.ndarray:
     coef = np.zeros(law.N_COEF)
@@ -284,7 +297,7 @@ def _coefficients(tuning: ServoTuning, dt: float, delay: int, gains: tuple[float
     coef[law.COEF_DT] = dt
     coef[law.COEF_DELAY] = float(delay)
     coef[law.COEF_B0:law.COEF_A2 + 1] = filter_coefficients(tuning, dt)
-    coef[law.COEF_I_LIMIT] = i_limit
+    coef[law.COEF_I_LIMIT] = min(i_limit, NO_CLAMP)  # finite: the coefficients hold no inf
     coef[law.COEF_I_DEADBAND] = 0.0
     return coef
 
@@ -349,17 +362,23 @@ def design_axis(plant: AxisPlant, dt: float, *, delay: int = 1,
     Returns:
         The :class:`AxisDesign`.
     """
-    dt = positive(dt, "dt")
-    if delay not in (0, 1):
+    plant = as_instance(plant, AxisPlant, "plant")
+    dt = in_range(dt, "dt", 0.0, MAX_DT, lo_open=True)
+    if isinstance(delay, bool) or delay not in (0, 1):
         raise ParameterError("delay must be 0 or 1 period", name="delay", value=delay)
     tun = _tuning(tuning, DEFAULT_TUNING)
+    accel_capacity = real(accel_capacity, "accel_capacity")
+    if not accel_capacity > 0:
+        raise ParameterError("accel_capacity must be > 0 (inf: no clamp)",
+                             name="accel_capacity", value=accel_capacity)
     gains = place_gains(tun, dt, delay)
     ki = gains[2]
     i_limit = (tun.integral_share * accel_capacity / ki
                if ki > 0 and math.isfinite(accel_capacity) else math.inf)
     coef = _coefficients(tun, dt, delay, gains, i_limit)
     return AxisDesign(plant, plant.sampled(dt, delay), rigid_model(dt, delay), coef,
-                      tun.target_poles(), float(accel_capacity))
+                      tun.target_poles(),
+                      float(accel_capacity) if math.isfinite(accel_capacity) else None)
 
 
 def _pack(axes: list[AxisDesign], dt: float, delay: int, tuning: ServoTuning, kind: str,
@@ -388,7 +407,8 @@ def design_servo(stage: Stage, params: PlantParams | None = None, dt: float = DE
         The :class:`ServoDesign` (kind ``"task"``); the wrench is
         w = diag(nominal_mass) · a (+ friction feed-forward), a from :func:`.law.servo_step`.
     """
-    p = PlantParams() if params is None else params
+    stage = as_stage(stage)
+    p = PlantParams() if params is None else as_plant_params(params)
     tun = _tuning(tuning, DEFAULT_TUNING)
     models = task_axis_plants(stage, p, pose=pose)
     capacity = p.force_limit * np.sum(np.abs(models.jacobian), axis=0)  # [N], [N·m]
@@ -419,8 +439,10 @@ def design_joint_servo(stage: Stage, params: PlantParams | None = None,
     Returns:
         The :class:`ServoDesign` (kind ``"joint"``).
     """
-    p = PlantParams() if params is None else params
+    stage = as_stage(stage)
+    p = PlantParams() if params is None else as_plant_params(params)
     tun = _tuning(tuning, JOINT_TUNING)
+    joints = indices(joints, "joints", stage.n_limbs)
     axes = []
     for j in joints:
         plant = joint_axis_plant(stage, p, j)

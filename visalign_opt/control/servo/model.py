@@ -42,11 +42,22 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from ..._validate import positive
+from ..._validate import (
+    as_instance,
+    as_plant_params,
+    as_pose,
+    as_stage,
+    in_range,
+    integer,
+    positive,
+)
 from ...exceptions import ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
+
+#: the longest control period a servo is designed or sampled for [s]
+MAX_DT = 1.0
 
 #: names of the task axes, in the order the law uses
 TASK_AXES = ("x", "y", "phi")
@@ -77,6 +88,7 @@ class AxisPlant:
     nominal_mass: float
 
     def __post_init__(self) -> None:
+        as_instance(self.name, str, "name")
         for field in ("drive_mass", "load_mass", "stiffness", "nominal_mass"):
             positive(getattr(self, field), field)
         positive(self.damping, "damping", allow_zero=True)
@@ -137,7 +149,8 @@ class AxisPlant:
             The sampled model; its states are (s, ṡ, p, ṗ, then the delay register, oldest
             first: the command applied during the current period is the first register).
         """
-        return _sampled(self, float(dt), int(delay))
+        return _sampled(self, in_range(dt, "dt", 0.0, MAX_DT, lo_open=True),
+                        integer(delay, "delay", minimum=0, maximum=100))
 
     def scaled(self, *, stiffness: float = 1.0, drive_mass: float = 1.0,
                load_mass: float = 1.0) -> AxisPlant:
@@ -146,6 +159,9 @@ class AxisPlant:
         The damper follows the simulator's rule d = 2ζ√(k m_c): it scales with
         √(stiffness · drive_mass).
         """
+        stiffness = positive(stiffness, "stiffness")
+        drive_mass = positive(drive_mass, "drive_mass")
+        load_mass = positive(load_mass, "load_mass")
         return replace(self, stiffness=self.stiffness * stiffness,
                        drive_mass=self.drive_mass * drive_mass,
                        load_mass=self.load_mass * load_mass,
@@ -326,9 +342,10 @@ def task_axis_plants(stage: Stage, params: PlantParams | None = None, *,
     Returns:
         The :class:`TaskAxes`.
     """
-    p = PlantParams() if params is None else params
-    nom = p if nominal is None else nominal
-    jac = stage.jacobian(Pose2D() if pose is None else pose)
+    stage = as_stage(stage)
+    p = PlantParams() if params is None else as_plant_params(params)
+    nom = p if nominal is None else as_plant_params(nominal, "nominal")
+    jac = stage.jacobian(Pose2D() if pose is None else as_pose(pose))
     gram = jac.T @ jac
     diag = np.diag(gram)
     norm = np.sqrt(np.outer(diag, diag))
@@ -371,8 +388,10 @@ def joint_axis_plant(stage: Stage, params: PlantParams | None = None, joint: int
     Returns:
         The joint's :class:`AxisPlant` (units [kg], [N/m]).
     """
-    p = PlantParams() if params is None else params
-    nom = p if nominal is None else nominal
+    stage = as_stage(stage)
+    p = PlantParams() if params is None else as_plant_params(params)
+    nom = p if nominal is None else as_plant_params(nominal, "nominal")
+    joint = integer(joint, "joint")
     if not 0 <= joint < stage.n_limbs:
         raise ParameterError(f"joint must be in 0..{stage.n_limbs - 1}", name="joint",
                              value=joint)
@@ -425,6 +444,6 @@ def full_task_response(stage: Stage, params: PlantParams, omega: np.ndarray, *,
     return res
 
 
-__all__ = ["TASK_AXES", "AxisPlant", "Resolvent", "SampledModel", "TaskAxes", "frequency_response",
-           "full_task_response", "joint_axis_plant", "limb_damping", "nominal_joint_masses",
-           "sample", "task_axis_plants"]
+__all__ = ["MAX_DT", "TASK_AXES", "AxisPlant", "Resolvent", "SampledModel", "TaskAxes",
+           "frequency_response", "full_task_response", "joint_axis_plant", "limb_damping",
+           "nominal_joint_masses", "sample", "task_axis_plants"]

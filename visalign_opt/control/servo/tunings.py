@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..._validate import positive
+from ..._validate import finite, positive
 from ...exceptions import ParameterError
 
 #: default control period [s] (4 kHz)
@@ -54,7 +54,7 @@ class ServoTuning:
         for name in ("bandwidth", "real_pole", "observer", "observer_damping", "filter_pole",
                      "filter_pole_damping", "filter_zero_damping", "integral_share"):
             positive(getattr(self, name), name)
-        if not 0.0 < self.damping < 1.0:
+        if not 0.0 < finite(self.damping, "damping") < 1.0:
             raise ParameterError("damping must be in (0, 1)", name="damping",
                                  value=self.damping)
         if self.filter_zero is not None:
