@@ -287,6 +287,14 @@ def instant(value: object, name: str = "t") -> float:
     return finite(value, name)
 
 
+def drive_delay(delay: object) -> int:
+    """The drive's computation delay [periods] as an int, 0 or 1; a ParameterError otherwise."""
+    if isinstance(delay, bool) or not isinstance(delay, int | np.integer) or delay not in (0, 1):
+        raise ParameterError(f"delay must be 0 or 1 periods, got {delay!r}", name="delay",
+                             value=delay)
+    return int(delay)
+
+
 def flag(value: object, name: str) -> bool:
     """A yes/no switch: a Python or numpy bool, else :class:`ParameterError`.
 

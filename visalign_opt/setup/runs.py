@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from .._validate import in_range, integer
+from .._validate import flag, in_range, integer
 from ..exceptions import ParameterError
 from ..loop import AlignmentResult, Tolerance, align
 from ..metrics import metrics
@@ -46,8 +46,8 @@ def run_scenario(scenario: Scenario, controller: str | ControllerRecipe, *,
         final_hold = in_range(final_hold, "final_hold", 0.0, 60.0)
     setup = build_setup(scenario, controller)
     result = align_setup(setup, tolerance=tolerance, max_cycles=max_cycles,
-                         keep_images=keep_images or record is not None, final_hold=final_hold,
-                         record=record)
+                         keep_images=flag(keep_images, "keep_images") or record is not None,
+                         final_hold=final_hold, record=record)
     return result, metrics(result, setup)
 
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import as_array, finite, integer, positive
+from .._validate import as_array, count, finite, flag, positive
 from .._validate import seed as _seed
 from ..exceptions import ParameterError
 from ..pose import Pose2D
@@ -105,9 +105,7 @@ class Scenario:
             object.__setattr__(self, name, _vector(getattr(self, name), name, size))
         object.__setattr__(self, "process_start", finite(self.process_start, "process_start"))
         for name in ("plan_to_force_limits", "commissioned"):
-            if not isinstance(getattr(self, name), bool):
-                raise ParameterError(f"{name} must be a bool, got {getattr(self, name)!r}",
-                                     name=name)
+            object.__setattr__(self, name, flag(getattr(self, name), name))
         for name in ("h_scale", "friction_scale", "stiffness_scale", "platform_mass_scale",
                      "carriage_mass_scale", "camera_scale"):
             object.__setattr__(self, name, positive(getattr(self, name), name))
@@ -207,7 +205,9 @@ def random_scenarios(n: int, seed: int = 0, *, perturbed: bool = False,
     Raises:
         ParameterError: ``n`` not an integer >= 0, or ``seed`` not an integer >= 0.
     """
-    n = integer(n, "n", minimum=0)
+    n = count(n, "n", minimum=0, maximum=10**6)
+    perturbed = flag(perturbed, "perturbed")
+    friction_family = flag(friction_family, "friction_family")
     base = _seed(seed, "seed")
     rng = np.random.default_rng(base)
     plant_rng = np.random.default_rng(None if base is None else [base, 1])

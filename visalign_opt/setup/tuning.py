@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from .._validate import as_array, in_range, positive
+from .._validate import as_array, drive_delay, in_range, positive
 from ..exceptions import InputError, ParameterError
 from ..loop import Tolerance
 
@@ -76,9 +76,7 @@ class LoopTuning:
             raise ParameterError(f"tolerance must be a Tolerance, got {self.tolerance!r}",
                                  name="tolerance")
         object.__setattr__(self, "final_hold", in_range(self.final_hold, "final_hold", 0.0, 60.0))
-        if isinstance(self.delay, bool) or self.delay not in (0, 1):
-            raise ParameterError(f"delay must be 0 or 1 periods, got {self.delay!r}",
-                                 name="delay")
+        object.__setattr__(self, "delay", drive_delay(self.delay))
         for name in ("dt", "coarse_fraction", "qp_settle_max", "qp_rest_window", "paper_quintic"):
             object.__setattr__(self, name, positive(getattr(self, name), name))
         object.__setattr__(self, "backlash_preload",

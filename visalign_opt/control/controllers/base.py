@@ -23,25 +23,18 @@ from ..._validate import (
     as_plant_params,
     as_reference,
     as_stage,
+    drive_delay,
     flag,
     instant,
     positive,
     real,
 )
-from ...exceptions import ControlError, InputError, ParameterError
+from ...exceptions import ControlError, InputError
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
 from ..allocation import AllocationResult
 from ..reference import Reference
-
-
-def drive_delay(delay: object) -> int:
-    """The drive's computation delay [periods] as an int, 0 or 1; a ParameterError otherwise."""
-    if isinstance(delay, bool) or not isinstance(delay, int | np.integer) or delay not in (0, 1):
-        raise ParameterError(f"delay must be 0 or 1 periods, got {delay!r}", name="delay",
-                             value=delay)
-    return int(delay)
 
 
 class RestDetector:
