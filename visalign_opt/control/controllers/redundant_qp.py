@@ -250,7 +250,8 @@ class RedundantQPController(ControllerBase):
         n0 = stage.internal_mode(Pose2D())
         self.slip_force = p.friction_static / float(np.min(np.abs(n0)))  # F_slip [N]
         options = ReliefOptions() if relief_options is None else relief_options
-        self.failed_drive_dither = bool(failed_drive_dither) and bool(self.allocator.failed)
+        self.failed_drive_dither = (flag(failed_drive_dither, "failed_drive_dither")
+                                    and bool(self.allocator.failed))
         #: the pose averaged over one dither period (a failed drive's dither moves the
         #: platform), None without that dither
         self._pose_mean: PeriodMean | None = None
