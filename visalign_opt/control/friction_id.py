@@ -101,6 +101,7 @@ from ..params import PlantParams
 from ..pose import Pose2D
 from ..stage import Stage
 from . import _friction_id_kernels as kern
+from . import _friction_id_solve as kern_solve
 
 #: default control period [s] (the servo design's)
 DEFAULT_DT = 2.5e-4
@@ -351,7 +352,7 @@ class FrictionIdentifier:
 
         What the past data said about the friction *given some constant offset* is kept.
         """
-        kern.release_offset(self._st, self._k)
+        kern_solve.release_offset(self._st, self._k)
         self._estimate = None
 
     # -- results ----------------------------------------------------------------------------
@@ -393,7 +394,7 @@ class FrictionIdentifier:
         cov = np.empty((4, k, 5, 5))
         logev = np.empty((4, k))
         sigma2 = np.empty(4)
-        kern.solve(self._st, k, self._prior_info, self._prior_mean, NOISE_GUESS,
+        kern_solve.solve(self._st, k, self._prior_info, self._prior_mean, NOISE_GUESS,
                    NOISE_GUESS_WEIGHT, self._log_vs_prior, theta, cov, logev, sigma2)
         w = np.exp(logev - logev.max(axis=1, keepdims=True))
         w /= w.sum(axis=1, keepdims=True)  # (4, K)
