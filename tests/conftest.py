@@ -1,8 +1,14 @@
-"""Shared fixtures and closed-loop helpers: seeded generators, the paper's stage, the plant."""
+"""Shared fixtures and closed-loop helpers: seeded generators, the paper's stage, the plant.
+
+Also how the suite shares the machine's cores (pytest-xdist, ``-n auto --dist loadgroup`` in
+``pyproject.toml``): how many workers, which tests stay together on one worker, and the order
+the tests are handed out in (see :func:`pytest_collection_modifyitems`).
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -14,6 +20,60 @@ from visalign_opt.sim.plant import StagePlant
 from visalign_opt.stage import Stage
 
 BASE_ERROR = [[50e-6, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]  # 50 µm on U's base point [m]
+
+#: At most this many workers for ``-n auto``: past it the run is as long as its longest
+#: test (a benchmark script), and each worker costs its own imports and memory.
+MAX_WORKERS = 8
+#: Fixture scopes that tie a module's tests together (built once, used in the module's order).
+_SHARED_SCOPES = {"module", "class", "package"}
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
+    """``-n auto``: one worker per CPU this process may use (logical CPUs), at most 8.
+
+    xdist's own count is the physical cores, which is 1 on a 2-vCPU machine with two threads
+    per core. ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still wins (None hands over to xdist).
+    """
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return None
+    usable = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+              else os.cpu_count() or 1)
+    return max(1, min(usable, MAX_WORKERS))
+
+
+def _shares_a_fixture(item: pytest.Item) -> bool:
+    """Whether the test uses a fixture of module (or class, package) scope."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return False
+    return any(defs[-1].scope in _SHARED_SCOPES for defs in info.name2fixturedefs.values())
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Group the tests of modules with shared fixtures; hand out the slow tests first.
+
+    - A module one of whose tests uses a module-scoped fixture (a built documentation, a
+      recorded run, a running server, a planner) runs on one worker, in its own order: the
+      fixture is built once, never twice at the same time (the docs build writes into the
+      source tree), and its tests see it as they do in one process.
+    - Order: tests marked ``slow`` (and the whole module of a grouped one) first, then the
+      grouped modules, then the rest, each in collection order. The long tests start while
+      the short ones remain to fill in around them, so the workers end together.
+    """
+    by_module: dict[str, list[pytest.Item]] = {}
+    for item in items:
+        by_module.setdefault(item.nodeid.split("::", 1)[0], []).append(item)
+    tier: dict[str, int] = {}
+    for module, members in by_module.items():
+        slow = [item.get_closest_marker("slow") is not None for item in members]
+        if any(_shares_a_fixture(item) for item in members):
+            for item in members:
+                item.add_marker(pytest.mark.xdist_group(module))
+                tier[item.nodeid] = 0 if any(slow) else 1
+        else:
+            for item, is_slow in zip(members, slow, strict=True):
+                tier[item.nodeid] = 0 if is_slow else 2
+    items.sort(key=lambda item: tier[item.nodeid])  # stable: collection order within a tier
 
 
 @pytest.fixture

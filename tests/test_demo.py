@@ -5,7 +5,10 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
 
+
+@pytest.mark.slow
 def test_demo_compare_writes_report(tmp_path):
     """``demo --compare`` exits 0, reports both runs and writes index.html with its figures."""
     out = tmp_path / "report"

@@ -23,8 +23,8 @@ from cli_help import commands  # noqa: E402
 OBJECT_TYPES = ("py:class", "py:exception", "py:function", "py:data")
 
 # Sphinx 9's own napoleon still uses the deprecated mapping interface of autodoc's options
-pytestmark = pytest.mark.filterwarnings(
-    "ignore:The mapping interface for autodoc options objects is deprecated")
+pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings(
+    "ignore:The mapping interface for autodoc options objects is deprecated")]
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "monte_carlo.py"
 
 
@@ -25,6 +27,7 @@ def rows(path: Path) -> list[dict]:
     return out
 
 
+@pytest.mark.slow
 def test_killed_monte_carlo_resumes(tmp_path):
     """Kill the sweep after a few runs; the rerun finishes the rest, nothing redone or lost."""
     results, summary = tmp_path / "mc.jsonl", tmp_path / "mc.json"

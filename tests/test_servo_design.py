@@ -103,6 +103,7 @@ def test_default_margins_on_the_nominal_model_with_one_period_of_delay(design1):
         assert m.gain_reduction_db < -6.0  # the conditionally stable type-3 loop
 
 
+@pytest.mark.slow
 def test_margins_agree_with_python_control(design1):
     import control
 

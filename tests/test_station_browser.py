@@ -61,6 +61,7 @@ def wait_for(predicate, timeout, what):
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
+@pytest.mark.slow
 def test_align_then_abort_in_the_browser(browser):
     """The page aligns the paper world with the 4-axis QP live, then aborts a second run."""
     from selenium.webdriver.common.by import By

@@ -56,6 +56,7 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes_without_redoing_or_losing(tmp_path):
     """Kill a process-pool sweep part-way; the rerun completes it with no duplicate or loss."""
     script = tmp_path / "sweep_script.py"

@@ -20,6 +20,11 @@ from visalign_opt.sweep import load_results, run_sweep
 
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
+# One worker runs these tests, one after the other: each LocalCluster's scheduler serves HTTP on
+# port 8787 (even without a dashboard), and a second cluster at the same time finds it taken,
+# warns and leaks a socket, which the suite's "error" filter turns into a failed test.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("dask-local-cluster")]
+
 KEYS = [f"w{i:02d}" for i in range(12)]
 
 

@@ -26,6 +26,7 @@ def cube(value):
     return {"value": value, "cube": value ** 3, "pid": os.getpid()}
 
 
+@pytest.mark.slow
 def test_ray_gives_the_rows_joblib_gives_and_resumes(tmp_path):
     import os
 
