@@ -32,10 +32,15 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
     """``-n auto``: one worker per CPU this process may use (logical CPUs), at most 8.
 
     xdist's own count is the physical cores, which is 1 on a 2-vCPU machine with two threads
-    per core. ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still wins (None hands over to xdist).
+    per core. One test file on the command line runs in this process (0 workers): starting
+    the workers would cost more than they save. ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still wins
+    (None hands over to xdist).
     """
     if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
         return None
+    paths = {str(arg).split("::", 1)[0] for arg in config.args}
+    if len(paths) == 1 and os.path.isfile(paths.pop()):
+        return 0
     usable = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
               else os.cpu_count() or 1)
     return max(1, min(usable, MAX_WORKERS))
