@@ -17,9 +17,10 @@ from deep inside. The policy:
 - switches: a bool (see :func:`flag`); counts: an integer in a range (:func:`count`); times:
   a finite number (:func:`instant`);
 - library objects: an instance of the expected class (:func:`as_stage`,
-  :func:`as_plant_params`, :func:`as_pose`, :func:`as_limits`, :func:`as_reference`, or
-  :func:`as_instance` for any other), so that a dict, None or another class is refused by
-  name and not at its first attribute;
+  :func:`as_plant_params`, :func:`as_pose`, or :func:`as_instance` for any other; a
+  reference and kinematic limits by ``control.reference.as_reference`` and
+  ``control.trajectory.limits.as_limits``, beside their types), so that a dict, None or
+  another class is refused by name and not at its first attribute;
 - output paths: checked before any work starts (see :func:`output_path`).
 """
 
@@ -351,29 +352,12 @@ def as_pose(value: object, name: str = "pose", *, optional: bool = False) -> Any
     return as_instance(value, Pose2D, name, optional=optional)
 
 
-def as_limits(value: object, name: str = "limits") -> Any:
-    """A :class:`~visalign_opt.control.trajectory.KinematicLimits`, else raise."""
-    from .control.trajectory.limits import KinematicLimits
-
-    return as_instance(value, KinematicLimits, name)
-
-
 def as_plant(value: object, name: str = "plant") -> Any:
     """A plant to wrap or drive: it has ``state`` and callable ``step`` and ``reset``."""
     if not (callable(getattr(value, "step", None)) and callable(getattr(value, "reset", None))
             and hasattr(value, "state")):
         raise ParameterError(f"{name} must be a plant (state, step(u, dt), reset()), got "
                              f"{_describe(value)}", name=name, value=value)
-    return value
-
-
-def as_reference(value: object, name: str = "reference") -> Any:
-    """Something a controller can follow (the ``Reference`` protocol), else raise."""
-    from .control.reference import Reference
-
-    if not isinstance(value, Reference):
-        raise InputError(f"{name} must implement the Reference protocol (duration, sample(t)),"
-                         f" got {_describe(value)}", name=name)
     return value
 
 
@@ -494,7 +478,7 @@ def write_text(path: Path, text: str, name: str) -> None:
                          name=name) from err
 
 
-__all__ = ["MAX_SEED", "NUMERIC_KINDS", "as_array", "as_instance", "as_limits", "as_numbers",
-           "as_plant", "as_plant_params", "as_points", "as_pose", "as_reference", "as_stage",
+__all__ = ["MAX_SEED", "NUMERIC_KINDS", "as_array", "as_instance", "as_numbers",
+           "as_plant", "as_plant_params", "as_points", "as_pose", "as_stage",
            "choice", "count", "finite", "flag", "in_range", "indices", "instant", "integer",
            "output_path", "positive", "real", "rng", "seed", "stroke_limit", "write_text"]

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 BENCHMARKS = ("kinematics", "vision", "video_detect", "record_replay", "commissioning", "plant",
-              "qp", "trajectory", "servo_margins", "servo_steps", "fuzz", "serve")
+              "qp", "trajectory", "servo_margins", "servo_steps", "fuzz", "serve", "friction_id")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

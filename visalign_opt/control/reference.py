@@ -13,7 +13,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .._validate import as_array, as_pose, as_stage, instant, positive, stroke_limit
+from .._validate import _describe, as_array, as_pose, as_stage, instant, positive, stroke_limit
+from ..exceptions import InputError
 from ..pose import Pose2D
 from ..stage import Stage
 
@@ -55,6 +56,18 @@ class Reference(Protocol):
     def sample(self, t: float) -> TrajectorySample:
         """The reference at time ``t`` [s]; held constant after ``duration``."""
         ...
+
+
+def as_reference(value: object, name: str = "reference") -> Reference:
+    """Something a controller can follow (the :class:`Reference` protocol), else raise.
+
+    Raises:
+        InputError: ``value`` has no ``duration`` and ``sample(t)``.
+    """
+    if not isinstance(value, Reference):
+        raise InputError(f"{name} must implement the Reference protocol (duration, sample(t)),"
+                         f" got {_describe(value)}", name=name)
+    return value
 
 
 class HoldReference:

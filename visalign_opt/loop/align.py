@@ -24,15 +24,13 @@ import numpy as np
 from .._validate import (
     as_instance,
     as_pose,
-    as_reference,
     choice,
-    finite,
     flag,
     in_range,
     integer,
     positive,
 )
-from ..control.reference import HoldReference, Reference
+from ..control.reference import Reference
 from ..exceptions import (
     AlignmentFailed,
     InputError,
@@ -46,15 +44,11 @@ from ..pose import Pose2D
 from ..stage import Stage, misalignment, misalignment_paper
 from .protocols import CameraRig, Controller, Plant
 from .record import new_run_folder, write_run
-from .results import AlignmentResult, Cycle, Reason, RunSummary, Tolerance, Traces, TrackResult
+from .results import AlignmentResult, Cycle, Reason, Tolerance
+from .track import hold_pose, run_from_rest, track
 
 if TYPE_CHECKING:
     from ..vision.camera import Camera
-
-#: longest control period a simulation loop accepts [s]
-MAX_PERIOD = 1e-2
-#: longest simulated wait (timeout, hold, run) a loop accepts [s]
-MAX_WAIT = 3600.0
 
 #: builds the reference for one move: (stage, p0, p1) -> Reference
 PlanFn = Callable[[Stage, Pose2D, Pose2D], Reference]
@@ -388,126 +382,6 @@ def _look(plant: Plant, scene: CameraRig, detectors: Sequence[Detector],
     timing["vision"] = time.perf_counter() - t0
     return Cycle(index, images if keep_images else (), detections, measured,
                  scene.true_misalignment(state.pose), pose_est, timing=timing), lost
-
-
-def track(plant: Plant, controller: Controller, reference: Reference, *, dt: float,
-          timeout: float, stop_when_done: bool = True, settle_tolerance: float | None = None,
-          relief: bool | None = None, on_step: Callable[[int], None] | None = None
-          ) -> TrackResult:
-    """Run ``controller`` on ``plant`` through one ``reference`` and record every period.
-
-    Args:
-        plant: the stage.
-        controller: the servo; it is reset to ``reference`` at the plant's current time.
-        reference: what to follow.
-        dt: control period [s].
-        timeout: time allowed after the reference's end [s]; the run stops then.
-        stop_when_done: stop as soon as the reference is over and the controller reports
-            ``finished``; False runs the whole ``duration + timeout``.
-        settle_tolerance: passed to ``controller.reset`` (coarse settling of a long move) [m].
-        relief: passed to ``controller.reset`` (internal-force relief at the move's end).
-        on_step: called with the period's index after each controller step (for probes).
-
-    Returns:
-        :class:`TrackResult`: settled, the traces (with the wall time of every controller
-        step), motion and settling time [s], and when the controller first reported finished.
-
-    Raises:
-        ParameterError: ``dt`` not in (0, 10 ms] or ``timeout`` not in [0, 3600] s.
-    """
-    as_instance(plant, Plant, "plant")
-    as_instance(controller, Controller, "controller")
-    as_reference(reference)
-    dt = in_range(dt, "dt", 0.0, MAX_PERIOD, lo_open=True)
-    timeout = in_range(timeout, "timeout", 0.0, MAX_WAIT)
-    stop_when_done = flag(stop_when_done, "stop_when_done")
-    state = plant.state
-    t_start = state.t
-    controller.reset(reference, state.encoders, t=t_start, settle_tolerance=settle_tolerance,
-                     relief=relief)
-    n_max = int(np.ceil((reference.duration + timeout) / dt)) + 1
-    rec: dict[str, list] = {k: [] for k in Traces.__dataclass_fields__}
-    settled, finished_at = False, None
-    clock = time.perf_counter
-    for k in range(n_max):
-        t = state.t
-        if t - t_start >= reference.duration and controller.finished(t):
-            settled = True
-            if finished_at is None:
-                finished_at = t - t_start
-            if stop_when_done:
-                break
-        t0 = clock()
-        u = controller.step(t, state.encoders)
-        rec["step_time"].append(clock() - t0)
-        if on_step is not None:
-            on_step(k)
-        state = plant.step(u, dt)
-        rec["t"].append(state.t)
-        rec["q_ref"].append(reference.sample(state.t - t_start).q)
-        rec["pose"].append((state.pose.x, state.pose.y, state.pose.phi))
-        rec["encoders"].append(state.encoders)
-        rec["u"].append(state.u_applied)
-        rec["limb_forces"].append(state.limb_forces)
-        rec["internal_force"].append(state.internal_force)
-        allocation = controller.last_allocation
-        rec["qp_time"].append(0.0 if allocation is None else allocation.solve_time)
-        if controller.fault is not None:  # the controller has put the stage in its safe stop
-            break
-    traces = Traces(**{k: np.asarray(v, dtype=float) for k, v in rec.items()})
-    elapsed = plant.state.t - t_start
-    motion = min(reference.duration, elapsed)
-    return TrackResult(settled, traces, motion, elapsed - motion, finished_at)
-
-
-def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_end: float, *,
-                  dt: float | None = None, hold_from: float | None = None,
-                  on_step: Callable[[int], None] | None = None) -> RunSummary:
-    """Reset the simulated ``plant``, run ``controller`` on ``reference`` until ``t_end`` [s].
-
-    Args:
-        plant: a simulated stage with ``reset()`` (its true carriages and stop flags are read).
-        controller: the servo under test.
-        reference: what it follows, from t = 0.
-        t_end: simulated time [s].
-        dt: control period [s]; default the controller's ``dt``.
-        hold_from: start of the hold for the peak internal force [s] (default: the reference's
-            end).
-        on_step: see :func:`track`.
-
-    Returns:
-        :class:`RunSummary` of the run, with the full :class:`TrackResult`.
-    """
-    t_end = in_range(t_end, "t_end", 0.0, MAX_WAIT)
-    as_instance(plant, Plant, "plant")
-    as_instance(controller, Controller, "controller")
-    as_reference(reference)
-    hold_from = None if hold_from is None else finite(hold_from, "hold_from")
-    dt = controller.dt if dt is None else dt
-    plant.reset()
-    run = track(plant, controller, reference, dt=dt,
-                timeout=max(t_end - reference.duration, 0.0), stop_when_done=False,
-                on_step=on_step)
-    tr, state = run.traces, plant.state
-    hold_from = reference.duration if hold_from is None else hold_from
-    held = np.abs(tr.internal_force[tr.t - dt >= hold_from - 1e-12])
-    goal = reference.sample(t_end).pose
-    error = np.array([state.pose.x - goal.x, state.pose.y - goal.y, state.pose.phi - goal.phi])
-    return RunSummary(float(state.internal_force), float(held.max()) if held.size else 0.0,
-                      run.finished_at, error, bool(np.any(state.stop_hit)),
-                      float(np.max(np.abs(tr.encoders))) if tr.t.size else 0.0, run)
-
-
-def hold_pose(plant: Plant, controller: Controller, pose: Pose2D, *, dt: float,
-              duration: float) -> Traces:
-    """Hold ``pose`` for ``duration`` [s], with the controller's internal-force relief."""
-    as_instance(controller, Controller, "controller")
-    if not isinstance(pose, Pose2D):
-        raise ParameterError(f"pose must be a Pose2D, got {pose!r}", name="pose")
-    duration = in_range(duration, "duration", 0.0, MAX_WAIT)
-    reference = HoldReference(controller.stage, pose)
-    return track(plant, controller, reference, dt=dt, timeout=duration, stop_when_done=False,
-                 relief=True).traces
 
 
 __all__ = ["FITS", "Detector", "PlanFn", "align", "default_detectors", "detect_all",

@@ -24,7 +24,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from .._validate import as_array, as_instance, as_reference, count, in_range, instant, positive
+from .._validate import as_array, as_instance, count, in_range, instant, positive
+from ..control.reference import as_reference
 from ..exceptions import ParameterError
 from ..loop.protocols import CameraRig, Controller, Plant, PlantState
 

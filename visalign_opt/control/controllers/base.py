@@ -21,7 +21,6 @@ from numba import njit
 from ..._validate import (
     as_array,
     as_plant_params,
-    as_reference,
     as_stage,
     drive_delay,
     flag,
@@ -34,7 +33,7 @@ from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
 from ..allocation import AllocationResult
-from ..reference import Reference
+from ..reference import Reference, as_reference
 
 
 class RestDetector:

@@ -18,13 +18,13 @@ import math
 
 import numpy as np
 
-from ..._validate import as_limits, as_pose, as_stage, finite, real, stroke_limit
+from ..._validate import as_pose, as_stage, finite, real, stroke_limit
 from ...exceptions import ParameterError, StrokeError, StrokeInfeasible
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
 from .laws import QUINTIC_PEAKS, QuinticLaw
-from .limits import STILL, KinematicLimits, check_dynamics, usable_force
+from .limits import STILL, KinematicLimits, as_limits, check_dynamics, usable_force
 from .trajectory import Trajectory, check_duration, require_paper, z_of_pose
 
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..._validate import as_array, as_numbers, as_plant_params, as_stage, positive
+from ..._validate import as_array, as_instance, as_numbers, as_plant_params, as_stage, positive
 from ...exceptions import InputError, ParameterError, TrajectoryInfeasible
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -133,4 +133,10 @@ def usable_force(params: PlantParams, stage: Stage, velocity: np.ndarray,
     return usable
 
 
-__all__ = ["STILL", "KinematicLimits", "check_dynamics", "nominal_friction", "usable_force"]
+def as_limits(value: object, name: str = "limits") -> KinematicLimits:
+    """A :class:`KinematicLimits`, else a :class:`~visalign_opt.exceptions.ParameterError`."""
+    return as_instance(value, KinematicLimits, name)
+
+
+__all__ = ["STILL", "KinematicLimits", "as_limits", "check_dynamics", "nominal_friction",
+           "usable_force"]

@@ -16,14 +16,14 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..._validate import as_limits, as_stage, integer, positive, stroke_limit
+from ..._validate import as_stage, integer, positive, stroke_limit
 from ...exceptions import ParameterError, TrajectoryInfeasible
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
 from .baselines import force_capacity, force_coefficients, min_time_1d, move_ends
 from .laws import JerkLaw, QuinticLaw
-from .limits import STILL, KinematicLimits, check_dynamics, usable_force
+from .limits import STILL, KinematicLimits, as_limits, check_dynamics, usable_force
 from .trajectory import (
     Trajectory,
     check_duration,
