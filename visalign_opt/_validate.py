@@ -16,11 +16,11 @@ from deep inside. The policy:
   is ``None`` or an integer >= 0, a random generator a :class:`numpy.random.Generator` or seed;
 - switches: a bool (see :func:`flag`); counts: an integer in a range (:func:`count`); times:
   a finite number (:func:`instant`);
-- library objects: an instance of the expected class (:func:`as_stage`,
-  :func:`as_plant_params`, :func:`as_pose`, or :func:`as_instance` for any other; a
-  reference and kinematic limits by ``control.reference.as_reference`` and
-  ``control.trajectory.limits.as_limits``, beside their types), so that a dict, None or
-  another class is refused by name and not at its first attribute;
+- library objects: an instance of the expected class (:func:`as_instance`; the checks of
+  the library's own types live beside them, below this module's importers and above it:
+  ``stage.kinematics.as_stage``, ``params.as_plant_params``, ``pose.as_pose``,
+  ``control.reference.as_reference``, ``control.trajectory.limits.as_limits``), so that a
+  dict, None or another class is refused by name and not at its first attribute;
 - output paths: checked before any work starts (see :func:`output_path`).
 """
 
@@ -327,31 +327,6 @@ def as_instance(value: object, cls: type | tuple[type, ...], name: str, *,
     return value
 
 
-def as_stage(value: object, name: str = "stage", *, limbs: int | None = None) -> Any:
-    """A :class:`~visalign_opt.stage.Stage` (with ``limbs`` limbs when given), else raise."""
-    from .stage.kinematics import Stage
-
-    st = as_instance(value, Stage, name)
-    if limbs is not None and st.n_limbs != limbs:
-        raise ParameterError(f"{name} must have {limbs} limbs, got {st.n_limbs}", name=name,
-                             value=value)
-    return st
-
-
-def as_plant_params(value: object, name: str = "params", *, optional: bool = False) -> Any:
-    """A :class:`~visalign_opt.params.PlantParams` (or None with ``optional``), else raise."""
-    from .params import PlantParams
-
-    return as_instance(value, PlantParams, name, optional=optional)
-
-
-def as_pose(value: object, name: str = "pose", *, optional: bool = False) -> Any:
-    """A :class:`~visalign_opt.pose.Pose2D` (or None with ``optional``), else raise."""
-    from .pose import Pose2D
-
-    return as_instance(value, Pose2D, name, optional=optional)
-
-
 def as_plant(value: object, name: str = "plant") -> Any:
     """A plant to wrap or drive: it has ``state`` and callable ``step`` and ``reset``."""
     if not (callable(getattr(value, "step", None)) and callable(getattr(value, "reset", None))
@@ -479,6 +454,6 @@ def write_text(path: Path, text: str, name: str) -> None:
 
 
 __all__ = ["MAX_SEED", "NUMERIC_KINDS", "as_array", "as_instance", "as_numbers",
-           "as_plant", "as_plant_params", "as_points", "as_pose", "as_stage",
+           "as_plant", "as_points",
            "choice", "count", "finite", "flag", "in_range", "indices", "instant", "integer",
            "output_path", "positive", "real", "rng", "seed", "stroke_limit", "write_text"]

@@ -33,10 +33,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 
-from ._validate import as_array, choice, finite, in_range, positive
+from ._validate import as_array, as_instance, choice, finite, in_range, positive
 from .exceptions import InputError, ParameterError
 
 #: the friction laws the plant knows (``PlantParams.friction_law``)
@@ -206,3 +207,8 @@ def _per_axis(params: PlantParams, name: str,
                              value=value) from None
     a, b, c, d = (check(float(x), name) for x in arr)
     return a, b, c, d
+
+
+def as_plant_params(value: object, name: str = "params", *, optional: bool = False) -> Any:
+    """A :class:`~visalign_opt.params.PlantParams` (or None with ``optional``), else raise."""
+    return as_instance(value, PlantParams, name, optional=optional)

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from ._validate import as_array, as_points, finite
+from ._validate import as_array, as_instance, as_points, finite
 from .exceptions import InputError, ParameterError
 
 
@@ -110,3 +111,8 @@ class Pose2D:
 
     def __repr__(self) -> str:
         return f"Pose2D(x={self.x:.9g}, y={self.y:.9g}, phi={self.phi:.9g})"
+
+
+def as_pose(value: object, name: str = "pose", *, optional: bool = False) -> Any:
+    """A :class:`~visalign_opt.pose.Pose2D` (or None with ``optional``), else raise."""
+    return as_instance(value, Pose2D, name, optional=optional)

@@ -13,10 +13,11 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .._validate import _describe, as_array, as_pose, as_stage, instant, positive, stroke_limit
+from .._validate import _describe, as_array, instant, positive, stroke_limit
 from ..exceptions import InputError
-from ..pose import Pose2D
+from ..pose import Pose2D, as_pose
 from ..stage import Stage
+from ..stage.kinematics import as_stage
 
 
 @dataclass(frozen=True)

@@ -21,15 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._validate import (
-    as_instance,
-    as_pose,
-    choice,
-    flag,
-    in_range,
-    integer,
-    positive,
-)
+from .._validate import as_instance, choice, flag, in_range, integer, positive
 from ..control.reference import Reference
 from ..exceptions import (
     AlignmentFailed,
@@ -40,11 +32,11 @@ from ..exceptions import (
     StrokeError,
     TrajectoryInfeasible,
 )
-from ..pose import Pose2D
+from ..pose import Pose2D, as_pose
 from ..stage import Stage, misalignment, misalignment_paper
 from .protocols import CameraRig, Controller, Plant
 from .record import new_run_folder, write_run
-from .results import AlignmentResult, Cycle, Reason, Tolerance
+from .results import FITS, AlignmentResult, Cycle, Reason, Tolerance
 from .track import hold_pose, run_from_rest, track
 
 if TYPE_CHECKING:
@@ -54,10 +46,6 @@ if TYPE_CHECKING:
 PlanFn = Callable[[Stage, Pose2D, Pose2D], Reference]
 #: a mark detector: image (H, W) -> MarkDetection
 Detector = Callable[[np.ndarray], Any]
-#: how a look turns mark centres into a correction: ``"rigid"``, the exact rigid move about the
-#: platform's rotation centre (:func:`~visalign_opt.stage.misalignment`); ``"paper"``, the
-#: paper's eqs. 1-5 (translation of the marks' midpoint, rotation about it; two marks)
-FITS = ("rigid", "paper")
 
 
 def default_detectors(rig: CameraRig) -> tuple[Detector, ...]:

@@ -23,10 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_instance, as_stage, in_range, integer, positive
+from .._validate import as_instance, in_range, integer, positive
 from ..exceptions import CalibrationError, ParameterError
 from ..pose import Pose2D
 from ..stage import Stage, paper_stage
+from ..stage.kinematics import as_stage
 from .align import Detector, PlanFn, _look, default_detectors, per_camera, track
 from .protocols import CameraRig, Controller, Plant
 

@@ -35,7 +35,7 @@ from .._version import __version__
 from ..exceptions import InputError, ParameterError
 from ..pose import Pose2D
 from .protocols import CameraRig
-from .results import AlignmentResult, Cycle, JointTolerance, Traces
+from .results import FITS, AlignmentResult, Cycle, JointTolerance, Traces
 
 #: the ``format`` field of ``run.json``
 FORMAT = "visalign-run"
@@ -140,7 +140,6 @@ def write_run(result: AlignmentResult, path: str | os.PathLike[str], rig: Camera
     if not isinstance(result, AlignmentResult):
         raise ParameterError(f"result must be an AlignmentResult, got {type(result).__name__}",
                              name="result")
-    from .align import FITS
 
     as_instance(rig, CameraRig, "rig")
     choice(fit, "fit", FITS)

@@ -13,9 +13,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._validate import as_pose, indices, positive
+from .._validate import indices, positive
 from ..exceptions import ParameterError
-from ..pose import Pose2D
+from ..pose import Pose2D, as_pose
+
+#: how a look turns mark centres into a correction: ``"rigid"``, the exact rigid move about the
+#: platform's rotation centre (:func:`~visalign_opt.stage.misalignment`); ``"paper"``, the
+#: paper's eqs. 1-5 (translation of the marks' midpoint, rotation about it; two marks)
+FITS = ("rigid", "paper")
 
 if TYPE_CHECKING:
     from ..control.reference import Reference
@@ -320,5 +325,5 @@ def _um_urad(d: Pose2D | None) -> str:
     return f"{d.x * 1e6:9.3f} {d.y * 1e6:9.3f} {d.phi * 1e6:9.2f}"
 
 
-__all__ = ["AlignmentResult", "Cycle", "JointTolerance", "Reason", "RunSummary", "Tolerance",
-           "TrackResult", "Traces"]
+__all__ = ["FITS", "AlignmentResult", "Cycle", "JointTolerance", "Reason", "RunSummary",
+           "Tolerance", "TrackResult", "Traces"]

@@ -12,7 +12,7 @@ from typing import Literal, overload
 
 import numpy as np
 
-from .._validate import as_array, flag, positive
+from .._validate import as_array, as_instance, flag, positive
 from ..exceptions import (
     InputError,
     KinematicsError,
@@ -366,4 +366,13 @@ def _positive_real(value: object) -> bool:
         return False
 
 
-__all__ = ["ForwardResult", "JOINT_NAMES", "Stage", "paper_stage"]
+def as_stage(value: object, name: str = "stage", *, limbs: int | None = None) -> Stage:
+    """A :class:`~visalign_opt.stage.Stage` (with ``limbs`` limbs when given), else raise."""
+    st = as_instance(value, Stage, name)
+    if limbs is not None and st.n_limbs != limbs:
+        raise ParameterError(f"{name} must have {limbs} limbs, got {st.n_limbs}", name=name,
+                             value=value)
+    return st
+
+
+__all__ = ["as_stage", "ForwardResult", "JOINT_NAMES", "Stage", "paper_stage"]

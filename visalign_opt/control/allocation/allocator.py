@@ -22,12 +22,12 @@ from typing import Any
 
 import numpy as np
 
-from ..._validate import as_array, as_plant_params, as_stage, finite, flag, positive
+from ..._validate import as_array, finite, flag, positive
 from ...exceptions import InputError, ParameterError
-from ...params import PlantParams
+from ...params import PlantParams, as_plant_params
 from ...pose import Pose2D
 from ...stage import Stage
-from ...stage.kinematics import signed_minors
+from ...stage.kinematics import as_stage, signed_minors
 from ._kernels import (
     REJECT_SHAPE,
     REJECTED,

@@ -18,20 +18,12 @@ import math
 import numpy as np
 from numba import njit
 
-from ..._validate import (
-    as_array,
-    as_plant_params,
-    as_stage,
-    drive_delay,
-    flag,
-    instant,
-    positive,
-    real,
-)
+from ..._validate import as_array, drive_delay, flag, instant, positive, real
 from ...exceptions import ControlError, InputError
-from ...params import PlantParams
+from ...params import PlantParams, as_plant_params
 from ...pose import Pose2D
 from ...stage import Stage
+from ...stage.kinematics import as_stage
 from ..allocation import AllocationResult
 from ..reference import Reference, as_reference
 

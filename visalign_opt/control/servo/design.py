@@ -55,18 +55,12 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..._validate import (
-    as_instance,
-    as_plant_params,
-    as_stage,
-    in_range,
-    indices,
-    real,
-)
+from ..._validate import as_instance, in_range, indices, real
 from ...exceptions import ParameterError
-from ...params import PlantParams
+from ...params import PlantParams, as_plant_params
 from ...pose import Pose2D
 from ...stage import Stage
+from ...stage.kinematics import as_stage
 from . import law
 from .model import MAX_DT, AxisPlant, SampledModel, joint_axis_plant, sample, task_axis_plants
 from .tunings import (

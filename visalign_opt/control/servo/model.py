@@ -42,19 +42,12 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from ..._validate import (
-    as_instance,
-    as_plant_params,
-    as_pose,
-    as_stage,
-    in_range,
-    integer,
-    positive,
-)
+from ..._validate import as_instance, in_range, integer, positive
 from ...exceptions import ParameterError
-from ...params import PlantParams
-from ...pose import Pose2D
+from ...params import PlantParams, as_plant_params
+from ...pose import Pose2D, as_pose
 from ...stage import Stage
+from ...stage.kinematics import as_stage
 
 #: the longest control period a servo is designed or sampled for [s]
 MAX_DT = 1.0

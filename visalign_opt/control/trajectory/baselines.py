@@ -18,11 +18,12 @@ import math
 
 import numpy as np
 
-from ..._validate import as_pose, as_stage, finite, real, stroke_limit
+from ..._validate import finite, real, stroke_limit
 from ...exceptions import ParameterError, StrokeError, StrokeInfeasible
 from ...params import PlantParams
-from ...pose import Pose2D
+from ...pose import Pose2D, as_pose
 from ...stage import Stage
+from ...stage.kinematics import as_stage
 from .laws import QUINTIC_PEAKS, QuinticLaw
 from .limits import STILL, KinematicLimits, as_limits, check_dynamics, usable_force
 from .trajectory import Trajectory, check_duration, require_paper, z_of_pose

@@ -16,11 +16,12 @@ from typing import Any
 
 import numpy as np
 
-from ..._validate import as_array, as_instance, as_numbers, as_plant_params, as_stage, positive
+from ..._validate import as_array, as_instance, as_numbers, positive
 from ...exceptions import InputError, ParameterError, TrajectoryInfeasible
-from ...params import PlantParams
+from ...params import PlantParams, as_plant_params
 from ...pose import Pose2D
 from ...stage import Stage
+from ...stage.kinematics import as_stage
 
 #: a joint whose move is shorter than this [m] (below any encoder count) counts as still
 STILL = 1e-9

@@ -16,11 +16,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..._validate import as_stage, integer, positive, stroke_limit
+from ..._validate import integer, positive, stroke_limit
 from ...exceptions import ParameterError, TrajectoryInfeasible
 from ...params import PlantParams
 from ...pose import Pose2D
 from ...stage import Stage
+from ...stage.kinematics import as_stage
 from .baselines import force_capacity, force_coefficients, min_time_1d, move_ends
 from .laws import JerkLaw, QuinticLaw
 from .limits import STILL, KinematicLimits, as_limits, check_dynamics, usable_force
