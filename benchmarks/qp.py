@@ -95,7 +95,8 @@ def record_problems(stage: Stage, params: PlantParams, fast: bool) -> list[Alloc
         run_from_rest(plant, ctrl, reference, t_end,
                         on_step=cast("Callable[[int], None]", lambda _k, c=ctrl: problems.append(
                             c.allocator.last_problem())))
-    return problems
+    # a smoke run solves every 8th (the backends still meet the move, the relief and the edge)
+    return problems[::8] if fast else problems
 
 
 def backend_table(stage: Stage, params: PlantParams, problems: Sequence[AllocationProblem],
