@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from test_package_structure import find_cycle
+
 import visalign_opt.vision as vision
 
 PKG = vision.__name__
@@ -63,36 +65,13 @@ def _scan() -> tuple[dict[str, set[str]], list[str]]:
     return graph, in_functions
 
 
-def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
-    """One import cycle of ``graph`` (as a path that returns to its start), or None."""
-    state: dict[str, int] = {}  # 1: on the current path, 2: done
-    path: list[str] = []
-
-    def visit(m: str) -> list[str] | None:
-        state[m] = 1
-        path.append(m)
-        for n in sorted(graph[m]):
-            if state.get(n) == 1:
-                return path[path.index(n):] + [n]
-            if n not in state and (found := visit(n)):
-                return found
-        path.pop()
-        state[m] = 2
-        return None
-
-    for m in sorted(graph):
-        if m not in state and (found := visit(m)):
-            return found
-    return None
-
-
 def test_scan_sees_the_vision_modules():
     """The scan finds the subpackage's modules and their imports (so the checks can fail)."""
     graph, _ = _scan()
     assert f"{PKG}.detect" in MODULES and f"{PKG}.methods.paper" in MODULES
     assert f"{PKG}.methods" in graph[f"{PKG}.detect"]
     assert f"{PKG}.result" in graph[f"{PKG}.methods.paper"]
-    assert _cycle({"a": {"b"}, "b": {"a"}}) == ["a", "b", "a"]
+    assert find_cycle({"a": {"b"}, "b": {"a"}}) == ["a", "b", "a"]
 
 
 def test_no_vision_import_inside_a_function():
@@ -102,7 +81,7 @@ def test_no_vision_import_inside_a_function():
 
 def test_vision_import_graph_is_acyclic():
     """The module-level imports among the vision modules form no cycle."""
-    assert _cycle(_scan()[0]) is None
+    assert find_cycle(_scan()[0]) is None
 
 
 _STANDALONE = """
