@@ -342,7 +342,9 @@ def bad_values(kind: str, valid: Any, *, optional: bool, pool: Pool,
         out += [Bad(WRONG, "5", 5, "error"), Bad(WRONG, "str", "x", "error")]
         if dataclasses.is_dataclass(valid):
             fields = {f.name: getattr(valid, f.name) for f in dataclasses.fields(valid)}
-            out.append(Bad(WRONG, "its fields as a dict", fields, "error"))
+            # a record with a from_dict has a dict form, which a slot may document as accepted
+            out.append(Bad(WRONG, "its fields as a dict", fields,
+                           "any" if hasattr(type(valid), "from_dict") else "error"))
     elif kind == "objects":
         out += [Bad(WRONG, "5", 5, "error"), Bad(WRONG, "[None]", [None] * len(valid), "error"),
                 Bad(WRONG, "[dict]", [{}] * len(valid), "error"), Bad(EMPTY, "[]", [], "any")]

@@ -189,7 +189,7 @@ def marks_in_view(scenario: Scenario, marks: Any = None) -> bool:
                 and np.all(off[:, 1] <= HALF_FOV[1] - FOV_MARGIN))
 
 
-def random_scenarios(n: int, seed: int = 0, *, perturbed: bool = False,
+def random_scenarios(n: int, seed: int | None = 0, *, perturbed: bool = False,
                      friction_family: bool = False) -> list[Scenario]:
     """``n`` random worlds: misalignment ±1 mm, ±0.5°; geometry errors; friction spread.
 

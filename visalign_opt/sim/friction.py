@@ -161,7 +161,7 @@ def draw_friction(rng: object = None, *, nominal: PlantParams | None = None,
     spread = in_range(spread, "spread", 0.0, 1.0, hi_open=True)
     asymmetry = in_range(asymmetry, "asymmetry", 0.0, 1.0, hi_open=True)
     ripple = in_range(ripple, "ripple", 0.0, 1.0, hi_open=True)
-    if not isinstance(wavelength, tuple | list) or len(wavelength) != 2:
+    if not isinstance(wavelength, tuple | list | np.ndarray) or len(wavelength) != 2:
         raise ParameterError(f"wavelength must be (shortest, longest) [m], got {wavelength!r}",
                              name="wavelength", value=wavelength)
     lo, hi = (positive(w, "wavelength") for w in wavelength)
