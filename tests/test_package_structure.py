@@ -237,7 +237,7 @@ def test_scenarios_keeps_its_names():
     assert set(scenarios.__all__) <= set(SCENARIOS_NAMES)
 
 
-_STANDALONE = """
+STANDALONE_IMPORT = """
 import importlib, sys, traceback
 failed = {}
 for name in sys.argv[1:]:
@@ -266,6 +266,6 @@ def test_each_split_module_imports_first(group):
     before each import (numpy, numba and OpenCV stay loaded: they cannot hide a cycle).
     """
     names = [f"{PKG}.{g}" for g in group]
-    out = subprocess.run([sys.executable, "-c", _STANDALONE, *names], capture_output=True,
+    out = subprocess.run([sys.executable, "-c", STANDALONE_IMPORT, *names], capture_output=True,
                          text=True, timeout=300, check=True)
     assert out.stdout.strip() == "{}", out.stdout

@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from test_package_structure import find_cycle
+from test_package_structure import STANDALONE_IMPORT, find_cycle
 
 import visalign_opt.vision as vision
 
@@ -84,27 +84,13 @@ def test_vision_import_graph_is_acyclic():
     assert find_cycle(_scan()[0]) is None
 
 
-_STANDALONE = """
-import importlib, sys, traceback
-failed = {}
-for name in sys.argv[1:]:
-    for loaded in [m for m in sys.modules if m.split(".")[0] == "visalign_opt"]:
-        del sys.modules[loaded]
-    try:
-        importlib.import_module(name)
-    except Exception:
-        failed[name] = traceback.format_exc().strip().splitlines()[-1]
-print(failed)
-"""
-
-
 def test_each_vision_module_imports_standalone():
     """Every vision module imports first, with no other visalign_opt module loaded.
 
     One fresh interpreter for all modules, the package's modules dropped from ``sys.modules``
     before each import (numpy, OpenCV and numba stay loaded: they cannot hide a cycle).
     """
-    out = subprocess.run([sys.executable, "-c", _STANDALONE, *MODULES], capture_output=True,
+    out = subprocess.run([sys.executable, "-c", STANDALONE_IMPORT, *MODULES], capture_output=True,
                          text=True, timeout=120, check=True)
     assert out.stdout.strip() == "{}", out.stdout
 
