@@ -2,7 +2,7 @@
 
 One recipe per failed drive, ``qp3-U`` … ``qp3-X`` (the QP controller of recipe ``qp3`` with
 that drive unpowered, back-driven through its limb), on the same random worlds, each machine
-commissioned first as the Monte Carlo's ``--commissioned`` does, one period of drive delay.
+commissioned first (as every Monte Carlo world is by default), one period of drive delay.
 ``--before N`` also runs each recipe on the first N of the worlds without the failed-drive
 stiction dither (the controller as it was: no stiction treatment without a null space), as
 ``qp3-U-before`` …

@@ -60,10 +60,13 @@ def main(argv=None) -> int:
                              "Karnopp-Stribeck or LuGre (pre-sliding), per-carriage spread "
                              "+-30 %%, direction asymmetry, position ripple "
                              "(visalign_opt.sim.friction.draw_friction)")
+    parser.add_argument("--uncommissioned", action="store_true",
+                        help="the controllers position by the drawing's stage size (default: "
+                             "every machine commissioned first, the stage size a known "
+                             "rotation measured on it, visalign_opt.scenarios.commission; the "
+                             "paper's recipe keeps its datasheet model either way)")
     parser.add_argument("--commissioned", action="store_true",
-                        help="every machine commissioned first: the controllers position by "
-                             "the stage size a known rotation measured on it "
-                             "(visalign_opt.scenarios.commission)")
+                        help="the default; kept for old command lines")
     parser.add_argument("--parquet", default=None, type=output_file, metavar="PATH",
                         help="also write the rows as a Parquet table (one row per world and "
                              "controller; needs pyarrow)")
@@ -75,8 +78,12 @@ def main(argv=None) -> int:
     n = 3 if is_fast(args.fast) else args.n
     scenarios = random_scenarios(n, args.seed, perturbed=args.perturbed,
                                  friction_family=args.friction_family)
-    if args.commissioned:
-        scenarios = [replace(s, name=f"{s.name}c", commissioned=True) for s in scenarios]
+    if args.commissioned and args.uncommissioned:
+        parser.error("--commissioned and --uncommissioned exclude each other")
+    commissioned = not args.uncommissioned
+    # a commissioned world's name ends in "c": rows resumed from a results file stay apart
+    scenarios = [replace(s, name=f"{s.name}c" if commissioned else s.name,
+                         commissioned=commissioned) for s in scenarios]
     items = [(s.to_dict(), c) for s in scenarios for c in args.controllers]
     keys = [f"seed{args.seed}/{s.name}/{c}" for s in scenarios for c in args.controllers]
     t0 = time.perf_counter()
@@ -105,7 +112,7 @@ def main(argv=None) -> int:
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
                            "perturbed": args.perturbed,
                            "friction_family": args.friction_family,
-                           "commissioned": args.commissioned,
+                           "commissioned": commissioned,
                            "wall_s": wall,
                            "engine": (f"dask:{args.scheduler}" if args.scheduler
                                       else "ray" if args.backend == "ray"

@@ -18,9 +18,10 @@ from visalign_opt.scenarios import Scenario, build_setup, commission, run_scenar
 
 PAPER_H = paper_stage().paper_h  # the drawing's size [m]
 
-#: a machine 0.2 % larger than its drawing, with a base-point error and more friction
+#: a machine 0.2 % larger than its drawing, with a base-point error and more friction, as
+#: delivered (not yet commissioned)
 MACHINE = Scenario("big", dx=300e-6, dy=-200e-6, dphi=8.5e-3, h_scale=1.002,
-                   base_offset_u=20e-6, friction_scale=1.2, seed=3)
+                   base_offset_u=20e-6, friction_scale=1.2, seed=3, commissioned=False)
 
 
 def test_a_known_rotation_measures_the_true_stage_size():
@@ -45,8 +46,19 @@ def test_the_commissioned_model_aligns_a_large_rotation_in_one_move():
     assert m0["cycles"] == 2 and m1["cycles"] == 1
     assert commissioned.success and m1["true_within_tolerance"]
     assert commission(MACHINE) == pytest.approx(MACHINE.h_scale, abs=1e-4)
-    assert build_setup(replace(MACHINE, commissioned=True), "pid3").stage.paper_h == \
-        pytest.approx(PAPER_H * commission(MACHINE))
+    # our recipes position by the calibration; the paper's keeps its datasheet model
+    for name in ("qp4", "qp3", "pid4"):
+        assert build_setup(replace(MACHINE, commissioned=True), name).stage.paper_h == \
+            pytest.approx(PAPER_H * commission(MACHINE), rel=1e-12)
+    assert build_setup(replace(MACHINE, commissioned=True), "pid3").stage.paper_h == PAPER_H
+
+
+def test_a_machine_is_commissioned_unless_told_otherwise():
+    machine = replace(MACHINE, commissioned=True)
+    assert Scenario().commissioned and Scenario(**{
+        k: v for k, v in MACHINE.to_dict().items() if k != "commissioned"}) == machine
+    assert build_setup(machine, "qp4").stage.paper_h != PAPER_H
+    assert build_setup(MACHINE, "qp4").stage.paper_h == PAPER_H
 
 
 def test_commissioning_refuses_what_it_cannot_do():

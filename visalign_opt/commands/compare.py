@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 from .._cli_errors import ArgumentParser, cli_main
@@ -42,18 +43,25 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="a family of worlds where a fourth axis may pay, instead of the "
                              "standard scenarios")
     parser.add_argument("--fast", action="store_true", help="two scenarios only (smoke run)")
+    parser.add_argument("--uncommissioned", action="store_true",
+                        help="every recipe positions by the drawing's stage size (default: "
+                             "each machine commissioned first; the paper's recipe keeps its "
+                             "datasheet model either way)")
 
 
 def run(args: argparse.Namespace) -> int:
     """Print the table, write JSON and figures."""
-    from ..scenarios import compare_controllers
+    from ..scenarios import STANDARD_SCENARIOS, compare_controllers
 
-    options: dict[str, Any] = {}
+    options: dict[str, Any] = {"scenarios": STANDARD_SCENARIOS}
     if args.family is not None:
         from ..worlds import FAMILIES
 
         family = FAMILIES[args.family]
         options = {"scenarios": family.variants, "controllers": family.recipes}
+    if args.uncommissioned:
+        options["scenarios"] = tuple(replace(s, commissioned=False)
+                                     for s in options["scenarios"])
     results = compare_controllers(fast=is_fast(args.fast), plots=args.plots, **options)
     print(markdown_table(results["rows"], COLUMNS, HEADERS))
     for row in results["rows"]:

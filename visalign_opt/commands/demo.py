@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -22,6 +23,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="demo_report", metavar="DIR",
                         help="report folder (default: demo_report)")
     parser.add_argument("--no-report", action="store_true", help="print only, write no files")
+    parser.add_argument("--uncommissioned", action="store_true",
+                        help="position by the drawing's stage size instead of the one this "
+                             "machine's commissioning measured (the default)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -35,6 +39,8 @@ def run(args: argparse.Namespace) -> int:
 
     paper = args.world == "paper"
     scenario = paper_world() if paper else Scenario()
+    if args.uncommissioned:
+        scenario = replace(scenario, commissioned=False)
     names = ["qp4", "pid3"] if args.compare else ["qp4"]
     results = {}
     where = ("the paper's world: marks' midpoint "

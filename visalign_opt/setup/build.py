@@ -84,8 +84,9 @@ def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
     chosen = recipe(controller)
     dt = TUNING.dt if dt is None else _period(dt)
     drawing = paper_stage()
-    # the model every controller positions by: the drawing's, or this machine's calibration
-    stage = scaled_stage(drawing, commission(scenario)) if scenario.commissioned else drawing
+    # the model the controller positions by: this machine's calibration, or the drawing's
+    calibrated = scenario.commissioned and not chosen.datasheet_model
+    stage = scaled_stage(drawing, commission(scenario)) if calibrated else drawing
     nominal, true = plant_params(scenario, controller)
     true_stage = drawing.perturbed(axis_offsets=[scenario.base_offset_u, 0.0, 0.0, 0.0],
                                    h_scale=scenario.h_scale)

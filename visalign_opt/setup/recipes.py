@@ -41,6 +41,8 @@ class ControllerRecipe:
             calibrated one (the two differ by the world's ``camera_scale``).
         unpowered: the axes without a working drive (back-driven: friction and inertia
             remain), by name; default X for a 3-axis recipe, none for a 4-axis one.
+        datasheet_model: position by the drawing's stage even on a commissioned machine (the
+            paper's recipe, as the paper did); every other recipe gets the calibration.
     """
 
     name: str
@@ -52,6 +54,7 @@ class ControllerRecipe:
     paper_misalignment: bool = False
     nominal_cameras: bool = False
     unpowered: tuple[str, ...] | None = None
+    datasheet_model: bool = False
 
     def __post_init__(self) -> None:
         from ..stage.geometry import JOINT_NAMES
@@ -112,7 +115,8 @@ CONTROLLERS: dict[str, ControllerRecipe] = {r.name: r for r in (
                      _pid4),
     ControllerRecipe("pid3", "ThreeAxisPID: the paper's recipe, X unpowered, quintic 0.6 s, "
                      "midpoint misalignment, datasheet cameras", 3, _pid3, paper_quintic=True,
-                     three_axis_estimate=True, paper_misalignment=True, nominal_cameras=True),
+                     three_axis_estimate=True, paper_misalignment=True, nominal_cameras=True,
+                     datasheet_model=True),
 )}
 
 
@@ -128,8 +132,11 @@ def recipe(name: str | ControllerRecipe) -> ControllerRecipe:
 
 
 @lru_cache(maxsize=8)
-def _planner(dynamics: PlantParams | None = None) -> Any:
-    """The minimum-time planner, built once per process (and per force model).
+def _planner(dynamics: PlantParams | None = None, stage: Stage | None = None) -> Any:
+    """The minimum-time planner for ``stage`` (default the drawing's), cached.
+
+    Built once per process, stage and force model (a stage hashes by identity: one build per
+    set-up, about 40 ms).
 
     Without ``dynamics`` it plans with kinematic limits only (``TUNING.fast_limits``): their
     8 m/s² is below what the drives can give with three axes as well as four (≈ 12.6 and
@@ -141,7 +148,8 @@ def _planner(dynamics: PlantParams | None = None) -> Any:
     from ..control.trajectory import KinematicLimits, TrajectoryPlanner
 
     v, a, j = TUNING.fast_limits if dynamics is None else TUNING.force_limits
-    return TrajectoryPlanner(paper_stage(), KinematicLimits(velocity=v, acceleration=a, jerk=j),
+    return TrajectoryPlanner(paper_stage() if stage is None else stage,
+                             KinematicLimits(velocity=v, acceleration=a, jerk=j),
                              dynamics=dynamics)
 
 
@@ -182,8 +190,9 @@ def make_plan(name: str | ControllerRecipe, dynamics: PlantParams | None = None
     if dynamics is not None and not isinstance(dynamics, PlantParams):
         raise ParameterError(f"dynamics must be PlantParams or None, got "
                              f"{type(dynamics).__name__}", name="dynamics")
-    planner = _planner(dynamics)
-    return lambda stage, p0, p1: planner.plan(p0, p1)
+    # planned with the stage the loop positions by (a commissioned machine's calibration):
+    # its joint targets are the loop's
+    return lambda stage, p0, p1: _planner(dynamics, stage).plan(p0, p1)
 
 
 def _stage_params(stage: Any, params: Any) -> None:

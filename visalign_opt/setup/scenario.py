@@ -60,11 +60,12 @@ class Scenario:
         qp_preload: internal-force preload the QP controllers hold [N]; a stage known to
             have backlash is run with one (it takes up the play).
         seed: seed of the scenario's randomness (camera noise).
-        commissioned: the machine was commissioned: the stage size every controller
-            positions by is the one a known rotation measured on this machine
-            (:func:`~visalign_opt.scenarios.commission`,
-            :func:`~visalign_opt.loop.commissioning.calibrate_stage_size`) instead of the
-            drawing's.
+        commissioned: the machine was commissioned at installation (the default): the stage
+            size our controllers position by is the one a known rotation measured on this
+            machine (:func:`~visalign_opt.scenarios.commission`,
+            :func:`~visalign_opt.loop.commissioning.calibrate_stage_size`); False gives the
+            drawing's. The paper's recipe keeps the drawing's (its datasheet model) on a
+            commissioned machine too (``ControllerRecipe.datasheet_model``).
         friction: how the true plant's guides differ from the nominal friction beyond
             ``friction_scale``: the law (Karnopp–Stribeck or LuGre with pre-sliding),
             per-carriage factors, direction asymmetry, position ripple
@@ -93,7 +94,7 @@ class Scenario:
     plan_to_force_limits: bool = False
     qp_preload: float = 0.0
     seed: int = 0
-    commissioned: bool = False
+    commissioned: bool = True
     friction: FrictionVariant = FrictionVariant()
 
     def __post_init__(self) -> None:

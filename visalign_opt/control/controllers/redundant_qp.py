@@ -87,17 +87,21 @@ INTEGRAL_BLEED = 5e-4
 #: step: 150 nm over). Steps settle within 13-24 ms at friction ×0.5-×1
 #: (benchmarks/servo_steps.py)
 INTEGRAL_LEARN_AFTER = 20e-3
-#: the error beyond which the settle learns a steady force [m]: 10 counts, the offset a ~1 N
-#: force leaves against the position loop (a 20 N drag leaves 18 µm). A settle slowed by
-#: friction (×1.5-2 of the model) lingers at a few counts; learning there learned friction,
-#: and on 1000 perturbed worlds took the true residual after the hold in tolerance from
-#: 99.4 % to 96.9 % at a 0.3 µm threshold
-INTEGRAL_LEARN_ERROR = 1e-6
+#: the error beyond which the settle learns a steady force [m]: 3 counts. Besides process
+#: forces, a steady force arises from the dither itself on guides whose friction differs
+#: between directions (±10 %): a symmetric dither then pushes each carriage more one way, and
+#: the four pushes leave a twist (5-8 µrad) that the position loop alone holds several counts
+#: off. Learning beyond 10 counts (1 µm, the former value) left that twist: on 200
+#: commissioned perturbed worlds of the friction family the true residual after the hold was
+#: in tolerance in 68.5 % (Karnopp-Stribeck 50 %, LuGre 88 %); at 3 counts with a learned
+#: force kept from 0.1 N (below), 90 % (81 %, 99 %), and on the plain perturbed worlds as
+#: before (99.5 % of 200)
+INTEGRAL_LEARN_ERROR = 3e-7
 #: a learned force smaller than this is released after the settle like the move's [N]: what a
-#: friction-slowed settle learns is a fraction of a newton (and held, it cost 2.5 points of
-#: true residual in tolerance on 1000 perturbed worlds); a force above it would leave the
-#: platform beyond INTEGRAL_LEARN_ERROR against the position loop (≈ 1.1 N/µm)
-STEADY_FORCE_MIN = 1.0
+#: friction-slowed settle learns near the learning threshold is a few tens of mN; a dither's
+#: twist on asymmetric guides is 0.1-1 N and must be kept (released at 1 N, the former value,
+#: the settle released and relearned it in turn and ended at the twist)
+STEADY_FORCE_MIN = 0.1
 
 #: velocity that smooths sign(v) in the kinetic-friction feed-forward [m/s]
 FRICTION_SMOOTHING = 1e-5
