@@ -74,6 +74,12 @@ def main(argv: list[str] | None = None) -> int:
                              "first N worlds (default 0: not)")
     parser.add_argument("--n-jobs", type=n_jobs_int, default=-1,
                         help="joblib workers (-1: all cores; not 0)")
+    parser.add_argument("--perturbed", action="store_true",
+                        help="each world's plant also off the model (as the Monte Carlo's)")
+    parser.add_argument("--friction-family", action="store_true",
+                        help="each world's guides also drawn from the friction family (as the "
+                             "Monte Carlo's: Karnopp-Stribeck or LuGre, per-carriage spread, "
+                             "direction asymmetry, ripple)")
     parser.add_argument("--results", default="results/degraded.jsonl", type=output_file,
                         help="JSON-lines file the runs are appended to")
     parser.add_argument("--json", default="results/degraded.json", type=output_file,
@@ -84,7 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     n = 1 if is_fast(args.fast) else args.n
     n_before = min(args.before, n)
     worlds = [replace(s, name=f"{s.name}c", commissioned=True)
-              for s in random_scenarios(n, args.seed)]
+              for s in random_scenarios(n, args.seed, perturbed=args.perturbed,
+                                        friction_family=args.friction_family)]
     items = [(s.to_dict(), d, v) for d in args.drives
              for v, chosen in ((True, worlds), (False, worlds[:n_before])) for s in chosen]
     keys = [f"seed{args.seed}/{s['name']}/{degraded_recipe(d, dither=v).name}"
@@ -103,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{len(items)} runs in {wall:.1f} s of wall time")
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
                            "drives": args.drives, "n_before": n_before, "commissioned": True,
+                           "perturbed": args.perturbed, "friction_family": args.friction_family,
                            "wall_s": wall, "results_file": args.results})
     return 0
 
