@@ -185,3 +185,7 @@ class StationBusy(StationError):
 
 class RunNotFound(StationError, LookupError):
     """No run of the operator station has this id."""
+
+
+class CompilerNotFound(VisalignError):
+    """No C compiler to build the exported controller step (set ``CC`` or install ``cc``)."""

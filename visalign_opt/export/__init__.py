@@ -1,0 +1,17 @@
+"""The controller off the desk: a generated, allocation-free C step of the QP controller.
+
+* :func:`export_controller` writes a controller set-up as a self-contained C99 folder
+  (:mod:`.writer`; the numbers come from the Python objects, :mod:`.config`);
+* :class:`VectorRecorder` / :class:`TestVectors` record the Python controller in the closed
+  loop as test vectors the C harness replays (:mod:`.vectors`);
+* :func:`build` compiles a folder with the system compiler (:mod:`.build`).
+"""
+
+from __future__ import annotations
+
+from .build import BuildError, build, compiler
+from .vectors import TestVectors, VectorRecorder
+from .writer import export_controller
+
+__all__ = ["BuildError", "TestVectors", "VectorRecorder", "build", "compiler",
+           "export_controller"]

@@ -1,0 +1,1028 @@
+/*
+ * visalign_step.c -- the controller step (see visalign_step.h).  A line-by-line port of the
+ * Python reference: control/controllers/redundant_qp.py (the step and its task kernel),
+ * controllers/relief.py (the phase machine), controllers/base.py (the encoder checks),
+ * servo/law.py (servo_step), allocation/_kernels.py (fill, row check, verification),
+ * allocation/active_set.py (gi_kernel), allocation/_safe_kernel.py (the safe command),
+ * stage/_kernels.py (paper FK, Jacobian, internal mode, task inertia), trajectory/laws.py
+ * and trajectory/trajectory.py (the reference).  Every number is in visalign_config.h /
+ * visalign_config.inc, written from the Python objects; the tolerances written here are the
+ * solver's own numerical guards, as in the Python kernels.
+ */
+#include <math.h>
+
+#include "visalign_step.h"
+#include "visalign_config.inc"
+
+#define VA_PI 3.14159265358979323846
+#define VA_INF HUGE_VAL
+
+/* return codes of gi_kernel */
+#define GI_OPTIMAL 1
+#define GI_INFEASIBLE (-1)
+#define GI_NO_PROGRESS (-2)
+#define GI_MAX_ADD 64  /* constraint additions per solve */
+#define GI_MAX_DROP 16 /* drops per addition */
+/* safe command stages */
+#define SAFE_EXACT 0
+#define SAFE_BRAKING 1
+#define SAFE_ZERO 2
+/* fill verdict bits */
+#define CHANGED_H 1
+#define CHANGED_G 2
+#define REJECT_NONFINITE 8
+#define REJECT_CONTRADICTORY 16
+#define REJECT_UNREACHABLE 32
+#define REJECTED (REJECT_NONFINITE | REJECT_CONTRADICTORY | REJECT_UNREACHABLE)
+
+static double dmin(double a, double b) { return a < b ? a : b; }
+static double dmax(double a, double b) { return a > b ? a : b; }
+static int finite_(double x) { return fabs(x) < VA_INF; }
+
+/* ---- reference ----------------------------------------------------------------------- */
+typedef struct {
+    double pose[3], vel[3], acc[3], qd[4];
+} ref_sample;
+
+static void law_eval(const va_ctx *c, double t, double *s, double *sd, double *sdd)
+{
+    double T = c->ref_duration;
+    if (c->ref_law == VA_LAW_QUINTIC) {
+        double tau;
+        if (T == 0.0) {
+            *s = t >= 0.0 ? 1.0 : 0.0;
+            *sd = *sdd = 0.0;
+            return;
+        }
+        tau = dmin(dmax(t / T, 0.0), 1.0);
+        *s = pow(tau, 3.0) * (10.0 + tau * (-15.0 + 6.0 * tau));
+        *sd = 30.0 * pow(tau, 2.0) * pow(1.0 - tau, 2.0) / T;
+        *sdd = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / pow(T, 2.0);
+    } else {
+        int n = c->ref_n, k;
+        double tau, h, s0, s1, s2, j;
+        if (t <= 0.0) {
+            *s = *sd = *sdd = 0.0;
+            return;
+        }
+        if (t >= T) {
+            *s = 1.0;
+            *sd = *sdd = 0.0;
+            return;
+        }
+        tau = t / T;
+        k = (int)(tau * n);
+        if (k > n - 1) k = n - 1;
+        h = tau - (double)k / (double)n;
+        s0 = c->ref_nodes[3 * k];
+        s1 = c->ref_nodes[3 * k + 1];
+        s2 = c->ref_nodes[3 * k + 2];
+        j = c->ref_jerk[k];
+        *s = s0 + h * (s1 + h * (s2 / 2.0 + h * j / 6.0));
+        *sd = (s1 + h * (s2 + h * j / 2.0)) / T;
+        *sdd = (s2 + h * j) / pow(T, 2.0);
+    }
+}
+
+static void ref_at(const va_ctx *c, double t, ref_sample *r)
+{
+    int i;
+    double s, sd, sdd, cc, phi, a, phid, h = VA_PAPER_H;
+    for (i = 0; i < 3; i++) r->vel[i] = r->acc[i] = 0.0;
+    for (i = 0; i < 4; i++) r->qd[i] = 0.0;
+    if (c->ref_kind == 0 || t >= c->ref_duration) {
+        for (i = 0; i < 3; i++) r->pose[i] = c->ref_goal[i];
+        return;
+    }
+    if (t <= 0.0) {
+        for (i = 0; i < 3; i++) r->pose[i] = c->ref_start[i];
+        return;
+    }
+    law_eval(c, t, &s, &sd, &sdd);
+    cc = c->ref_z0[2] + s * c->ref_dz[2];
+    phi = asin((1.0 + 2.0 * cc / h) / sqrt(2.0)) - VA_PI / 4.0;
+    a = 0.5 * h * (cos(phi) - sin(phi));
+    phid = sd * c->ref_dz[2] / a;
+    r->pose[0] = c->ref_z0[0] + s * c->ref_dz[0];
+    r->pose[1] = c->ref_z0[1] + s * c->ref_dz[1];
+    r->pose[2] = phi;
+    r->vel[0] = sd * c->ref_dz[0];
+    r->vel[1] = sd * c->ref_dz[1];
+    r->vel[2] = phid;
+    r->acc[0] = sdd * c->ref_dz[0];
+    r->acc[1] = sdd * c->ref_dz[1];
+    r->acc[2] = (sdd * c->ref_dz[2] + 0.5 * h * (sin(phi) + cos(phi)) * pow(phid, 2.0)) / a;
+    for (i = 0; i < 4; i++) r->qd[i] = sd * c->ref_dq[i];
+}
+
+/* ---- stage kinematics (stage/_kernels.py) -------------------------------------------- */
+static int paper_forward(const double q[4], double out[3])
+{
+    double cc, arg;
+    out[0] = 0.5 * (q[0] - q[2]);
+    out[1] = 0.5 * (q[1] - q[3]);
+    cc = 0.25 * (q[0] + q[1] + q[2] + q[3]);
+    arg = (1.0 + 2.0 * cc / VA_PAPER_H) / sqrt(2.0);
+    if (!(-1.0 <= arg && arg <= 1.0)) {
+        out[2] = NAN;
+        return 1;
+    }
+    out[2] = asin(arg) - VA_PI / 4.0;
+    return 0;
+}
+
+static double jacobian_phi(int i, double c, double s)
+{
+    return c * va_ik_coef[i][VA_IK_BETA] - s * va_ik_coef[i][VA_IK_ALPHA];
+}
+
+static void jacobian(double c, double s, double jac[4][3])
+{
+    int i;
+    for (i = 0; i < 4; i++) {
+        jac[i][0] = va_ik_coef[i][VA_IK_AX];
+        jac[i][1] = va_ik_coef[i][VA_IK_AY];
+        jac[i][2] = jacobian_phi(i, c, s);
+    }
+}
+
+static void null_vector(double jac[4][3], double out[4])
+{
+    int i;
+    double norm, sign = 1.0, scale;
+    for (i = 0; i < 4; i++) {
+        int r0 = i == 0 ? 1 : 0, r1 = i <= 1 ? 2 : 1, r2 = i <= 2 ? 3 : 2;
+        double a0 = jac[r0][0], a1 = jac[r0][1], a2 = jac[r0][2];
+        double b0 = jac[r1][0], b1 = jac[r1][1], b2 = jac[r1][2];
+        double c0 = jac[r2][0], c1 = jac[r2][1], c2 = jac[r2][2];
+        double det = (a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0)
+                      + a2 * (b0 * c1 - b1 * c0));
+        out[i] = i % 2 == 0 ? det : -det;
+    }
+    norm = sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2] + out[3] * out[3]);
+    if (norm == 0.0) return;
+    for (i = 0; i < 4; i++) {
+        if (fabs(out[i]) > 1e-12 * norm) {
+            sign = out[i] > 0.0 ? 1.0 : -1.0;
+            break;
+        }
+    }
+    scale = sign / norm;
+    for (i = 0; i < 4; i++) out[i] *= scale;
+}
+
+static void task_inertia(double jac[4][3], double out[3][3])
+{
+    int i;
+    double m00 = VA_ALLOC_PLATFORM_MASS, m11 = VA_ALLOC_PLATFORM_MASS;
+    double m22 = VA_ALLOC_PLATFORM_INERTIA, m01 = 0.0, m02 = 0.0, m12 = 0.0;
+    for (i = 0; i < 4; i++) {
+        double mc = va_carriage_mass[i];
+        m00 += mc * jac[i][0] * jac[i][0];
+        m11 += mc * jac[i][1] * jac[i][1];
+        m22 += mc * jac[i][2] * jac[i][2];
+        m01 += mc * jac[i][0] * jac[i][1];
+        m02 += mc * jac[i][0] * jac[i][2];
+        m12 += mc * jac[i][1] * jac[i][2];
+    }
+    out[0][0] = m00;
+    out[1][1] = m11;
+    out[2][2] = m22;
+    out[0][1] = out[1][0] = m01;
+    out[0][2] = out[2][0] = m02;
+    out[1][2] = out[2][1] = m12;
+}
+
+/* ---- servo law (servo/law.py servo_step) --------------------------------------------- */
+static void servo_step(double state[3][VA_N_STATE], const double y[3], const double r[3],
+                       const double rd[3], const double rdd[3], int integrate, double out[3])
+{
+    int i;
+    for (i = 0; i < 3; i++) {
+        const double *k = va_servo_coef[i];
+        double *s = state[i];
+        double dt = k[VA_COEF_DT], delay = k[VA_COEF_DELAY];
+        double innov = y[i] - s[VA_ST_POS];
+        double p = s[VA_ST_POS] + k[VA_COEF_L_POS] * innov;
+        double v = s[VA_ST_VEL] + k[VA_COEF_L_VEL] * innov;
+        double a_prev = s[VA_ST_CMD], p_ctl, v_ctl, e_meas, fb, filt, a, applied;
+        if (delay > 0.5) {
+            p_ctl = p + dt * v + 0.5 * dt * dt * a_prev;
+            v_ctl = v + dt * a_prev;
+        } else {
+            p_ctl = p;
+            v_ctl = v;
+        }
+        e_meas = r[i] - delay * dt * rd[i] - y[i];
+        if (integrate && fabs(e_meas) > k[VA_COEF_I_DEADBAND]) {
+            double lim = k[VA_COEF_I_LIMIT];
+            s[VA_ST_INT] = dmin(dmax(s[VA_ST_INT] + dt * e_meas, -lim), lim);
+        }
+        fb = (k[VA_COEF_KP] * (r[i] - p_ctl) + k[VA_COEF_KD] * (rd[i] - v_ctl)
+              + k[VA_COEF_KI] * s[VA_ST_INT]);
+        filt = k[VA_COEF_B0] * fb + s[VA_ST_F1];
+        s[VA_ST_F1] = k[VA_COEF_B1] * fb - k[VA_COEF_A1] * filt + s[VA_ST_F2];
+        s[VA_ST_F2] = k[VA_COEF_B2] * fb - k[VA_COEF_A2] * filt;
+        a = rdd[i] + filt;
+        applied = delay > 0.5 ? a_prev : a;
+        s[VA_ST_POS] = p + dt * v + 0.5 * dt * dt * applied;
+        s[VA_ST_VEL] = v + dt * applied;
+        s[VA_ST_CMD] = a;
+        out[i] = a;
+    }
+}
+
+/* ---- the task kernel (redundant_qp.py _task_kernel) ---------------------------------- */
+static double task_kernel(va_ctx *c, const double enc[4], const ref_sample *ref, int integrate,
+                          double bleed, int hold_only, int *moved_out)
+{
+    int i, j, k, moved = 0;
+    double acc[3], jac[4][3], fric[4], mp[3], cs, sn, internal = 0.0;
+    for (i = 0; i < 4; i++)
+        if (fabs(enc[i] - c->rest_anchor[i]) > VA_REST_TOL) moved = 1;
+    if (moved)
+        for (i = 0; i < 4; i++) c->rest_anchor[i] = enc[i];
+    for (i = 0; i < 4; i++) {
+        double vel = (enc[i] - c->enc_prev[i]) / VA_TASK_DT;
+        c->vel_filt[i] += VA_TASK_ALPHA * (vel - c->vel_filt[i]);
+        c->enc_prev[i] = enc[i];
+        c->qd[i] = c->vel_filt[i];
+    }
+    for (k = 0; k < 3; k++)
+        c->servo[k][VA_ST_INT] = c->int_base[k] + (c->servo[k][VA_ST_INT] - c->int_base[k])
+                                 * bleed;
+    servo_step(c->servo, c->pose, ref->pose, ref->vel, ref->acc, integrate, acc);
+    if (hold_only)
+        for (k = 0; k < 3; k++) acc[k] = va_servo_coef[k][VA_COEF_KI] * c->servo[k][VA_ST_INT];
+    cs = cos(c->pose[2]);
+    sn = sin(c->pose[2]);
+    for (i = 0; i < 4; i++) {
+        jac[i][0] = va_ik_coef[i][VA_IK_AX];
+        jac[i][1] = va_ik_coef[i][VA_IK_AY];
+        jac[i][2] = jacobian_phi(i, cs, sn);
+    }
+    for (i = 0; i < 4; i++) {
+        double v = ref->qd[i];
+        double ratio = v / VA_TASK_VS; /* squared by a product, as the compiled Python */
+        double level = VA_TASK_FC + (VA_TASK_FS - VA_TASK_FC) * exp(-(ratio * ratio));
+        fric[i] = level * v / (fabs(v) + VA_TASK_VEPS) + VA_TASK_FV * v;
+    }
+    mp[0] = VA_TASK_MP;
+    mp[1] = VA_TASK_MP;
+    mp[2] = VA_TASK_IP;
+    for (k = 0; k < 3; k++) {
+        double total = mp[k] * acc[k];
+        for (i = 0; i < 4; i++) {
+            double jv = 0.0;
+            for (j = 0; j < 3; j++) jv += jac[i][j] * acc[j];
+            total += jac[i][k] * (VA_TASK_MC * jv + fric[i]);
+        }
+        c->wrench[k] = total;
+    }
+    for (i = 0; i < 4; i++) internal += fric[i] * va_null0[i];
+    *moved_out = moved;
+    return internal;
+}
+
+/* ---- relief phase machine (controllers/relief.py) ------------------------------------ */
+static double decay_frequency(int relieve)
+{
+    return relieve ? VA_RELIEF_RELIEF_FREQUENCY : VA_RELIEF_FREQUENCY;
+}
+
+static double decay_time(int relieve)
+{
+    double span, frequency, half_periods;
+    if (!VA_RELIEF_ENABLED) return 0.0;
+    span = relieve ? VA_RELIEF_RELIEF_DECAY : VA_RELIEF_SETTLE_DECAY;
+    frequency = decay_frequency(relieve);
+    half_periods = dmax(1.0, ceil(2.0 * span * frequency));
+    return half_periods / (2.0 * frequency);
+}
+
+static int relief_update(va_ctx *c, double t, int reference_over, int within, int timed_out,
+                         int relieve)
+{
+    if (c->phase == VA_PHASE_MOVE && reference_over) c->phase = VA_PHASE_SETTLE;
+    if (c->phase == VA_PHASE_SETTLE) {
+        int held;
+        if (!within) {
+            c->within_set = 0;
+        } else if (!c->within_set) {
+            c->within_set = 1;
+            c->within_since = t;
+        }
+        held = c->within_set && t - c->within_since >= VA_RELIEF_WINDOW;
+        if (held || timed_out) {
+            c->phase = VA_PHASE_RELIEF;
+            c->decay_t0 = t;
+            c->decay_sign = 1.0;
+            if (VA_RELIEF_CONTINUOUS) {
+                double half = 0.5 / VA_RELIEF_FREQUENCY;
+                double k = ceil((t - c->t0) / half - 1e-9);
+                c->decay_t0 = c->t0 + k * half;
+                c->decay_sign = fmod(k, 2.0) != 0.0 ? -1.0 : 1.0;
+            }
+            c->decay = decay_time(relieve);
+            c->decay_f = decay_frequency(relieve);
+            c->decay_from = relieve ? VA_RELIEF_RELIEF_AMPLITUDE * VA_RELIEF_SLIP_FORCE
+                                    : VA_RELIEF_AMPLITUDE_N;
+        }
+    }
+    if (c->phase == VA_PHASE_RELIEF && t - c->decay_t0 >= c->decay) c->phase = VA_PHASE_DONE;
+    return c->phase;
+}
+
+static double relief_dither(const va_ctx *c, double t)
+{
+    double tau, start, amplitude;
+    if (!VA_RELIEF_ENABLED || c->phase == VA_PHASE_IDLE || c->phase == VA_PHASE_MOVE
+        || c->phase == VA_PHASE_DONE)
+        return 0.0;
+    if (c->phase != VA_PHASE_RELIEF || t < c->decay_t0)
+        return VA_RELIEF_AMPLITUDE_N * sin(2.0 * VA_PI * VA_RELIEF_FREQUENCY * (t - c->t0));
+    tau = t - c->decay_t0;
+    start = c->decay_from;
+    amplitude = start * pow(VA_RELIEF_FLOOR_N / start, tau / c->decay);
+    return c->decay_sign * amplitude * sin(2.0 * VA_PI * c->decay_f * tau);
+}
+
+/* ---- allocation: fill and check (allocation/_kernels.py) ----------------------------- */
+static double tol_(double value, double bound)
+{
+    return VA_VERIFY_ATOL + VA_VERIFY_RTOL * dmax(fabs(value), fabs(bound));
+}
+
+static int rows_verdict(double G[4][4], double bl[8], double bu[8])
+{
+    int k, i, j, verdict = 0;
+    for (k = 0; k < 8; k++) {
+        double lo = bl[k], hi = bu[k];
+        if (lo != lo || hi != hi) {
+            verdict |= REJECT_NONFINITE;
+            continue;
+        }
+        if (fabs(lo) == VA_INF) lo = lo > 0.0 ? VA_BIG : -VA_BIG;
+        if (fabs(hi) == VA_INF) hi = hi > 0.0 ? VA_BIG : -VA_BIG;
+        if (lo > hi) {
+            if (lo - hi > tol_(lo, hi))
+                verdict |= REJECT_CONTRADICTORY;
+            else
+                lo = hi = 0.5 * (lo + hi);
+        }
+        bl[k] = lo;
+        bu[k] = hi;
+    }
+    if (verdict) return verdict;
+    for (i = 0; i < 4; i++) {
+        double reach_lo = 0.0, reach_hi = 0.0, lo, hi;
+        for (j = 0; j < 4; j++) {
+            double a = G[i][j] * bl[j], b = G[i][j] * bu[j];
+            reach_lo += dmin(a, b);
+            reach_hi += dmax(a, b);
+        }
+        lo = bl[4 + i];
+        hi = bu[4 + i];
+        if (reach_lo - hi > tol_(reach_lo, hi) || lo - reach_hi > tol_(lo, reach_hi))
+            verdict |= REJECT_UNREACHABLE;
+    }
+    return verdict;
+}
+
+static int fill(va_ctx *c, double phi, const double wrench[3], double target, const double q[4],
+                const double qd[4])
+{
+    int i, j, k, changed = 0;
+    double probe = phi * 0.0 + target * 0.0, cs, sn, w[3], mass[3][3], minv_jt[4][4];
+    double m00, m11, m22, m01, m02, m12, c00, c01, c02, c11, c12, c22, det;
+    for (k = 0; k < 3; k++) probe += wrench[k] * 0.0;
+    for (i = 0; i < 4; i++) probe += q[i] * 0.0 + qd[i] * 0.0;
+    cs = cos(phi);
+    sn = sin(phi);
+    jacobian(cs, sn, c->jac);
+    null_vector(c->jac, c->n);
+    for (k = 0; k < 3; k++) {
+        double col = 0.0;
+        for (i = 0; i < 4; i++) col += c->jac[i][k] * c->jac[i][k];
+        w[k] = 1.0 / col;
+    }
+    for (i = 0; i < 4; i++) {
+        double jw_w = 0.0;
+        for (k = 0; k < 3; k++) jw_w += c->jac[i][k] * w[k] * wrench[k];
+        c->c[i] = -2.0 * (jw_w + VA_ALLOC_RHO * target * c->n[i] + VA_ALLOC_EPS * c->u_prev[i]);
+        probe += c->c[i] * 0.0;
+        for (j = 0; j < 4; j++) {
+            double acc = 0.0, value;
+            for (k = 0; k < 3; k++) acc += c->jac[i][k] * w[k] * c->jac[j][k];
+            value = 2.0 * (acc + VA_ALLOC_RHO * c->n[i] * c->n[j] + (i == j ? VA_ALLOC_EPS : 0.0));
+            probe += value * 0.0;
+            if (fabs(value - c->H[i][j]) > VA_H_TOL) {
+                changed |= CHANGED_H;
+                c->H[i][j] = value;
+            }
+        }
+    }
+    task_inertia(c->jac, mass);
+    m00 = mass[0][0];
+    m11 = mass[1][1];
+    m22 = mass[2][2];
+    m01 = mass[0][1];
+    m02 = mass[0][2];
+    m12 = mass[1][2];
+    c00 = m11 * m22 - m12 * m12;
+    c01 = m02 * m12 - m01 * m22;
+    c02 = m01 * m12 - m02 * m11;
+    c11 = m00 * m22 - m02 * m02;
+    c12 = m01 * m02 - m00 * m12;
+    c22 = m00 * m11 - m01 * m01;
+    det = m00 * c00 + m01 * c01 + m02 * c02;
+    for (j = 0; j < 4; j++) {
+        double x = c->jac[j][0], y = c->jac[j][1], z = c->jac[j][2];
+        minv_jt[0][j] = (c00 * x + c01 * y + c02 * z) / det;
+        minv_jt[1][j] = (c01 * x + c11 * y + c12 * z) / det;
+        minv_jt[2][j] = (c02 * x + c12 * y + c22 * z) / det;
+    }
+    for (i = 0; i < 4; i++) {
+        double norm = 0.0, up, down, v_hi, v_lo;
+        for (j = 0; j < 4; j++) {
+            double acc = 0.0;
+            for (k = 0; k < 3; k++) acc += c->jac[i][k] * minv_jt[k][j];
+            minv_jt[3][j] = acc;
+            norm += acc * acc;
+        }
+        norm = sqrt(norm);
+        for (j = 0; j < 4; j++) {
+            double value = minv_jt[3][j] / norm;
+            probe += value * 0.0;
+            if (fabs(value - c->G[i][j]) > VA_G_TOL) {
+                changed |= CHANGED_G;
+                c->G[i][j] = value;
+            }
+        }
+        up = VA_ALLOC_ROOM - q[i];
+        down = VA_ALLOC_ROOM + q[i];
+        v_hi = dmin(dmin(sqrt(2.0 * VA_ALLOC_BRAKE * dmax(up, 0.0)), VA_ALLOC_RATE * up),
+                    VA_ALLOC_VLIM);
+        v_lo = -dmin(dmin(sqrt(2.0 * VA_ALLOC_BRAKE * dmax(down, 0.0)), VA_ALLOC_RATE * down),
+                     VA_ALLOC_VLIM);
+        c->bu[4 + i] = (v_hi - qd[i]) / (VA_ALLOC_DT * norm);
+        c->bl[4 + i] = (v_lo - qd[i]) / (VA_ALLOC_DT * norm);
+    }
+    if (probe != 0.0) return changed | REJECT_NONFINITE;
+    return changed | rows_verdict(c->G, c->bl, c->bu);
+}
+
+/* ---- verification (allocation/_kernels.py post_kernel) ------------------------------- */
+/* Returns -1 (verified), a violated constraint 0..7, or 8 (non-finite); sets *limited. */
+static int post_check(double u[4], double G[4][4], const double bl[8], const double bu[8],
+                      int *limited)
+{
+    int i, j, violated = -1, active[8];
+    *limited = 0;
+    for (i = 0; i < 4; i++)
+        if (!finite_(u[i])) return 8;
+    for (i = 0; i < 4; i++)
+        if (bl[i] - u[i] > tol_(u[i], bl[i]) || u[i] - bu[i] > tol_(u[i], bu[i])) return i;
+    for (i = 0; i < 4; i++) u[i] = dmin(dmax(u[i], bl[i]), bu[i]);
+    for (i = 0; i < 4; i++) {
+        double row = 0.0, lo, hi;
+        active[i] = (u[i] - bl[i] < VA_ACTIVE_TOL) || (bu[i] - u[i] < VA_ACTIVE_TOL);
+        for (j = 0; j < 4; j++) row += G[i][j] * u[j];
+        lo = bl[4 + i];
+        hi = bu[4 + i];
+        active[4 + i] = (row - lo < VA_ACTIVE_TOL) || (hi - row < VA_ACTIVE_TOL);
+        if (violated == -1 && ((lo > -VA_ABSENT && lo - row > tol_(row, lo))
+                               || (hi < VA_ABSENT && row - hi > tol_(row, hi)) || !finite_(row)))
+            violated = 4 + i;
+    }
+    for (i = 0; i < 8; i++) *limited = *limited || (active[i] && bl[i] != bu[i]);
+    return violated;
+}
+
+/* ---- Goldfarb-Idnani dual active set (allocation/active_set.py gi_kernel) ------------- */
+static int gi_kernel(double hinv[4][4], const double lin[4], double G[4][4], const double bl[8],
+                     const double bu[8], double x[4], double tol)
+{
+    double normals[16][4], rhs[16], lam[4], hn[4], z[4], r[4], hN[4][4], S[4][4];
+    int usable[16], in_set[16], act[4], na = 0, neq = 0, k, side, i, j, outer, inner;
+    for (k = 0; k < 8; k++) {
+        for (side = 0; side < 2; side++) {
+            int cc = 2 * k + side;
+            double sign = side == 0 ? 1.0 : -1.0, bound = side == 0 ? bl[k] : bu[k];
+            for (j = 0; j < 4; j++)
+                normals[cc][j] = sign * (k < 4 ? (j == k ? 1.0 : 0.0) : G[k - 4][j]);
+            rhs[cc] = sign * bound;
+            usable[cc] = fabs(bound) < 1e19;
+            in_set[cc] = 0;
+        }
+    }
+    for (i = 0; i < 4; i++) {
+        double acc = 0.0;
+        for (j = 0; j < 4; j++) acc -= hinv[i][j] * lin[j];
+        x[i] = acc;
+        lam[i] = 0.0;
+    }
+    for (outer = 0; outer < GI_MAX_ADD; outer++) {
+        int p = -1, equality = 0, added = 0;
+        double lam_p = 0.0;
+        for (k = 0; k < 8; k++) {
+            if (bl[k] == bu[k] && usable[2 * k] && !in_set[2 * k]) {
+                p = 2 * k;
+                equality = 1;
+                break;
+            }
+        }
+        if (p < 0) {
+            double worst = -tol;
+            int cc;
+            for (cc = 0; cc < 16; cc++) {
+                if (usable[cc] && !in_set[cc] && !(bl[cc / 2] == bu[cc / 2])) {
+                    double s = -rhs[cc];
+                    for (j = 0; j < 4; j++) s += normals[cc][j] * x[j];
+                    if (s < worst) {
+                        worst = s;
+                        p = cc;
+                    }
+                }
+            }
+        }
+        if (p < 0) return GI_OPTIMAL;
+        for (inner = 0; inner < GI_MAX_DROP; inner++) {
+            int a, b, c2, drop = -1;
+            double zn = 0.0, nhn = 0.0, t1 = VA_INF, t2, s_p, t;
+            for (i = 0; i < 4; i++) {
+                double acc = 0.0;
+                for (j = 0; j < 4; j++) acc += hinv[i][j] * normals[p][j];
+                hn[i] = acc;
+            }
+            for (a = 0; a < na; a++) {
+                for (i = 0; i < 4; i++) {
+                    double acc = 0.0;
+                    for (j = 0; j < 4; j++) acc += hinv[i][j] * normals[act[a]][j];
+                    hN[i][a] = acc;
+                }
+            }
+            for (a = 0; a < na; a++) {
+                double acc = 0.0;
+                for (i = 0; i < 4; i++) acc += normals[act[a]][i] * hn[i];
+                r[a] = acc;
+                for (b = 0; b < na; b++) {
+                    acc = 0.0;
+                    for (i = 0; i < 4; i++) acc += normals[act[a]][i] * hN[i][b];
+                    S[a][b] = acc;
+                }
+            }
+            for (a = 0; a < na; a++) {
+                for (b = 0; b <= a; b++) {
+                    double acc = S[a][b];
+                    for (c2 = 0; c2 < b; c2++) acc -= S[a][c2] * S[b][c2];
+                    if (a == b) {
+                        if (acc <= 1e-14 * (1.0 + fabs(S[a][a]))) return GI_NO_PROGRESS;
+                        S[a][a] = sqrt(acc);
+                    } else {
+                        S[a][b] = acc / S[b][b];
+                    }
+                }
+            }
+            for (a = 0; a < na; a++) {
+                double acc = r[a];
+                for (b = 0; b < a; b++) acc -= S[a][b] * r[b];
+                r[a] = acc / S[a][a];
+            }
+            for (a = na - 1; a >= 0; a--) {
+                double acc = r[a];
+                for (b = a + 1; b < na; b++) acc -= S[b][a] * r[b];
+                r[a] = acc / S[a][a];
+            }
+            for (i = 0; i < 4; i++) {
+                double acc = hn[i];
+                for (a = 0; a < na; a++) acc -= hN[i][a] * r[a];
+                z[i] = acc;
+                zn += acc * normals[p][i];
+                nhn += hn[i] * normals[p][i];
+            }
+            for (a = neq; a < na; a++) {
+                if (r[a] > 1e-14 && lam[a] / r[a] < t1) {
+                    t1 = lam[a] / r[a];
+                    drop = a;
+                }
+            }
+            s_p = -rhs[p];
+            for (j = 0; j < 4; j++) s_p += normals[p][j] * x[j];
+            t2 = fabs(zn) <= 1e-12 * fabs(nhn) ? VA_INF : -s_p / zn;
+            if (equality) {
+                t1 = VA_INF;
+                drop = -1;
+            }
+            t = dmin(t1, t2);
+            if (t == VA_INF) return GI_INFEASIBLE;
+            if (t2 != VA_INF)
+                for (i = 0; i < 4; i++) x[i] += t * z[i];
+            for (a = 0; a < na; a++) lam[a] -= t * r[a];
+            lam_p += t;
+            if (t2 <= t1) {
+                act[na] = p;
+                lam[na] = lam_p;
+                in_set[p] = 1;
+                if (equality) {
+                    if (na > neq) {
+                        int ta = act[neq];
+                        double tl = lam[neq];
+                        act[neq] = act[na];
+                        act[na] = ta;
+                        lam[neq] = lam[na];
+                        lam[na] = tl;
+                    }
+                    neq++;
+                }
+                na++;
+                added = 1;
+                break;
+            }
+            in_set[act[drop]] = 0;
+            for (a = drop; a < na - 1; a++) {
+                act[a] = act[a + 1];
+                lam[a] = lam[a + 1];
+            }
+            na--;
+        }
+        if (!added) return GI_NO_PROGRESS;
+    }
+    return GI_NO_PROGRESS;
+}
+
+/* ---- the safe command (allocation/_safe_kernel.py) ----------------------------------- */
+static int spd_inverse(double H[4][4], double out[4][4])
+{
+    double L[4][4] = {{0.0}}, y[4];
+    int i, j, k, col;
+    for (i = 0; i < 4; i++) {
+        for (j = 0; j <= i; j++) {
+            double acc = H[i][j];
+            for (k = 0; k < j; k++) acc -= L[i][k] * L[j][k];
+            if (i == j) {
+                if (!(acc > 1e-12 * (1.0 + fabs(H[i][i]))) || !finite_(acc)) return 0;
+                L[i][i] = sqrt(acc);
+            } else {
+                L[i][j] = acc / L[j][j];
+            }
+        }
+    }
+    for (col = 0; col < 4; col++) {
+        for (i = 0; i < 4; i++) {
+            double acc = i == col ? 1.0 : 0.0;
+            for (k = 0; k < i; k++) acc -= L[i][k] * y[k];
+            y[i] = acc / L[i][i];
+        }
+        for (i = 3; i >= 0; i--) {
+            double acc = y[i];
+            for (k = i + 1; k < 4; k++) acc -= L[k][i] * out[k][col];
+            out[i][col] = acc / L[i][i];
+        }
+    }
+    return 1;
+}
+
+static int within_(const double x[4], double G[4][4], const double sl[8], const double su[8])
+{
+    int k, j;
+    for (k = 0; k < 8; k++) {
+        double v;
+        if (k < 4) {
+            v = x[k];
+        } else {
+            v = 0.0;
+            for (j = 0; j < 4; j++) v += G[k - 4][j] * x[j];
+        }
+        if (!finite_(v)) return 0;
+        if (sl[k] > -VA_ABSENT && sl[k] - v > tol_(v, sl[k])) return 0;
+        if (su[k] < VA_ABSENT && v - su[k] > tol_(v, su[k])) return 0;
+    }
+    return 1;
+}
+
+static int safe_command(double H[4][4], const double c[4], double G[4][4], const double bl[8],
+                        const double bu[8], int first, double x[4])
+{
+    double hinv[4][4], h1[4][4], c1[4], sl[8], su[8];
+    static const double zeros[4] = {0.0, 0.0, 0.0, 0.0};
+    int i, j, k;
+    if (first <= SAFE_EXACT) {
+        if (spd_inverse(H, hinv) && gi_kernel(hinv, c, G, bl, bu, x, VA_SAFE_TOL) == GI_OPTIMAL
+            && within_(x, G, bl, bu)) {
+            for (k = 0; k < 4; k++) x[k] = dmin(dmax(x[k], bl[k]), bu[k]);
+            return SAFE_EXACT;
+        }
+        /* (the Python kernel here also proves whether the rows admit any u: a status only) */
+    }
+    if (first <= SAFE_BRAKING) {
+        for (i = 0; i < 4; i++) {
+            c1[i] = VA_SAFE_TRACKING_WEIGHT * c[i];
+            for (j = 0; j < 4; j++) h1[i][j] = VA_SAFE_TRACKING_WEIGHT * H[i][j];
+        }
+        for (k = 0; k < 4; k++) {
+            sl[k] = bl[k];
+            su[k] = bu[k];
+        }
+        for (i = 0; i < 4; i++) {
+            double lo = bl[4 + i], hi = bu[4 + i], new_lo = dmin(lo, 0.0), new_hi = dmax(hi, 0.0);
+            if (hi < 0.0 || lo > 0.0) {
+                double reach_lo = 0.0, reach_hi = 0.0, target;
+                for (j = 0; j < 4; j++) {
+                    double a = G[i][j] * bl[j], b = G[i][j] * bu[j];
+                    reach_lo += dmin(a, b);
+                    reach_hi += dmax(a, b);
+                }
+                if (hi < 0.0) {
+                    new_hi = 0.0;
+                    target = dmax(hi, reach_lo);
+                } else {
+                    target = dmin(lo, reach_hi);
+                }
+                if (lo > 0.0) new_lo = 0.0;
+                for (j = 0; j < 4; j++) {
+                    c1[j] -= 2.0 * target * G[i][j];
+                    for (k = 0; k < 4; k++) h1[j][k] += 2.0 * G[i][j] * G[i][k];
+                }
+            }
+            sl[4 + i] = new_lo;
+            su[4 + i] = new_hi;
+        }
+        if (spd_inverse(h1, hinv) && gi_kernel(hinv, c1, G, sl, su, x, VA_SAFE_TOL) == GI_OPTIMAL
+            && within_(x, G, sl, su)) {
+            for (k = 0; k < 4; k++) x[k] = dmin(dmax(x[k], bl[k]), bu[k]);
+            return SAFE_BRAKING;
+        }
+    }
+    for (k = 0; k < 4; k++) x[k] = bl[k] <= bu[k] ? dmin(dmax(zeros[k], bl[k]), bu[k]) : 0.0;
+    return SAFE_ZERO;
+}
+
+/* ---- one allocation (allocator.py allocate_fast) ------------------------------------- */
+static void allocate(va_ctx *c, double phi, const double wrench[3], double target,
+                     const double q[4], const double qd[4])
+{
+    int code = fill(c, phi, wrench, target, q, qd), first, limited, k;
+    double u[4];
+    if (code & CHANGED_H) c->hinv_stale = 1;
+    c->have_allocation = 1;
+    if (code & REJECTED) {
+        first = (code & REJECT_NONFINITE) ? SAFE_ZERO : SAFE_BRAKING;
+    } else {
+        int flag = GI_NO_PROGRESS;
+        if (c->hinv_stale && spd_inverse(c->H, c->hinv)) c->hinv_stale = 0;
+        if (!c->hinv_stale) flag = gi_kernel(c->hinv, c->c, c->G, c->bl, c->bu, u, VA_GI_TOL);
+        if (flag == GI_OPTIMAL && post_check(u, c->G, c->bl, c->bu, &limited) == -1) {
+            for (k = 0; k < 4; k++) c->u[k] = c->u_prev[k] = u[k];
+            c->alloc_found = 1;
+            c->alloc_limited = limited;
+            c->alloc_safe_stage = -1;
+            return;
+        }
+        c->hinv_stale = 1; /* the backend failed: it starts afresh (as the Python reset) */
+        first = SAFE_EXACT;
+    }
+    c->alloc_safe_stage = safe_command(c->H, c->c, c->G, c->bl, c->bu, first, u);
+    post_check(u, c->G, c->bl, c->bu, &limited);
+    for (k = 0; k < 4; k++) c->u[k] = c->u_prev[k] = u[k];
+    c->alloc_found = 0;
+    c->alloc_limited = limited;
+}
+
+/* ---- the controller ------------------------------------------------------------------ */
+void va_init(va_ctx *ctx)
+{
+    int i, j;
+    unsigned char *p = (unsigned char *)ctx;
+    unsigned long n;
+    for (n = 0; n < sizeof(*ctx); n++) p[n] = 0;
+    ctx->phase = VA_PHASE_IDLE;
+    ctx->tolerance = VA_SETTLE_TOLERANCE;
+    ctx->hinv_stale = 1;
+    ctx->decay_sign = 1.0;
+    ctx->decay_f = VA_RELIEF_FREQUENCY;
+    ctx->decay_from = VA_RELIEF_AMPLITUDE_N;
+    for (i = 0; i < 4; i++) {
+        ctx->bl[i] = va_force_lo[i];
+        ctx->bu[i] = va_force_hi[i];
+        ctx->bl[4 + i] = -VA_BIG;
+        ctx->bu[4 + i] = VA_BIG;
+        for (j = 0; j < 3; j++) ctx->jac[i][j] = va_jac0[i][j];
+    }
+}
+
+static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4],
+                 double settle_tolerance, int relief)
+{
+    int i, k;
+    double pose[3];
+    if (!finite_(t) || relief < -1 || relief > 1) return VA_ERROR_ARGUMENT;
+    for (i = 0; i < 4; i++)
+        if (!finite_(enc[i]) || !finite_(q_end[i])) return VA_ERROR_ARGUMENT;
+    for (i = 0; i < 4; i++)
+        if (fabs(q_end[i]) - VA_USABLE_STROKE > 0.0) return VA_ERROR_STROKE;
+    if (paper_forward(enc, pose) != 0) return VA_ERROR_ARGUMENT;
+    for (k = 0; k < 3; k++) c->pose[k] = pose[k];
+    c->t0 = t;
+    c->at_rest = 0;
+    for (i = 0; i < 4; i++) c->u[i] = 0.0;
+    c->fault = 0;
+    c->tolerance = (settle_tolerance >= 0.0) ? dmax(VA_SETTLE_TOLERANCE, settle_tolerance)
+                                             : VA_SETTLE_TOLERANCE;
+    c->relieve = (relief < 0 ? VA_RELIEF : relief) && !VA_FAILED;
+    for (k = 0; k < 3; k++) {
+        if (!c->started) {
+            for (i = 0; i < VA_N_STATE; i++) c->servo[k][i] = 0.0;
+        }
+        c->servo[k][VA_ST_POS] = c->pose[k];
+        c->servo[k][VA_ST_VEL] = 0.0;
+    }
+    c->started = 1;
+    for (i = 0; i < 4; i++) {
+        c->enc_prev[i] = enc[i];
+        c->vel_filt[i] = 0.0;
+        c->rest_anchor[i] = enc[i];
+        c->u_prev[i] = 0.0;
+    }
+    c->rest_since = t;
+    c->phase = VA_PHASE_MOVE;
+    c->within_set = 0;
+    c->after_move = 0;
+    c->learned = 0;
+    for (k = 0; k < 3; k++) c->int_base[k] = c->servo[k][VA_ST_INT];
+    c->internal_command = VA_PRELOAD;
+    c->have_reference = 1;
+    return 0;
+}
+
+int va_reset_hold(va_ctx *ctx, double t, const double enc[4], const double pose[3],
+                  double settle_tolerance, int relief)
+{
+    double q[4], cs, sn;
+    int i, code;
+    for (i = 0; i < 3; i++)
+        if (!finite_(pose[i])) return VA_ERROR_ARGUMENT;
+    cs = cos(pose[2]);
+    sn = sin(pose[2]);
+    for (i = 0; i < 4; i++)
+        q[i] = (va_ik_coef[i][VA_IK_AX] * pose[0] + va_ik_coef[i][VA_IK_AY] * pose[1]
+                + va_ik_coef[i][VA_IK_ALPHA] * cs + va_ik_coef[i][VA_IK_BETA] * sn)
+               - va_ik_coef[i][VA_IK_K];
+    code = begin(ctx, t, enc, q, settle_tolerance, relief);
+    if (code) return code;
+    ctx->ref_kind = 0;
+    ctx->ref_duration = 0.0;
+    for (i = 0; i < 3; i++) ctx->ref_goal[i] = ctx->ref_start[i] = ctx->goal[i] = pose[i];
+    return 0;
+}
+
+static void z_of_pose(const double pose[3], double z[3])
+{
+    z[0] = pose[0];
+    z[1] = pose[1];
+    z[2] = 0.5 * VA_PAPER_H * (cos(pose[2]) + sin(pose[2]) - 1.0);
+}
+
+int va_reset_line(va_ctx *ctx, double t, const double enc[4], const va_line *line,
+                  double settle_tolerance, int relief)
+{
+    int i, code, n = line->n_segments;
+    double z1[3];
+    if (!(line->duration >= 0.0) || !finite_(line->duration)) return VA_ERROR_ARGUMENT;
+    for (i = 0; i < 3; i++)
+        if (!finite_(line->start[i]) || !finite_(line->goal[i])) return VA_ERROR_ARGUMENT;
+    if (line->law == VA_LAW_JERK) {
+        if (n < 1 || n > VA_MAX_SEGMENTS || line->nodes == 0 || line->jerk == 0
+            || !(line->duration > 0.0))
+            return VA_ERROR_ARGUMENT;
+    } else if (line->law != VA_LAW_QUINTIC) {
+        return VA_ERROR_ARGUMENT;
+    }
+    code = begin(ctx, t, enc, line->q1, settle_tolerance, relief);
+    if (code) return code;
+    ctx->ref_kind = 1;
+    ctx->ref_law = line->law;
+    ctx->ref_duration = line->duration;
+    ctx->ref_n = line->law == VA_LAW_JERK ? n : 0;
+    for (i = 0; i < ctx->ref_n; i++) {
+        ctx->ref_nodes[3 * i] = line->nodes[3 * i];
+        ctx->ref_nodes[3 * i + 1] = line->nodes[3 * i + 1];
+        ctx->ref_nodes[3 * i + 2] = line->nodes[3 * i + 2];
+        ctx->ref_jerk[i] = line->jerk[i];
+    }
+    if (ctx->ref_n > 0) {
+        ctx->ref_nodes[3 * n] = line->nodes[3 * n];
+        ctx->ref_nodes[3 * n + 1] = line->nodes[3 * n + 1];
+        ctx->ref_nodes[3 * n + 2] = line->nodes[3 * n + 2];
+    }
+    for (i = 0; i < 4; i++) {
+        ctx->ref_q0[i] = line->q0[i];
+        ctx->ref_dq[i] = line->q1[i] - line->q0[i];
+    }
+    for (i = 0; i < 3; i++) {
+        ctx->ref_start[i] = line->start[i];
+        ctx->ref_goal[i] = ctx->goal[i] = line->goal[i];
+    }
+    z_of_pose(line->start, ctx->ref_z0);
+    z_of_pose(line->goal, z1);
+    for (i = 0; i < 3; i++) ctx->ref_dz[i] = z1[i] - ctx->ref_z0[i];
+    return 0;
+}
+
+static int check_encoders(va_ctx *c, double t, const double enc[4])
+{
+    int i;
+    double closure = 0.0;
+    for (i = 0; i < 4; i++)
+        if (!finite_(enc[i])) return VA_FAULT_ENCODER_NONFINITE;
+    if (!finite_(t)) return VA_FAULT_TIME_NONFINITE;
+    for (i = 0; i < 4; i++)
+        if (fabs(enc[i]) > VA_READING_LIMIT) return VA_FAULT_ENCODER_RANGE;
+    for (i = 0; i < 4; i++) closure += va_closure_mode[i] * enc[i];
+    if (fabs(closure) > VA_CLOSURE_LIMIT) return VA_FAULT_ENCODER_CLOSURE;
+    (void)c;
+    return 0;
+}
+
+static double pose_error(const va_ctx *c, const double p[3])
+{
+    const double *g = c->goal;
+    return dmax(dmax(fabs(g[0] - p[0]), fabs(g[1] - p[1])), fabs(g[2] - p[2]) * VA_PHI_ARM);
+}
+
+static double learned_force(const va_ctx *c)
+{
+    int k;
+    double worst = 0.0;
+    for (k = 0; k < 3; k++) {
+        double held = (va_servo_coef[k][VA_COEF_KI] * (c->servo[k][VA_ST_INT] - c->int_base[k])
+                       * va_force_scale[k]);
+        worst = dmax(worst, fabs(held));
+    }
+    return worst;
+}
+
+int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
+{
+    int i, fault, phase, hold_only, learning, integrate, releasing, unsaturated, moved;
+    double tau, error, target, fric_internal;
+    ref_sample ref;
+    if (!ctx->have_reference) {
+        for (i = 0; i < 4; i++) forces_out[i] = 0.0;
+        return VA_ERROR_NOT_RESET;
+    }
+    if (!ctx->fault) {
+        fault = check_encoders(ctx, t, enc);
+        if (!fault && paper_forward(enc, ctx->pose) != 0) fault = VA_FAULT_KINEMATICS;
+        if (fault) {
+            ctx->fault = fault;
+            for (i = 0; i < 4; i++) ctx->u[i] = 0.0;
+        }
+    }
+    if (ctx->fault) {
+        for (i = 0; i < 4; i++) forces_out[i] = ctx->u[i];
+        return ctx->fault;
+    }
+    tau = t - ctx->t0;
+    ref_at(ctx, tau + VA_DELAY * VA_DT, &ref);
+    error = pose_error(ctx, ctx->pose);
+    phase = relief_update(ctx, t, tau >= ctx->ref_duration, error <= ctx->tolerance,
+                          tau >= ctx->ref_duration + VA_SETTLE_MAX, ctx->relieve);
+    if (phase != VA_PHASE_MOVE) ctx->after_move += 1;
+    hold_only = phase == VA_PHASE_RELIEF && ctx->relieve && error <= VA_RELIEF_DEADBAND;
+    learning = (phase == VA_PHASE_SETTLE && error > VA_INTEGRAL_LEARN_ERROR
+                && ctx->after_move > VA_LEARN_PERIODS);
+    ctx->learned = ctx->learned || learning;
+    unsaturated = !ctx->have_allocation || (ctx->alloc_found && !ctx->alloc_limited);
+    integrate = (VA_INTEGRAL && unsaturated && !hold_only
+                 && (phase == VA_PHASE_MOVE || learning));
+    releasing = phase != VA_PHASE_MOVE
+                && !(ctx->learned && (learning || learned_force(ctx) >= VA_STEADY_FORCE_MIN));
+    fric_internal = task_kernel(ctx, enc, &ref, integrate, releasing ? VA_BLEED : 1.0,
+                                hold_only, &moved);
+    if (moved) ctx->rest_since = t;
+    ctx->at_rest = t - ctx->rest_since >= VA_REST_WINDOW;
+    target = VA_PRELOAD + fric_internal + relief_dither(ctx, t);
+    ctx->internal_command = target;
+    allocate(ctx, ctx->pose[2], ctx->wrench, target, enc, ctx->qd);
+    for (i = 0; i < 4; i++) forces_out[i] = ctx->u[i];
+    return phase;
+}
+
+int va_finished(const va_ctx *ctx)
+{
+    return ctx->phase == VA_PHASE_DONE && ctx->at_rest;
+}
+
+unsigned long va_ctx_size(void) { return (unsigned long)sizeof(va_ctx); }
+
+int va_phase(const va_ctx *ctx) { return ctx->phase; }
+
+int va_fault(const va_ctx *ctx) { return ctx->fault; }
+
+void va_last_allocation(const va_ctx *ctx, int *found, int *limited, double *internal_target)
+{
+    *found = ctx->alloc_found;
+    *limited = ctx->alloc_limited;
+    *internal_target = ctx->internal_command;
+}

@@ -1,0 +1,139 @@
+/*
+ * visalign_step.h -- one control step of the redundant-actuation stage controller, in C99.
+ *
+ * The controller: least-squares FK of the four encoders, the task-space servo law (observer
+ * with the computation delay, PID with a managed integrator, filter at the limb mode), the
+ * wrench through the task inertia with friction feed-forward, the internal-force dither and
+ * relief phase machine, and the per-step allocation QP (4 motor forces; force bounds, stroke
+ * rows) solved by a Goldfarb-Idnani dual active set with fixed iteration bounds, with the
+ * safe command (exact, braking, zero) when no verified solution exists.
+ *
+ * Real-time rules: no heap (the caller owns one va_ctx, e.g. a static), no system calls,
+ * every loop has a fixed bound, only <math.h>.  The numbers of one controller set-up are in
+ * visalign_config.h, written by the exporter from the Python objects.
+ *
+ * Units: SI throughout.  Time t [s] (any origin, increasing by one period per call),
+ * encoders (U, V, W, X) [m], poses (x [m], y [m], phi [rad]), forces [N].
+ *
+ * Cyclic use, once per period dt (VA_DT):
+ *     static va_ctx ctx;                     -- once
+ *     va_init(&ctx);                         -- once
+ *     va_reset_line(&ctx, t, enc, &line, -1.0, -1);   -- at the start of each move
+ *     code = va_step(&ctx, t, enc, forces);  -- every period: forces act from the next
+ *                                               period on (VA_DELAY periods of delay)
+ *     va_finished(&ctx)                      -- move over, settled, at rest
+ */
+#ifndef VISALIGN_STEP_H
+#define VISALIGN_STEP_H
+
+#include "visalign_config.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* -- return codes of va_step ------------------------------------------------------------- */
+/* phases (the controller runs; forces_out holds the command) */
+#define VA_PHASE_IDLE 0   /* never returned by va_step */
+#define VA_PHASE_MOVE 1   /* the reference runs */
+#define VA_PHASE_SETTLE 2 /* reference over; dither on; waiting for the measured error */
+#define VA_PHASE_RELIEF 3 /* the dither decays (the relief proper in a hold with relief) */
+#define VA_PHASE_DONE 4   /* dither off; the servo holds */
+/* faults (the safe stop: forces_out is zero, now and at every step until the next reset) */
+#define VA_FAULT_ENCODER_NONFINITE 16 /* an encoder reading is NaN or infinite */
+#define VA_FAULT_TIME_NONFINITE 17    /* t is NaN or infinite */
+#define VA_FAULT_ENCODER_RANGE 18     /* a reading beyond the stroke and its end stops */
+#define VA_FAULT_ENCODER_CLOSURE 19   /* closure residual |n'q| beyond VA_CLOSURE_LIMIT
+                                         (a slipped or broken encoder) */
+#define VA_FAULT_KINEMATICS 20        /* readings that imply no real platform rotation */
+/* usage errors (nothing computed; forces_out is zero) */
+#define VA_ERROR_NOT_RESET 32  /* va_step before any reset */
+#define VA_ERROR_ARGUMENT 33   /* a reset with a NaN, a bad law or too many segments */
+#define VA_ERROR_STROKE 34     /* a reference that ends beyond VA_USABLE_STROKE */
+
+/* -- the time law of a line reference ---------------------------------------------------- */
+#define VA_LAW_QUINTIC 0 /* s = 10 tau^3 - 15 tau^4 + 6 tau^5, tau = t / duration */
+#define VA_LAW_JERK 1    /* piecewise-constant jerk on n_segments equal segments */
+#define VA_MAX_SEGMENTS 1000
+
+/* A rest-to-rest move along the straight joint line q0 -> q1 with one scalar time law s(t)
+ * (the planner's Trajectory).  The pose follows z = (x, y, c) linearly, c(phi) =
+ * h (cos phi + sin phi - 1) / 2. */
+typedef struct {
+    double start[3];    /* start pose (x [m], y [m], phi [rad]) */
+    double goal[3];     /* goal pose, same units */
+    double q0[4];       /* joints at the start [m] */
+    double q1[4];       /* joints at the goal [m] */
+    int law;            /* VA_LAW_QUINTIC or VA_LAW_JERK */
+    double duration;    /* T [s] (>= 0; 0: a step at t = 0) */
+    int n_segments;     /* VA_LAW_JERK: N (1..VA_MAX_SEGMENTS) */
+    const double *nodes; /* VA_LAW_JERK: (s, s', s'') at the N + 1 nodes, row-major (N+1, 3),
+                            in the scaled time tau in [0, 1]; copied at reset */
+    const double *jerk;  /* VA_LAW_JERK: s''' per segment (N,), scaled time; copied */
+} va_line;
+
+/* The controller's state: allocate one (static storage is fine); fields are read-only for
+ * the caller (phase, fault, at_rest, the last allocation's flags). */
+typedef struct {
+    /* reference */
+    int have_reference, ref_kind; /* ref_kind 0: hold, 1: line */
+    double ref_start[3], ref_goal[3], ref_q0[4], ref_dq[4], ref_z0[3], ref_dz[3];
+    int ref_law, ref_n;
+    double ref_duration;
+    double ref_nodes[3 * (VA_MAX_SEGMENTS + 1)], ref_jerk[VA_MAX_SEGMENTS];
+    /* move bookkeeping */
+    double t0, tolerance, rest_since;
+    int relieve, at_rest, started, after_move, learned;
+    int fault; /* 0 or a VA_FAULT_* code */
+    double goal[3];
+    /* estimation and servo */
+    double pose[3], wrench[3], qd[4];
+    double enc_prev[4], vel_filt[4], rest_anchor[4];
+    double servo[3][VA_N_STATE];
+    double int_base[3];
+    double internal_command; /* the internal-force target of the last step [N] */
+    /* relief phase machine */
+    int phase, within_set;
+    double within_since, decay_t0, decay, decay_f, decay_from, decay_sign;
+    /* allocation */
+    double H[4][4], c[4], G[4][4], bl[8], bu[8], jac[4][3], n[4], hinv[4][4];
+    int hinv_stale;
+    double u_prev[4], u[4];
+    int have_allocation, alloc_found, alloc_limited, alloc_safe_stage;
+} va_ctx;
+
+/* Once, before anything else: the controller as built (no move, no fault). */
+void va_init(va_ctx *ctx);
+
+/* Start a move at time t [s] from the readings enc [m] (bumpless: the servo's integrators,
+ * filter and last command carry over; the observer restarts at the measured pose).
+ * settle_tolerance [m]: the move counts settled within this error (never tighter than
+ * VA_SETTLE_TOLERANCE; negative or NaN: VA_SETTLE_TOLERANCE).  relief: 1 the move ends with
+ * the relief proper (the hold after alignment), 0 not, -1 the set-up's default (VA_RELIEF).
+ * Returns 0, VA_ERROR_ARGUMENT or VA_ERROR_STROKE (nothing changed then). */
+int va_reset_hold(va_ctx *ctx, double t, const double enc[4], const double pose[3],
+                  double settle_tolerance, int relief);
+int va_reset_line(va_ctx *ctx, double t, const double enc[4], const va_line *line,
+                  double settle_tolerance, int relief);
+
+/* One control period: the motor forces (U, V, W, X) [N] for the readings enc [m] taken at t
+ * [s].  Returns the phase (VA_PHASE_*), a fault (VA_FAULT_*: forces zero until the next
+ * reset) or VA_ERROR_NOT_RESET. */
+int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4]);
+
+/* The move is over, settled, the dither decayed and the encoders at rest (1) or not (0). */
+int va_finished(const va_ctx *ctx);
+
+/* For bindings from other languages (the fields above, read through functions). */
+unsigned long va_ctx_size(void);          /* sizeof(va_ctx) [bytes] */
+int va_phase(const va_ctx *ctx);          /* VA_PHASE_* */
+int va_fault(const va_ctx *ctx);          /* 0 or VA_FAULT_* */
+/* The last step's allocation: found (1: a verified QP solution, 0: the safe command was
+ * applied), limited (a bound or row active), the internal-force target [N]. */
+void va_last_allocation(const va_ctx *ctx, int *found, int *limited, double *internal_target);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* VISALIGN_STEP_H */
