@@ -92,7 +92,8 @@ class TestVectors:
         return sum(1 for line in self.lines if line.startswith("S"))
 
     def extend(self, other: TestVectors) -> None:
-        """Append another recording (a new session: the C harness continues the state)."""
+        """Append the recording of another controller (the harness starts it afresh)."""
+        self.lines.append("I")
         self.lines.extend(other.lines)
         self.comments.extend(other.comments)
 

@@ -13,12 +13,14 @@
  *   L t e0 e1 e2 e3 settle_tol relief law T n  start(3) goal(3) q0(4) q1(4)
  *     nodes(3(n+1)) jerk(n)                                          reset to a line
  *   S t e0 e1 e2 e3 code u0 u1 u2 u3                                 a step and its answer
+ *   I                                                                a new controller (init)
  */
 #define _POSIX_C_SOURCE 200809L
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <math.h>
 
 #include "visalign_step.h"
 
@@ -61,6 +63,7 @@ static int read_file(const char *path, record **out, long *count)
         while (*p == ' ') p++;
         if (*p == '#' || *p == '\n' || *p == 0) continue;
         r.kind = *p++;
+        if (r.kind == 'I') goto store;
         if (!read_doubles(&p, v, 5)) return 0;
         r.t = v[0];
         memcpy(r.enc, v + 1, 4 * sizeof(double));
@@ -97,6 +100,7 @@ static int read_file(const char *path, record **out, long *count)
         } else {
             return 0;
         }
+    store:
         if (n == cap) {
             cap *= 2;
             recs = realloc(recs, cap * sizeof(record));
@@ -129,7 +133,7 @@ int main(int argc, char **argv)
     record *recs;
     long n, i, steps = 0, mismatches = 0, code_mismatches = 0, first = -1, resets_failed = 0;
     long n_time = 0;
-    double worst = 0.0, worst_rel = 0.0;
+    double worst = 0.0;
     if (argc < 2 || !read_file(argv[1], &recs, &n)) {
         fprintf(stderr, "usage: va_replay VECTORS [--time N] (unreadable vectors)\n");
         return 2;
@@ -138,20 +142,18 @@ int main(int argc, char **argv)
     va_init(&ctx);
     for (i = 0; i < n; i++) {
         const record *r = &recs[i];
-        if (r->kind != 'S') {
+        if (r->kind == 'I') {
+            va_init(&ctx);
+        } else if (r->kind != 'S') {
             if (apply_reset(&ctx, r) != 0) resets_failed++;
         } else {
             double u[4];
             int k, code = va_step(&ctx, r->t, r->enc, u), bad = code != r->code;
             if (bad) code_mismatches++;
             for (k = 0; k < 4; k++) {
-                double err = u[k] - r->u[k];
-                if (err < 0) err = -err;
+                double err = fabs(u[k] - r->u[k]);
                 if (err > worst) worst = err;
-                if (err > ATOL + RTOL * (r->u[k] < 0 ? -r->u[k] : r->u[k])) bad = 1;
-                if (err - ATOL > worst_rel * (r->u[k] < 0 ? -r->u[k] : r->u[k]))
-                    worst_rel = (r->u[k] != 0.0) ? (err - ATOL) / (r->u[k] < 0 ? -r->u[k] : r->u[k])
-                                                 : worst_rel;
+                if (!(err <= ATOL + RTOL * fabs(r->u[k]))) bad = 1;
             }
             if (bad) {
                 mismatches++;
@@ -175,7 +177,9 @@ int main(int argc, char **argv)
             va_init(&ctx);
             for (i = 0; i < n && done < n_time; i++) {
                 const record *r = &recs[i];
-                if (r->kind != 'S') {
+                if (r->kind == 'I') {
+                    va_init(&ctx);
+                } else if (r->kind != 'S') {
                     apply_reset(&ctx, r);
                 } else {
                     struct timespec a, b;
