@@ -4,14 +4,16 @@
   (:mod:`.writer`; the numbers come from the Python objects, :mod:`.config`);
 * :class:`VectorRecorder` / :class:`TestVectors` record the Python controller in the closed
   loop as test vectors the C harness replays (:mod:`.vectors`);
-* :func:`build` compiles a folder with the system compiler (:mod:`.build`).
+* :func:`build` compiles a folder with the system compiler (:mod:`.build`);
+* :class:`CompiledController` runs the loop on the compiled step (:mod:`.compiled`).
 """
 
 from __future__ import annotations
 
 from .build import BuildError, build, compiler
+from .compiled import CompiledController
 from .vectors import TestVectors, VectorRecorder
 from .writer import export_controller
 
-__all__ = ["BuildError", "TestVectors", "VectorRecorder", "build", "compiler",
+__all__ = ["BuildError", "CompiledController", "TestVectors", "VectorRecorder", "build", "compiler",
            "export_controller"]

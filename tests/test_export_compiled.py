@@ -1,0 +1,88 @@
+"""CompiledController: the loop on the C step gives the Python controller's outcome."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from visalign_opt import Pose2D
+from visalign_opt.control.reference import HoldReference
+from visalign_opt.exceptions import CompilerNotFound, ControlError, StrokeError
+from visalign_opt.export import CompiledController
+from visalign_opt.export.compiled import compiled_library
+from visalign_opt.export.writer import render
+from visalign_opt.loop.protocols import Controller
+from visalign_opt.scenarios import STANDARD_SCENARIOS, align_setup, build_setup, random_scenarios
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A compiled-step cache of this module's own."""
+    return tmp_path_factory.mktemp("cstep-cache")
+
+
+@pytest.mark.parametrize("scenario", [STANDARD_SCENARIOS[0], *random_scenarios(2, seed=11)],
+                         ids=lambda s: s.name)
+def test_alignment_on_c_matches_python(scenario, cache: Path) -> None:
+    """Same outcome, same number of moves, true residual within 1 nm (and 1 nrad)."""
+    python = align_setup(build_setup(scenario, "qp4"))
+    setup = build_setup(scenario, "qp4")
+    compiled = CompiledController(setup.controller, cache=cache)
+    assert isinstance(compiled, Controller)
+    on_c = align_setup(replace(setup, controller=compiled))
+    assert on_c.reason == python.reason == "aligned"
+    assert on_c.n_moves == python.n_moves
+    assert on_c.controller == "CompiledController"
+    diff = np.abs(on_c.final_true.as_array() - python.final_true.as_array())
+    assert diff[0] < 1e-9 and diff[1] < 1e-9 and diff[2] < 1e-9
+    assert len(on_c.hold.t) == len(python.hold.t)  # the hold ran as long
+
+
+def test_library_is_built_once_per_setup(cache: Path) -> None:
+    """A second controller of the same set-up loads the cached library (no rebuild)."""
+    controller = build_setup(STANDARD_SCENARIOS[0], "qp4").controller
+    library = compiled_library(render(controller), cache)
+    stamp = library.stat().st_mtime_ns
+    CompiledController(controller, cache=cache)
+    assert compiled_library(render(controller), cache) == library
+    assert library.stat().st_mtime_ns == stamp
+
+
+def test_missing_compiler_is_named_at_first_build(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without a compiler and without a built step: CompilerNotFound, not a crash."""
+    controller = build_setup(STANDARD_SCENARIOS[0], "qp4").controller
+    monkeypatch.setenv("CC", "")
+    monkeypatch.setenv("PATH", "")
+    with pytest.raises(CompilerNotFound, match="no C compiler"):
+        CompiledController(controller, cache=tmp_path)
+
+
+def test_fault_gives_the_safe_stop_and_a_message(cache: Path) -> None:
+    """A NaN encoder: zero force from then on, ``fault`` says why; reset clears it."""
+    setup = build_setup(STANDARD_SCENARIOS[0], "qp4")
+    compiled = CompiledController(setup.controller, cache=cache)
+    enc = setup.plant.state.encoders
+    compiled.reset(HoldReference(setup.stage, Pose2D(5e-6, 0.0, 0.0)), enc, 0.0)
+    assert np.any(compiled.step(0.0, enc) != 0.0) and compiled.fault is None
+    u = compiled.step(2.5e-4, np.array([math.nan, 0.0, 0.0, 0.0]))
+    assert np.all(u == 0.0) and "non-finite encoder" in compiled.fault
+    assert np.all(compiled.step(5e-4, enc) == 0.0)  # the safe stop holds
+    compiled.reset(HoldReference(setup.stage), enc, 7.5e-4)
+    assert compiled.fault is None
+    compiled.raise_on_fault = True
+    with pytest.raises(ControlError, match="closure residual"):
+        compiled.step(1e-3, enc + np.array([1e-3, 0.0, 0.0, 0.0]))
+
+
+def test_reference_beyond_the_usable_stroke_is_refused(cache: Path) -> None:
+    """As the Python controller: StrokeError at reset, nothing moves."""
+    setup = build_setup(STANDARD_SCENARIOS[0], "qp4")
+    compiled = CompiledController(setup.controller, cache=cache)
+    far = Pose2D(compiled.usable_stroke + 5e-6, 0.0, 0.0)
+    with pytest.raises(StrokeError):
+        compiled.reset(HoldReference(setup.stage, far), np.zeros(4), 0.0)
