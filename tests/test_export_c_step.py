@@ -28,6 +28,8 @@ from visalign_opt.scenarios import (
 )
 
 PHASES = {1, 2, 3, 4}  # move, settle, relief, done
+#: the standard worlds with the drawing's stage model (one set-up: one export serves all)
+DRAWING = [replace(s, commissioned=False) for s in STANDARD_SCENARIOS]
 
 
 def _record_alignment(scenario: Scenario) -> tuple[object, TestVectors, str]:
@@ -56,8 +58,8 @@ def _codes(vectors: TestVectors) -> set[int]:
 
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, TestVectors, Path]:
-    """The paper world's alignment, recorded, and its controller exported and built."""
-    controller, vectors, reason = _record_alignment(STANDARD_SCENARIOS[0])
+    """The paper world's alignment (the drawing's stage model), recorded, exported, built."""
+    controller, vectors, reason = _record_alignment(DRAWING[0])
     assert reason == "aligned"
     folder = export_controller(controller, tmp_path_factory.mktemp("qp4"), vectors=vectors)
     build(folder)
@@ -79,8 +81,8 @@ def test_random_worlds_and_process_force_replay_exactly(paper: tuple) -> None:
     """Three random worlds and a process force, one controller each: the same numbers."""
     controller, _, folder = paper
     vectors = TestVectors()
-    worlds = [*random_scenarios(3, seed=5), Scenario("process force", process_force=(2.0, -1.0,
-                                                                                      0.0))]
+    worlds = [replace(s, commissioned=False) for s in random_scenarios(3, seed=5)]
+    worlds.append(Scenario("process force", process_force=(2.0, -1.0, 0.0), commissioned=False))
     for scenario in worlds:
         ctrl, recorded, _ = _record_alignment(scenario)
         assert render(ctrl) == render(controller)  # the same set-up: one export serves all
@@ -93,7 +95,8 @@ def test_random_worlds_and_process_force_replay_exactly(paper: tuple) -> None:
 
 def test_commissioned_setup_replays_exactly(tmp_path: Path) -> None:
     """A commissioned stage model (another h) exports its own numbers and replays exactly."""
-    scenario = replace(STANDARD_SCENARIOS[1], commissioned=True)
+    scenario = STANDARD_SCENARIOS[1]  # a geometry error; commissioned
+    assert scenario.commissioned
     controller, vectors, _ = _record_alignment(scenario)
     h = controller.stage.paper_h  # type: ignore[attr-defined]
     assert h != 0.15
@@ -110,7 +113,7 @@ def _fault_session() -> TestVectors:
 
     The faults: a NaN encoder, a slipped encoder (1 mm on U), one beyond the stops, a NaN time.
     """
-    setup = build_setup(STANDARD_SCENARIOS[0], "qp4")
+    setup = build_setup(DRAWING[0], "qp4")
     rec = VectorRecorder(setup.controller)
     plant, stage = setup.plant, setup.stage
     goal = Pose2D(20e-6, -10e-6, 5e-5)
@@ -207,7 +210,7 @@ def test_missing_compiler_is_named(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_controllers_the_step_does_not_cover_are_refused(tmp_path: Path) -> None:
     """A failed drive or a joint PID: a ParameterError naming the controller."""
-    setup = build_setup(STANDARD_SCENARIOS[0], "qp3")
+    setup = build_setup(DRAWING[0], "qp3")
     with pytest.raises(ParameterError, match="failed drive"):
         export_controller(setup.controller, tmp_path)
     with pytest.raises(ParameterError, match="RedundantQPController"):
