@@ -172,10 +172,14 @@ int main(int argc, char **argv)
            "\"resets_failed\": %ld, \"first_mismatch\": %ld, \"max_abs_error\": %.3e",
            steps, mismatches, code_mismatches, resets_failed, first, worst);
     if (n_time > 0 && steps > 0) {
-        long *ns = malloc(n_time * sizeof(long)), done = 0;
+        /* ns: every timed call; best: per recorded step, its fastest call over the passes
+           (what the step costs when nothing interrupts it) */
+        long *ns = malloc(n_time * sizeof(long)), *best = malloc(steps * sizeof(long));
+        long done = 0, s, best_worst = 0;
+        for (s = 0; s < steps; s++) best[s] = -1;
         while (done < n_time) {
             va_init(&ctx);
-            for (i = 0; i < n && done < n_time; i++) {
+            for (i = 0, s = 0; i < n && done < n_time; i++) {
                 const record *r = &recs[i];
                 if (r->kind == 'I') {
                     va_init(&ctx);
@@ -184,17 +188,26 @@ int main(int argc, char **argv)
                 } else {
                     struct timespec a, b;
                     double u[4];
+                    long dt;
                     clock_gettime(CLOCK_MONOTONIC, &a);
                     va_step(&ctx, r->t, r->enc, u);
                     clock_gettime(CLOCK_MONOTONIC, &b);
-                    ns[done++] = (b.tv_sec - a.tv_sec) * 1000000000L + (b.tv_nsec - a.tv_nsec);
+                    dt = (b.tv_sec - a.tv_sec) * 1000000000L + (b.tv_nsec - a.tv_nsec);
+                    ns[done++] = dt;
+                    if (best[s] < 0 || dt < best[s]) best[s] = dt;
+                    s++;
                 }
             }
         }
+        for (s = 0; s < steps; s++)
+            if (best[s] > best_worst) best_worst = best[s];
         qsort(ns, n_time, sizeof(long), cmp_long);
-        printf(", \"timed_steps\": %ld, \"median_ns\": %ld, \"p9999_ns\": %ld, \"worst_ns\": %ld",
-               n_time, ns[n_time / 2], ns[(long)(0.9999 * (n_time - 1))], ns[n_time - 1]);
+        printf(", \"timed_steps\": %ld, \"median_ns\": %ld, \"p999_ns\": %ld, \"p9999_ns\": %ld, "
+               "\"worst_ns\": %ld, \"passes\": %ld, \"worst_uninterrupted_ns\": %ld",
+               n_time, ns[n_time / 2], ns[(long)(0.999 * (n_time - 1))],
+               ns[(long)(0.9999 * (n_time - 1))], ns[n_time - 1], n_time / steps, best_worst);
         free(ns);
+        free(best);
     }
     printf("}\n");
     return (mismatches || resets_failed) ? 1 : 0;
