@@ -1,6 +1,7 @@
 """The ``visalign`` command.
 
-Each subcommand lives in ``visalign_opt.commands.<name>`` with ``configure(parser)`` and
+Each subcommand lives in ``visalign_opt.commands.<name>`` (a hyphen in the command is an
+underscore in the module's name) with ``configure(parser)`` and
 ``run(args) -> int``; a subcommand whose module is not part of this build answers
 "not available yet" with exit status 2.
 
@@ -28,11 +29,12 @@ COMMANDS: dict[str, str] = {
     "replay": "detect and measure again on a recorded run's frames; report any difference",
     "serve": "the operator station: a live web view of the alignment and its JSON API",
     "bench": "run a benchmark of a source checkout (visalign bench --help lists them)",
+    "export-controller": "write the QP controller's step as a self-contained C99 folder",
 }
 
 
 def _load(name: str) -> ModuleType | None:
-    module_name = f"{__package__}.commands.{name}"
+    module_name = f"{__package__}.commands.{name.replace('-', '_')}"
     try:
         return importlib.import_module(module_name)
     except ModuleNotFoundError as err:

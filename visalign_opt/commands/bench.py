@@ -14,7 +14,8 @@ import sys
 from pathlib import Path
 
 BENCHMARKS = ("kinematics", "vision", "video_detect", "record_replay", "commissioning", "plant",
-              "qp", "trajectory", "servo_margins", "servo_steps", "fuzz", "serve", "friction_id")
+              "qp", "trajectory", "servo_margins", "servo_steps", "fuzz", "serve", "friction_id",
+              "controller_c")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

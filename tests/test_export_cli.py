@@ -1,0 +1,29 @@
+"""visalign export-controller: the folder, its vectors replayed, and what it refuses."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from visalign_opt.cli import main
+from visalign_opt.export.writer import TEMPLATES
+
+
+def test_export_and_check_replays_the_vectors(tmp_path: Path, capsys) -> None:
+    """--check builds the written folder and replays its vectors without a difference."""
+    folder = tmp_path / "qp4"
+    assert main(["export-controller", str(folder), "--uncommissioned", "--check"]) == 0
+    out = capsys.readouterr().out
+    assert "0 mismatches" in out
+    for name in (*TEMPLATES, "visalign_config.h", "visalign_config.inc", "vectors.txt"):
+        assert (folder / name).is_file()
+    header = (folder / "visalign_config.h").read_text()
+    assert "#define VA_PAPER_H 0.15 " in header  # the drawing's stage model
+    assert "drawing stage model" in (folder / "vectors.txt").read_text()
+
+
+def test_failed_drive_is_refused_in_one_line(tmp_path: Path, capsys) -> None:
+    """qp3 (a failed drive) exits 2 with one line naming the reason; nothing is written."""
+    assert main(["export-controller", str(tmp_path / "qp3"), "--controller", "qp3"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "failed drive" in err
+    assert not (tmp_path / "qp3").exists()
