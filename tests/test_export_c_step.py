@@ -32,9 +32,10 @@ PHASES = {1, 2, 3, 4}  # move, settle, relief, done
 DRAWING = [replace(s, commissioned=False) for s in STANDARD_SCENARIOS]
 
 
-def _record_alignment(scenario: Scenario) -> tuple[object, TestVectors, str]:
+def _record_alignment(scenario: Scenario, recipe: str = "qp4"
+                      ) -> tuple[object, TestVectors, str]:
     """The Python controller's resets and steps over one alignment of ``scenario``."""
-    setup = build_setup(scenario, "qp4")
+    setup = build_setup(scenario, recipe)
     rec = VectorRecorder(setup.controller)
     result = align_setup(replace(setup, controller=rec))
     rec.vectors.comments.append(f"{scenario.name}: {result.reason}")
@@ -208,10 +209,30 @@ def test_missing_compiler_is_named(monkeypatch: pytest.MonkeyPatch) -> None:
         compiler()
 
 
+def test_failed_drive_alignments_replay_exactly(tmp_path: Path) -> None:
+    """X failed (qp3: the rotation dither, the pose averaged over its period): the same."""
+    controller, vectors, reason = _record_alignment(DRAWING[0], "qp3")
+    assert reason == "aligned" and _codes(vectors) == PHASES
+    for scenario in [replace(s, commissioned=False) for s in random_scenarios(2, seed=3)]:
+        ctrl, recorded, _ = _record_alignment(scenario, "qp3")
+        assert render(ctrl) == render(controller)
+        vectors.extend(recorded)
+    folder = export_controller(controller, tmp_path, vectors=vectors)
+    header = (folder / "visalign_config.h").read_text()
+    assert "#define VA_FAILED 1 " in header and "#define VA_POSE_MEAN 1 " in header
+    build(folder)
+    report = _replay(folder, vectors)
+    assert report["status"] == 0, report["stderr"]
+    assert report["mismatches"] == 0 and report["steps"] == vectors.steps
+    assert report["max_abs_error"] < 1e-9
+
+
 def test_controllers_the_step_does_not_cover_are_refused(tmp_path: Path) -> None:
-    """A failed drive or a joint PID: a ParameterError naming the controller."""
-    setup = build_setup(DRAWING[0], "qp3")
-    with pytest.raises(ParameterError, match="failed drive"):
-        export_controller(setup.controller, tmp_path)
+    """A joint PID, or a folder that is a file: a ParameterError naming it."""
+    setup = build_setup(DRAWING[0], "pid4")
     with pytest.raises(ParameterError, match="RedundantQPController"):
-        export_controller(object(), tmp_path)
+        export_controller(setup.controller, tmp_path)
+    qp4 = build_setup(DRAWING[0], "qp4").controller
+    (tmp_path / "file").write_text("")
+    with pytest.raises(ParameterError, match="not a folder"):
+        export_controller(qp4, tmp_path / "file")

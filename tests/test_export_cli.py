@@ -21,9 +21,20 @@ def test_export_and_check_replays_the_vectors(tmp_path: Path, capsys) -> None:
     assert "drawing stage model" in (folder / "vectors.txt").read_text()
 
 
-def test_failed_drive_is_refused_in_one_line(tmp_path: Path, capsys) -> None:
-    """qp3 (a failed drive) exits 2 with one line naming the reason; nothing is written."""
-    assert main(["export-controller", str(tmp_path / "qp3"), "--controller", "qp3"]) == 2
+def test_failed_drive_recipe_exports(tmp_path: Path, capsys) -> None:
+    """qp3 (X failed) exports its own numbers: the failed drive's bounds and dither."""
+    folder = tmp_path / "qp3"
+    assert main(["export-controller", str(folder), "--controller", "qp3", "--uncommissioned"]
+                ) == 0
+    header = (folder / "visalign_config.h").read_text()
+    assert "#define VA_FAILED 1 " in header
+    tables = (folder / "visalign_config.inc").read_text()
+    assert "va_force_lo[4] = {-200.0, -200.0, -200.0, 0.0}" in tables
+
+
+def test_a_bad_folder_is_refused_in_one_line(tmp_path: Path, capsys) -> None:
+    """A folder that is a file exits 2 with one line naming it."""
+    (tmp_path / "taken").write_text("")
+    assert main(["export-controller", str(tmp_path / "taken"), "--uncommissioned"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "failed drive" in err
-    assert not (tmp_path / "qp3").exists()
+    assert err.count("\n") == 1 and "not a folder" in err

@@ -25,12 +25,16 @@ def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("cstep-cache")
 
 
-@pytest.mark.parametrize("scenario", [STANDARD_SCENARIOS[0], *random_scenarios(2, seed=11)],
-                         ids=lambda s: s.name)
-def test_alignment_on_c_matches_python(scenario, cache: Path) -> None:
+CASES = [(STANDARD_SCENARIOS[0], "qp4"), *((s, "qp4") for s in random_scenarios(2, seed=11)),
+         (STANDARD_SCENARIOS[0], "qp3")]
+
+
+@pytest.mark.parametrize(("scenario", "recipe"), CASES,
+                         ids=[f"{s.name}-{r}" for s, r in CASES])
+def test_alignment_on_c_matches_python(scenario, recipe: str, cache: Path) -> None:
     """Same outcome, same number of moves, true residual within 1 nm (and 1 nrad)."""
-    python = align_setup(build_setup(scenario, "qp4"))
-    setup = build_setup(scenario, "qp4")
+    python = align_setup(build_setup(scenario, recipe))
+    setup = build_setup(scenario, recipe)
     compiled = CompiledController(setup.controller, cache=cache)
     assert isinstance(compiled, Controller)
     on_c = align_setup(replace(setup, controller=compiled))

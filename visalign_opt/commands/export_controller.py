@@ -1,7 +1,7 @@
 """``visalign export-controller FOLDER``: the QP controller's step as a C99 folder.
 
-The controller of a recipe (``--controller``, the four-drive ``qp4``; ``qp3``, with a failed
-drive, is not covered by the C step yet and is refused with the reason) for the default
+The controller of a recipe (``--controller``: the four-drive ``qp4``, or ``qp3`` with X
+failed) for the default
 simulated machine, commissioned (the default) or with the drawing's stage model
 (``--uncommissioned``), is written by :func:`~visalign_opt.export.export_controller`, with
 test vectors recorded from a second, identical controller aligning the simulated paper world.

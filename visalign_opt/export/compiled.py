@@ -109,7 +109,7 @@ class CompiledController:
     """A :class:`RedundantQPController`'s step compiled to C, behind the same protocol.
 
     Args:
-        controller: the set-up to compile (a four-drive controller on the paper stage; its
+        controller: the set-up to compile (on the paper stage, four drives or three; its
             state is not used, only its numbers).
         cache: the folder for compiled steps (default :func:`cache_root`).
 

@@ -55,8 +55,8 @@ def controller_numbers(controller: RedundantQPController) -> CNumbers:
     """Every number of ``controller``'s step (see the module docstring).
 
     Raises:
-        ParameterError: not a :class:`RedundantQPController`, a stage without the paper's
-            closed-form geometry, or a failed drive (the C step covers four drives).
+        ParameterError: not a :class:`RedundantQPController`, or a stage without the paper's
+            closed-form geometry.
     """
     if not isinstance(controller, RedundantQPController):
         raise ParameterError(f"export_controller needs a RedundantQPController, got "
@@ -65,10 +65,6 @@ def controller_numbers(controller: RedundantQPController) -> CNumbers:
     if stage.paper_h is None:
         raise ParameterError("the C step has the paper stage's closed-form FK only; this "
                              "stage has another geometry", name="controller")
-    alloc = controller.allocator
-    if alloc.failed:
-        raise ParameterError("the C step covers the four-drive controller; this one has a "
-                             f"failed drive {alloc.failed}", name="controller")
     relief = controller._relief
     out = CNumbers()
     _layouts(out)
@@ -97,7 +93,14 @@ def _controller(out: CNumbers, ctrl: RedundantQPController) -> None:
     out.scalar("DT", ctrl.dt, "control period [s]")
     out.scalar("DELAY", int(ctrl.delay), "computation delay of the drive [periods]")
     out.scalar("PAPER_H", float(ctrl.stage.paper_h or 0.0), "side of the paper stage's squares [m]")
-    out.scalar("FAILED", 0, "a failed drive (not exported)")
+    out.scalar("FAILED", int(bool(ctrl.allocator.failed)), "a drive has failed")
+    mean = ctrl._pose_mean
+    out.scalar("POSE_MEAN", int(mean is not None),
+               "the settle judges the pose averaged over a dither period (failed drive)")
+    out.scalar("DITHER_PERIOD", int(mean._buf.shape[0]) if mean is not None else 1,
+               "the failed-drive dither's period [control periods]")
+    out.array("dither_wrench", ctrl._dither_wrench,
+              "wrench per newton of failed-drive dither [N, N, N m]")
     for name, index, unit in (("DT", rq.CFG_DT, "s"), ("ALPHA", rq.CFG_ALPHA, "-"),
                               ("MP", rq.CFG_MP, "kg"), ("IP", rq.CFG_IP, "kg m^2"),
                               ("MC", rq.CFG_MC, "kg"), ("FC", rq.CFG_FC, "N"),

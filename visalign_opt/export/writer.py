@@ -38,8 +38,8 @@ def export_controller(controller: object, folder: str | os.PathLike[str], *,
     """Write ``controller``'s step as C99 into ``folder`` (created; files overwritten).
 
     Args:
-        controller: a four-drive :class:`~visalign_opt.control.RedundantQPController` on the
-            paper stage.
+        controller: a :class:`~visalign_opt.control.RedundantQPController` on the paper
+            stage (four drives, or three with one failed).
         folder: the output folder.
         vectors: recorded test vectors (:class:`~visalign_opt.export.VectorRecorder`) to
             write as ``vectors.txt`` (``make test`` replays them); none by default.
@@ -49,14 +49,16 @@ def export_controller(controller: object, folder: str | os.PathLike[str], *,
         The folder.
 
     Raises:
-        ParameterError: a controller the C step does not cover, or ``vectors`` of the wrong
-            type.
+        ParameterError: a controller the C step does not cover, ``vectors`` of the wrong
+            type, or a ``folder`` that is a file.
     """
     if vectors is not None and not isinstance(vectors, TestVectors):
         raise ParameterError(f"vectors must be TestVectors, got {type(vectors).__name__}",
                              name="vectors")
-    files = render(controller, title)
     out = Path(folder)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"{out} is not a folder", name="folder", value=str(out))
+    files = render(controller, title)
     out.mkdir(parents=True, exist_ok=True)
     for name, text in files.items():
         (out / name).write_text(text)

@@ -290,10 +290,10 @@ static double decay_frequency(int relieve)
     return relieve ? VA_RELIEF_RELIEF_FREQUENCY : VA_RELIEF_FREQUENCY;
 }
 
-static double decay_time(int relieve)
+static double decay_time(const va_ctx *c, int relieve)
 {
     double span, frequency, half_periods;
-    if (!VA_RELIEF_ENABLED) return 0.0;
+    if (!c->relief_enabled) return 0.0;
     span = relieve ? VA_RELIEF_RELIEF_DECAY : VA_RELIEF_SETTLE_DECAY;
     frequency = decay_frequency(relieve);
     half_periods = dmax(1.0, ceil(2.0 * span * frequency));
@@ -323,7 +323,7 @@ static int relief_update(va_ctx *c, double t, int reference_over, int within, in
                 c->decay_t0 = c->t0 + k * half;
                 c->decay_sign = fmod(k, 2.0) != 0.0 ? -1.0 : 1.0;
             }
-            c->decay = decay_time(relieve);
+            c->decay = decay_time(c, relieve);
             c->decay_f = decay_frequency(relieve);
             c->decay_from = relieve ? VA_RELIEF_RELIEF_AMPLITUDE * VA_RELIEF_SLIP_FORCE
                                     : VA_RELIEF_AMPLITUDE_N;
@@ -336,7 +336,7 @@ static int relief_update(va_ctx *c, double t, int reference_over, int within, in
 static double relief_dither(const va_ctx *c, double t)
 {
     double tau, start, amplitude;
-    if (!VA_RELIEF_ENABLED || c->phase == VA_PHASE_IDLE || c->phase == VA_PHASE_MOVE
+    if (!c->relief_enabled || c->phase == VA_PHASE_IDLE || c->phase == VA_PHASE_MOVE
         || c->phase == VA_PHASE_DONE)
         return 0.0;
     if (c->phase != VA_PHASE_RELIEF || t < c->decay_t0)
@@ -797,6 +797,7 @@ void va_init(va_ctx *ctx)
     unsigned long n;
     for (n = 0; n < sizeof(*ctx); n++) p[n] = 0;
     ctx->phase = VA_PHASE_IDLE;
+    ctx->relief_enabled = VA_RELIEF_ENABLED;
     ctx->tolerance = VA_SETTLE_TOLERANCE;
     ctx->hinv_stale = 1;
     ctx->decay_sign = 1.0;
@@ -830,6 +831,10 @@ static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4]
     c->tolerance = (settle_tolerance >= 0.0) ? dmax(VA_SETTLE_TOLERANCE, settle_tolerance)
                                              : VA_SETTLE_TOLERANCE;
     c->relieve = (relief < 0 ? VA_RELIEF : relief) && !VA_FAILED;
+    if (VA_POSE_MEAN) { /* the failed-drive dither: off in a hold with relief */
+        c->relief_enabled = !(relief < 0 ? VA_RELIEF : relief);
+        c->pose_count = 0;
+    }
     for (k = 0; k < 3; k++) {
         if (!c->started) {
             for (i = 0; i < VA_N_STATE; i++) c->servo[k][i] = 0.0;
@@ -962,10 +967,26 @@ static double learned_force(const va_ctx *c)
     return worst;
 }
 
+/* The mean of the last VA_DITHER_PERIOD poses (relief.py PeriodMean.add): a dither of that
+ * period cancels; until the buffer is full, the latest pose. */
+static void pose_mean(va_ctx *c, const double pose[3], double out[3])
+{
+    int n = VA_DITHER_PERIOD, slot = (int)(c->pose_count % n), i, k;
+    for (k = 0; k < 3; k++) c->pose_buf[slot][k] = pose[k];
+    c->pose_count += 1;
+    for (k = 0; k < 3; k++) out[k] = pose[k];
+    if (c->pose_count < n) return;
+    for (k = 0; k < 3; k++) {
+        double sum = 0.0;
+        for (i = 0; i < n; i++) sum += c->pose_buf[i][k];
+        out[k] = sum / n;
+    }
+}
+
 int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
 {
     int i, fault, phase, hold_only, learning, integrate, releasing, unsaturated, moved;
-    double tau, error, target, fric_internal;
+    double tau, error, target, fric_internal, judged[3];
     ref_sample ref;
     if (!ctx->have_reference) {
         for (i = 0; i < 4; i++) forces_out[i] = 0.0;
@@ -985,7 +1006,11 @@ int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
     }
     tau = t - ctx->t0;
     ref_at(ctx, tau + VA_DELAY * VA_DT, &ref);
-    error = pose_error(ctx, ctx->pose);
+    if (VA_POSE_MEAN)
+        pose_mean(ctx, ctx->pose, judged);
+    else
+        for (i = 0; i < 3; i++) judged[i] = ctx->pose[i];
+    error = pose_error(ctx, judged);
     phase = relief_update(ctx, t, tau >= ctx->ref_duration, error <= ctx->tolerance,
                           tau >= ctx->ref_duration + VA_SETTLE_MAX, ctx->relieve);
     if (phase != VA_PHASE_MOVE) ctx->after_move += 1;
@@ -1002,7 +1027,13 @@ int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
                                 hold_only, &moved);
     if (moved) ctx->rest_since = t;
     ctx->at_rest = t - ctx->rest_since >= VA_REST_WINDOW;
-    target = VA_PRELOAD + fric_internal + relief_dither(ctx, t);
+    if (!VA_POSE_MEAN) {
+        target = VA_PRELOAD + fric_internal + relief_dither(ctx, t);
+    } else { /* a failed drive: the dither rotates the platform */
+        double dither = relief_dither(ctx, t);
+        target = VA_PRELOAD + fric_internal;
+        for (i = 0; i < 3; i++) ctx->wrench[i] += dither * va_dither_wrench[i];
+    }
     ctx->internal_command = target;
     allocate(ctx, ctx->pose[2], ctx->wrench, target, enc, ctx->qd);
     for (i = 0; i < 4; i++) forces_out[i] = ctx->u[i];

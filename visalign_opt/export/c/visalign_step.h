@@ -6,7 +6,10 @@
  * wrench through the task inertia with friction feed-forward, the internal-force dither and
  * relief phase machine, and the per-step allocation QP (4 motor forces; force bounds, stroke
  * rows) solved by a Goldfarb-Idnani dual active set with fixed iteration bounds, with the
- * safe command (exact, braking, zero) when no verified solution exists.
+ * safe command (exact, braking, zero) when no verified solution exists.  With a failed
+ * drive (VA_FAILED: its force bounds are [0, 0]) the same QP runs the stage on three, and the
+ * dither rotates the platform instead (the settle then judges the pose averaged over one
+ * dither period of VA_DITHER_PERIOD control periods).
  *
  * Real-time rules: no heap (the caller owns one va_ctx, e.g. a static), no system calls,
  * every loop has a fixed bound, only <math.h>.  The numbers of one controller set-up are in
@@ -92,8 +95,10 @@ typedef struct {
     double servo[3][VA_N_STATE];
     double int_base[3];
     double internal_command; /* the internal-force target of the last step [N] */
-    /* relief phase machine */
-    int phase, within_set;
+    /* relief phase machine; with a failed drive, the poses of one dither period */
+    int phase, within_set, relief_enabled;
+    long pose_count;
+    double pose_buf[VA_DITHER_PERIOD][3];
     double within_since, decay_t0, decay, decay_f, decay_from, decay_sign;
     /* allocation */
     double H[4][4], c[4], G[4][4], bl[8], bu[8], jac[4][3], n[4], hinv[4][4];
