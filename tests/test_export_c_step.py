@@ -147,6 +147,32 @@ def test_fault_codes_and_safe_stop_replay_exactly(paper: tuple) -> None:
     assert report["code_mismatches"] == 0 and report["mismatches"] == 0
 
 
+def test_safe_command_at_the_stops_replays_exactly(paper: tuple) -> None:
+    """Readings racing into the stops (open loop): the braking safe command, the same forces.
+
+    The encoders say the platform runs at 40 mm/s in x from 2.9 mm, past the usable stroke
+    and back: the stroke rows become unreachable or contradictory, the allocator applies its
+    braking command (found=False, which also freezes the integrator), and finally the
+    readings go beyond the stops (a fault).
+    """
+    _, _, folder = paper
+    setup = build_setup(DRAWING[0], "qp4")
+    rec = VectorRecorder(setup.controller)
+    x0, dt = 2.9e-3, TUNING.dt
+    rec.reset(HoldReference(setup.stage, Pose2D(x0, 0.0, 0.0)), np.array([x0, 0.0, -x0, 0.0]))
+    safe = set()
+    for k in range(400):
+        x = x0 + 40e-3 * dt * (k if k < 100 else 200 - k)
+        rec.step(k * dt, np.array([x, 0.0, -x, 0.0]))
+        allocation = setup.controller.last_allocation
+        if not allocation.found:
+            safe.add(allocation.safe_command)
+    assert "braking" in safe and setup.controller.fault is not None
+    report = _replay(folder, rec.vectors)
+    assert report["status"] == 0, report["stderr"]
+    assert report["mismatches"] == 0 and report["max_abs_error"] < 1e-9
+
+
 def test_harness_finds_a_changed_force(paper: tuple) -> None:
     """The comparison can fail: one recorded force moved by 1 µN is reported."""
     _, vectors, folder = paper

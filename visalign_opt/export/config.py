@@ -168,9 +168,6 @@ def _allocator(out: CNumbers, ctrl: RedundantQPController) -> None:
     out.array("force_lo", alloc._live.bl[:4], "lower force bounds [N]")
     out.array("force_hi", alloc._live.bu[:4], "upper force bounds [N]")
     out.array("carriage_mass", alloc._mass_c, "carriage masses [kg]")
-    from ..pose import Pose2D
-
-    out.array("jac0", ctrl.stage.jacobian(Pose2D()), "Jacobian at home (4, 3)")
 
 
 def _literal(value: float | int | bool) -> str:

@@ -792,9 +792,11 @@ static void allocate(va_ctx *c, double phi, const double wrench[3], double targe
 /* ---- the controller ------------------------------------------------------------------ */
 void va_init(va_ctx *ctx)
 {
-    int i, j;
+    int i;
     unsigned char *p = (unsigned char *)ctx;
     unsigned long n;
+    double bl[8], bu[8];
+    static const double zeros[4] = {0.0, 0.0, 0.0, 0.0};
     for (n = 0; n < sizeof(*ctx); n++) p[n] = 0;
     ctx->phase = VA_PHASE_IDLE;
     ctx->relief_enabled = VA_RELIEF_ENABLED;
@@ -808,7 +810,18 @@ void va_init(va_ctx *ctx)
         ctx->bu[i] = va_force_hi[i];
         ctx->bl[4 + i] = -VA_BIG;
         ctx->bu[4 + i] = VA_BIG;
-        for (j = 0; j < 3; j++) ctx->jac[i][j] = va_jac0[i][j];
+    }
+    /* the QP data at home, as the Python allocator's construction leaves it (its warm-up
+       fill): H and G are rewritten per step only where they moved beyond H_TOL / G_TOL, so
+       this is where they start; the bounds are kept */
+    for (i = 0; i < 8; i++) {
+        bl[i] = ctx->bl[i];
+        bu[i] = ctx->bu[i];
+    }
+    fill(ctx, 0.0, zeros, 0.0, zeros, zeros);
+    for (i = 0; i < 8; i++) {
+        ctx->bl[i] = bl[i];
+        ctx->bu[i] = bu[i];
     }
 }
 
