@@ -9,7 +9,9 @@ the running loop (median, p99.9, worst). One more alignment is recorded step by 
 against every recorded step (same codes, forces within 1e-9 N + 1e-9 relative), then times
 10⁶ calls of ``va_step`` on the recorded input, replayed in a loop (median, p99.99, worst).
 For the loop on C, the same alignment with :class:`~visalign_opt.export.CompiledController`
-(ctypes) is timed too: what a step costs from Python, call overhead included.
+(ctypes) is timed too, ``RUNS`` times: what a step costs from Python, call overhead included,
+and the wall time of the whole alignment (vision, planning and the simulated plant included)
+on either controller.
 
 On a shared machine the tail of the C timings is the operating system's (preemption by
 other processes), not the step's; the harness therefore also reports, for each recorded step,
@@ -28,6 +30,7 @@ import json
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -65,9 +68,12 @@ def _row(name: str, times_s: np.ndarray, tail: float) -> dict:
 def run(fast: bool = False) -> dict:
     """Time the Python and C steps (see the module docstring); the results."""
     scenario = STANDARD_SCENARIOS[0]
-    python = []
+    python, python_wall = [], []
     for _ in range(1 if fast else RUNS):
-        python.append(_step_times(align_setup(build_setup(scenario, "qp4"))))
+        setup = build_setup(scenario, "qp4")
+        t0 = time.perf_counter()
+        python.append(_step_times(align_setup(setup)))
+        python_wall.append(time.perf_counter() - t0)
     setup = build_setup(scenario, "qp4")
     recorder = VectorRecorder(setup.controller)
     align_setup(replace(setup, controller=recorder))
@@ -78,9 +84,13 @@ def run(fast: bool = False) -> dict:
         proc = subprocess.run([f"./{HARNESS}", "vectors.txt", "--time", str(n)], cwd=folder,
                               capture_output=True, text=True, check=False)
     harness = json.loads(proc.stdout)
-    setup = build_setup(scenario, "qp4")
-    compiled = CompiledController(setup.controller)
-    on_c = _step_times(align_setup(replace(setup, controller=compiled)))
+    on_c, c_wall = [], []
+    for _ in range(1 if fast else RUNS):
+        setup = build_setup(scenario, "qp4")
+        compiled = CompiledController(setup.controller)
+        t0 = time.perf_counter()
+        on_c.append(_step_times(align_setup(replace(setup, controller=compiled))))
+        c_wall.append(time.perf_counter() - t0)
     py = _row("Python RedundantQPController.step, in the loop", np.concatenate(python), 0.999)
     c = {"step": "C va_step, harness", "n": harness["timed_steps"],
          "median_us": harness["median_ns"] * 1e-3, "tail": "p99.99",
@@ -89,12 +99,16 @@ def run(fast: bool = False) -> dict:
     # step's own cost when the operating system does not interrupt it
     c_detail = {"p999_us": harness["p999_ns"] * 1e-3, "passes": harness["passes"],
                 "worst_uninterrupted_us": harness["worst_uninterrupted_ns"] * 1e-3}
-    ctypes_row = _row("CompiledController.step (ctypes), in the loop", on_c, 0.999)
+    ctypes_row = _row("CompiledController.step (ctypes), in the loop", np.concatenate(on_c),
+                      0.999)
     return {
         "rows": [py, c, ctypes_row],
         "equivalence": {k: harness[k] for k in ("steps", "mismatches", "code_mismatches",
                                                  "max_abs_error")},
         "c_detail": c_detail,
+        # the whole alignment (vision, planning, the simulated plant, the controller) [s]
+        "alignment_wall_s": {"python": float(np.median(python_wall)),
+                             "compiled": float(np.median(c_wall))},
         "speedup_median": py["median_us"] / c["median_us"],
         "speedup_worst": py["worst_us"] / c["worst_us"],
         "targets": TARGETS,
@@ -116,6 +130,9 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"steps: {eq['mismatches']} mismatches, max force difference "
           f"{eq['max_abs_error']:.1e} N")
     d = res["c_detail"]
+    wall = res["alignment_wall_s"]
+    print(f"one alignment, wall time (median): Python {wall['python']:.3f} s, on the "
+          f"CompiledController {wall['compiled']:.3f} s")
     print(f"C step p99.9 {d['p999_us']:.2f} µs; worst over the recorded steps of each one's "
           f"fastest of {d['passes']} calls {d['worst_uninterrupted_us']:.2f} µs (the tail "
           "beyond is the operating system's: other processes share the cores)")

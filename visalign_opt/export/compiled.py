@@ -129,7 +129,8 @@ class CompiledController:
                  cache: str | os.PathLike[str] | None = None) -> None:
         files = render(controller)
         self._lib = _load(compiled_library(files, None if cache is None else Path(cache)))
-        self._ctx = ctypes.create_string_buffer(int(self._lib.va_ctx_size()))
+        self._buffer = ctypes.create_string_buffer(int(self._lib.va_ctx_size()))  # the va_ctx
+        self._ctx = ctypes.cast(self._buffer, ctypes.c_void_p)
         self._lib.va_init(self._ctx)
         self.stage = controller.stage
         self.params = controller.params
@@ -140,8 +141,11 @@ class CompiledController:
         self.reference: Reference | None = None
         self.fault: str | None = None
         self.last_allocation = None
-        self._enc = np.zeros(4)
+        # the step's argument and result buffers, and their addresses (made once)
+        self._enc, self._u = np.zeros(4), np.zeros(4)
         self._enc_p = self._enc.ctypes.data_as(_DOUBLE_P)
+        self._u_p = self._u.ctypes.data_as(_DOUBLE_P)
+        self._step = self._lib.va_step
 
     @property
     def settle_budget(self) -> float:
@@ -219,22 +223,19 @@ class CompiledController:
         """Motor forces [N], shape (4,), for the readings ``encoders`` [m] at ``t`` [s]."""
         if self.reference is None:
             raise InputError("call reset(reference, encoders) before step()", name="reference")
-        if isinstance(encoders, np.ndarray) and encoders.dtype == np.float64 \
-                and encoders.shape == (4,) and encoders.flags.c_contiguous:
-            enc_p = encoders.ctypes.data_as(_DOUBLE_P)
+        if type(encoders) is np.ndarray and encoders.shape == (4,) \
+                and encoders.dtype == np.float64:
+            np.copyto(self._enc, encoders)  # cheaper than a ctypes view of the caller's array
         else:
             self._enc[:] = as_array(encoders, "encoders", (4,), finite=False)
-            enc_p = self._enc_p
         t = t if type(t) is float else real(t, "t")
-        u = np.empty(4)
-        code = self._lib.va_step(self._ctx, t, enc_p, u.ctypes.data_as(_DOUBLE_P))
+        code = self._step(self._ctx, t, self._enc_p, self._u_p)
         if code >= 16 and self.fault is None:
-            readings = np.ctypeslib.as_array(enc_p, (4,)).copy()
-            self.fault = FAULT_MESSAGES[code].format(enc=readings, t=t)
+            self.fault = FAULT_MESSAGES[code].format(enc=self._enc.copy(), t=t)
             if self.raise_on_fault:
                 raise ControlError(f"controller fault: {self.fault}; the safe stop is zero "
                                    "motor force")
-        return u
+        return self._u.copy()
 
     def finished(self, t: float) -> bool:
         """Move over, settled, dither decayed and the encoders at rest (``t`` [s] finite)."""
