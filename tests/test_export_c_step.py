@@ -14,7 +14,7 @@ import pytest
 from visalign_opt import Pose2D
 from visalign_opt.control.controllers import redundant_qp
 from visalign_opt.control.reference import HoldReference
-from visalign_opt.exceptions import CompilerNotFound, ParameterError
+from visalign_opt.exceptions import CompilerNotFound, InputError, ParameterError
 from visalign_opt.export import TestVectors, VectorRecorder, build, compiler, export_controller
 from visalign_opt.export.build import CFLAGS, HARNESS
 from visalign_opt.export.writer import render
@@ -254,11 +254,11 @@ def test_failed_drive_alignments_replay_exactly(tmp_path: Path) -> None:
 
 
 def test_controllers_the_step_does_not_cover_are_refused(tmp_path: Path) -> None:
-    """A joint PID, or a folder that is a file: a ParameterError naming it."""
+    """A joint PID (ParameterError), a folder that is a file (InputError): named."""
     setup = build_setup(DRAWING[0], "pid4")
     with pytest.raises(ParameterError, match="RedundantQPController"):
         export_controller(setup.controller, tmp_path)
     qp4 = build_setup(DRAWING[0], "qp4").controller
     (tmp_path / "file").write_text("")
-    with pytest.raises(ParameterError, match="not a folder"):
+    with pytest.raises(InputError, match="expected a folder"):
         export_controller(qp4, tmp_path / "file")

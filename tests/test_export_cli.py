@@ -37,4 +37,4 @@ def test_a_bad_folder_is_refused_in_one_line(tmp_path: Path, capsys) -> None:
     (tmp_path / "taken").write_text("")
     assert main(["export-controller", str(tmp_path / "taken"), "--uncommissioned"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "not a folder" in err
+    assert err.count("\n") == 1 and "expected a folder" in err

@@ -13,7 +13,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from ..exceptions import CompilerNotFound, VisalignError
+from .._validate import output_path
+from ..exceptions import CompilerNotFound, InputError, VisalignError
 
 #: the flags the generated code compiles under without a warning
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2")
@@ -56,10 +57,14 @@ def build(folder: str | os.PathLike[str], *, harness: bool = True) -> Path:
     Any compiler message (a warning too: ``-Werror``) fails the build.
 
     Raises:
+        InputError: ``folder`` is not a folder holding an export.
         CompilerNotFound: no C compiler.
         BuildError: the compiler refused the code.
     """
-    out = Path(folder)
+    out = output_path(folder, "folder", kind="dir")
+    if not (out / "visalign_step.c").is_file():
+        raise InputError(f"folder: {out} holds no exported step (visalign_step.c)",
+                         name="folder")
     cc = compiler()
     _run([*cc, *CFLAGS, "-fPIC", "-shared", "-o", LIBRARY, "visalign_step.c", "-lm"], out)
     if harness:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validate import as_array, flag, instant, positive, real
+from .._validate import as_array, flag, instant, output_path, positive, real
 from ..control.controllers.redundant_qp import RedundantQPController
 from ..control.controllers.relief import Phase
 from ..control.reference import HoldReference, Reference, as_reference
@@ -119,6 +119,7 @@ class CompiledController:
 
     Raises:
         ParameterError: a controller the C step does not cover.
+        InputError: a ``cache`` that cannot be written.
         CompilerNotFound: no C compiler to build the step (on first use of a set-up).
     """
 
@@ -128,7 +129,8 @@ class CompiledController:
     def __init__(self, controller: RedundantQPController, *,
                  cache: str | os.PathLike[str] | None = None) -> None:
         files = render(controller)
-        self._lib = _load(compiled_library(files, None if cache is None else Path(cache)))
+        folder = None if cache is None else output_path(cache, "cache", kind="dir")
+        self._lib = _load(compiled_library(files, folder))
         self._buffer = ctypes.create_string_buffer(int(self._lib.va_ctx_size()))  # the va_ctx
         self._ctx = ctypes.cast(self._buffer, ctypes.c_void_p)
         self._lib.va_init(self._ctx)

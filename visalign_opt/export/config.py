@@ -187,6 +187,7 @@ def _literal(value: float | int | bool) -> str:
 
 def config_header(numbers: CNumbers, title: str) -> str:
     """``visalign_config.h``: the scalars as ``#define`` (``title``: one line on the set-up)."""
+    title = " ".join(title.split()).replace("*/", "* /")  # one line, inside the comment
     lines = ["/* visalign_config.h -- written by visalign_opt.export; do not edit. */",
              f"/* {title} */", "#ifndef VISALIGN_CONFIG_H", "#define VISALIGN_CONFIG_H", "",
              "#include <math.h>", ""]

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import as_instance
 from ..control.controllers.relief import Phase
 from ..control.reference import HoldReference, Reference
 from ..control.trajectory import Trajectory
@@ -116,11 +117,16 @@ class VectorRecorder:
 
     Everything else (``stage``, ``dt``, ``settle_budget``, ``finished`` …) is the wrapped
     controller's.
+
+    Raises:
+        ParameterError: ``controller`` not a controller, ``vectors`` not TestVectors.
     """
 
     def __init__(self, controller: Any, vectors: TestVectors | None = None) -> None:
-        self.controller = controller
-        self.vectors = TestVectors() if vectors is None else vectors
+        from ..loop.protocols import Controller
+
+        self.controller = as_instance(controller, Controller, "controller")
+        self.vectors = as_instance(vectors, TestVectors, "vectors", optional=True) or TestVectors()
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.controller, name)

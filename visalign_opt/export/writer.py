@@ -10,9 +10,9 @@ when given, the test vectors ``vectors.txt``.
 from __future__ import annotations
 
 import os
-import shutil
 from pathlib import Path
 
+from .._validate import output_path
 from ..exceptions import ParameterError
 from .config import config_header, config_tables, controller_numbers
 from .vectors import TestVectors
@@ -25,6 +25,9 @@ TEMPLATE_DIR = Path(__file__).parent / "c"
 
 def render(controller: object, title: str = "") -> dict[str, str]:
     """The export's file names and texts (templates and the set-up's numbers)."""
+    if not isinstance(title, str):
+        raise ParameterError(f"title must be a string, got {type(title).__name__}",
+                             name="title")
     numbers = controller_numbers(controller)  # type: ignore[arg-type]
     title = title or f"{type(controller).__name__}, dt {numbers.scalars['VA_DT']} s"
     files = {name: (TEMPLATE_DIR / name).read_text() for name in TEMPLATES}
@@ -49,15 +52,14 @@ def export_controller(controller: object, folder: str | os.PathLike[str], *,
         The folder.
 
     Raises:
-        ParameterError: a controller the C step does not cover, ``vectors`` of the wrong
-            type, or a ``folder`` that is a file.
+        ParameterError: a controller the C step does not cover, or ``vectors`` of the wrong
+            type.
+        InputError: a ``folder`` that cannot be written (not a path, a file, read-only).
     """
     if vectors is not None and not isinstance(vectors, TestVectors):
         raise ParameterError(f"vectors must be TestVectors, got {type(vectors).__name__}",
                              name="vectors")
-    out = Path(folder)
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"{out} is not a folder", name="folder", value=str(out))
+    out = output_path(folder, "folder", kind="dir")
     files = render(controller, title)
     out.mkdir(parents=True, exist_ok=True)
     for name, text in files.items():
@@ -65,12 +67,6 @@ def export_controller(controller: object, folder: str | os.PathLike[str], *,
     if vectors is not None:
         vectors.write(out / "vectors.txt")
     return out
-
-
-def copy_templates(folder: Path) -> None:
-    """Copy only the hand-written files (for a build that brings its own numbers)."""
-    for name in TEMPLATES:
-        shutil.copyfile(TEMPLATE_DIR / name, folder / name)
 
 
 __all__ = ["TEMPLATES", "TEMPLATE_DIR", "export_controller", "render"]
