@@ -1,0 +1,122 @@
+"""Is the compiled C step the Python controller? Replayed vectors and the loop on C, per world.
+
+For the paper world and ``--n`` random worlds (commissioned, as every world is by default),
+for the four-drive QP recipe ``qp4`` and the three-drive one with X (``qp3``) or U failed
+(``qp3-U``): the Python controller's alignment is recorded step by step
+(:class:`~visalign_opt.export.VectorRecorder`), its set-up exported and built with the system
+compiler, and the harness replays every step through the C step (same phase and fault codes,
+forces within 1e-9 N + 1e-9 relative); then the same world is aligned again with
+:class:`~visalign_opt.export.CompiledController` (the loop on C), and its outcome, moves and
+true residual are compared with Python's.
+
+Prints one row per recipe and writes ``--json`` (default ``results/c_equivalence.json``).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from visalign_opt._cli_errors import ArgumentParser, cli_main, output_file, positive_int, seed_int
+from visalign_opt.export import CompiledController, VectorRecorder, build, export_controller
+from visalign_opt.export.build import HARNESS
+from visalign_opt.reporting import is_fast, markdown_table, write_json
+from visalign_opt.scenarios import (
+    CONTROLLERS,
+    ControllerRecipe,
+    align_setup,
+    build_setup,
+    random_scenarios,
+)
+from visalign_opt.worlds import paper_world
+
+DEFAULT_JSON = "results/c_equivalence.json"
+#: the recipes compared: four drives, X failed, U failed
+RECIPES = (CONTROLLERS["qp4"], CONTROLLERS["qp3"],
+           ControllerRecipe("qp3-U", "RedundantQPController with U failed", 3,
+                            CONTROLLERS["qp3"].controller, unpowered=("U",)))
+
+
+def _replay(controller: object, vectors: object) -> dict:
+    """Export ``controller`` with ``vectors``, build, replay; the harness's report."""
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = export_controller(controller, tmp, vectors=vectors)  # type: ignore[arg-type]
+        build(folder)
+        proc = subprocess.run([f"./{HARNESS}", "vectors.txt"], cwd=folder, capture_output=True,
+                              text=True, check=False)
+    return json.loads(proc.stdout)
+
+
+def compare(scenario: object, recipe: ControllerRecipe, cache: Path) -> dict:
+    """One world and recipe: the replay's report and the loop on C against Python's."""
+    setup = build_setup(scenario, recipe)  # type: ignore[arg-type]
+    recorder = VectorRecorder(setup.controller)
+    python = align_setup(replace(setup, controller=recorder))
+    report = _replay(setup.controller, recorder.vectors)
+    setup = build_setup(scenario, recipe)  # type: ignore[arg-type]
+    on_c = align_setup(replace(setup, controller=CompiledController(setup.controller,
+                                                                    cache=cache)))
+    arm = 0.5 * float(setup.stage.paper_h or 0.0)  # a rotation as a corner's displacement
+    diff = np.abs(on_c.final_true.as_array() - python.final_true.as_array())
+    return {"steps": report["steps"], "mismatches": report["mismatches"],
+            "code_mismatches": report["code_mismatches"],
+            "max_abs_error_N": report["max_abs_error"],
+            "same_outcome": bool(on_c.reason == python.reason
+                                 and on_c.n_moves == python.n_moves),
+            "residual_diff_nm": float(max(diff[0], diff[1], diff[2] * arm) * 1e9),
+            "python": str(python.reason)}
+
+
+def run(n: int, seed: int) -> dict:
+    """Every recipe on the paper world and ``n`` random worlds (see the module docstring)."""
+    worlds = [paper_world(), *random_scenarios(n, seed)]
+    rows, cases = [], []
+    with tempfile.TemporaryDirectory() as cache:
+        for recipe in RECIPES:
+            per = [compare(w, recipe, Path(cache)) for w in worlds]
+            cases += [{"recipe": recipe.name, "world": w.name, **c}
+                      for w, c in zip(worlds, per, strict=True)]
+            rows.append({
+                "recipe": recipe.name, "worlds": len(per),
+                "steps": sum(c["steps"] for c in per),
+                "mismatched_steps": sum(c["mismatches"] for c in per),
+                "code_mismatches": sum(c["code_mismatches"] for c in per),
+                "max_abs_error_N": max(c["max_abs_error_N"] for c in per),
+                "same_outcome": sum(c["same_outcome"] for c in per),
+                "max_residual_diff_nm": max(c["residual_diff_nm"] for c in per),
+                "python_aligned": sum(c["python"] == "aligned" for c in per)})
+    return {"rows": rows, "cases": cases, "n": n, "seed": seed}
+
+
+@cli_main("c_equivalence.py")
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=positive_int, default=10, help="random worlds (default 10)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of the worlds")
+    parser.add_argument("--json", type=output_file, default=DEFAULT_JSON, metavar="PATH",
+                        help=f"write the results as JSON (default {DEFAULT_JSON})")
+    parser.add_argument("--fast", action="store_true", help="two random worlds (smoke run)")
+    args = parser.parse_args(argv)
+    n = 2 if is_fast(args.fast) else args.n
+    res = run(n, args.seed)
+    print(f"## The C step against Python: the paper world and {n} random worlds\n")
+    print(markdown_table(res["rows"], ["recipe", "worlds", "steps", "mismatched_steps",
+                                       "code_mismatches", "max_abs_error_N", "same_outcome",
+                                       "max_residual_diff_nm", "python_aligned"],
+                         ["recipe", "worlds", "steps replayed", "steps off (1e-9)",
+                          "code differences", "max |Δu| [N]", "same outcome (loop on C)",
+                          "max Δ true residual [nm]", "aligned (Python)"]))
+    write_json(args.json, res)
+    print(f"wrote {args.json}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
