@@ -102,9 +102,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=seed_int, default=0, help="seed of the worlds")
     parser.add_argument("--json", type=output_file, default=DEFAULT_JSON, metavar="PATH",
                         help=f"write the results as JSON (default {DEFAULT_JSON})")
-    parser.add_argument("--fast", action="store_true", help="two random worlds (smoke run)")
+    parser.add_argument("--fast", action="store_true", help="one random world (smoke run)")
     args = parser.parse_args(argv)
-    n = 2 if is_fast(args.fast) else args.n
+    n = 1 if is_fast(args.fast) else args.n
     res = run(n, args.seed)
     print(f"## The C step against Python: the paper world and {n} random worlds\n")
     print(markdown_table(res["rows"], ["recipe", "worlds", "steps", "mismatched_steps",
