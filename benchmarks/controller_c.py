@@ -1,17 +1,17 @@
 """The controller step in C beside the Python step, on the same closed-loop input.
 
 The paper world is aligned ``RUNS`` times with the Python ``RedundantQPController`` (the
-recipe ``qp4``, commissioned, 0.25 ms, one period of delay); every ``step`` is timed inside
-the running loop (median, p99.9, worst). One more alignment is recorded step by step
-(:class:`~visalign_opt.export.VectorRecorder`); the set-up is exported
+recipe ``qp4``, commissioned, 0.25 ms, one period of delay), after one warm-up alignment;
+every ``step`` is timed inside the running loop (median, p99.9, worst). One more alignment
+is recorded step by step (:class:`~visalign_opt.export.VectorRecorder`); the set-up is exported
 (:func:`~visalign_opt.export.export_controller`), built with the system compiler under
 ``-std=c99 -Wall -Wextra -Werror -O2`` and its harness ``va_replay`` first checks the C step
 against every recorded step (same codes, forces within 1e-9 N + 1e-9 relative), then times
 10⁶ calls of ``va_step`` on the recorded input, replayed in a loop (median, p99.99, worst).
 For the loop on C, the same alignment with :class:`~visalign_opt.export.CompiledController`
-(ctypes) is timed too, ``RUNS`` times: what a step costs from Python, call overhead included,
-and the wall time of the whole alignment (vision, planning and the simulated plant included)
-on either controller.
+(ctypes) is timed too, ``RUNS`` times, interleaved with the Python runs: what a step costs
+from Python, call overhead included, and the wall time of the whole alignment (vision,
+planning and the simulated plant included) on either controller.
 
 On a shared machine the tail of the C timings is the operating system's (preemption by
 other processes), not the step's; the harness therefore also reports, for each recorded step,
@@ -65,15 +65,29 @@ def _row(name: str, times_s: np.ndarray, tail: float) -> dict:
             "worst_us": float(us.max())}
 
 
+def _aligned(scenario: object, compiled: bool) -> tuple[np.ndarray, float]:
+    """One alignment on the Python or the compiled controller: step times [s], wall time [s]."""
+    setup = build_setup(scenario, "qp4")  # type: ignore[arg-type]
+    if compiled:
+        setup = replace(setup, controller=CompiledController(setup.controller))
+    t0 = time.perf_counter()
+    result = align_setup(setup)
+    return _step_times(result), time.perf_counter() - t0
+
+
 def run(fast: bool = False) -> dict:
     """Time the Python and C steps (see the module docstring); the results."""
     scenario = STANDARD_SCENARIOS[0]
-    python, python_wall = [], []
-    for _ in range(1 if fast else RUNS):
-        setup = build_setup(scenario, "qp4")
-        t0 = time.perf_counter()
-        python.append(_step_times(align_setup(setup)))
-        python_wall.append(time.perf_counter() - t0)
+    _aligned(scenario, False)  # warm-ups (kernel cache, planner, detector), not counted
+    _aligned(scenario, True)
+    python, python_wall, on_c, c_wall = [], [], [], []
+    for _ in range(1 if fast else RUNS):  # interleaved: the machine's load hits both alike
+        steps, wall = _aligned(scenario, False)
+        python.append(steps)
+        python_wall.append(wall)
+        steps, wall = _aligned(scenario, True)
+        on_c.append(steps)
+        c_wall.append(wall)
     setup = build_setup(scenario, "qp4")
     recorder = VectorRecorder(setup.controller)
     align_setup(replace(setup, controller=recorder))
@@ -84,13 +98,6 @@ def run(fast: bool = False) -> dict:
         proc = subprocess.run([f"./{HARNESS}", "vectors.txt", "--time", str(n)], cwd=folder,
                               capture_output=True, text=True, check=False)
     harness = json.loads(proc.stdout)
-    on_c, c_wall = [], []
-    for _ in range(1 if fast else RUNS):
-        setup = build_setup(scenario, "qp4")
-        compiled = CompiledController(setup.controller)
-        t0 = time.perf_counter()
-        on_c.append(_step_times(align_setup(replace(setup, controller=compiled))))
-        c_wall.append(time.perf_counter() - t0)
     py = _row("Python RedundantQPController.step, in the loop", np.concatenate(python), 0.999)
     c = {"step": "C va_step, harness", "n": harness["timed_steps"],
          "median_us": harness["median_ns"] * 1e-3, "tail": "p99.99",
