@@ -90,3 +90,18 @@ def test_reference_beyond_the_usable_stroke_is_refused(cache: Path) -> None:
     far = Pose2D(compiled.usable_stroke + 5e-6, 0.0, 0.0)
     with pytest.raises(StrokeError):
         compiled.reset(HoldReference(setup.stage, far), np.zeros(4), 0.0)
+
+
+def test_settle_budget_follows_the_failed_drive_dither(cache: Path) -> None:
+    """With X failed, a hold with relief turns the dither off: the budget drops like Python's."""
+    python = build_setup(STANDARD_SCENARIOS[0], "qp3").controller
+    compiled = CompiledController(build_setup(STANDARD_SCENARIOS[0], "qp3").controller,
+                                  cache=cache)
+    assert compiled.settle_budget == python.settle_budget
+    hold, enc = HoldReference(python.stage), np.zeros(4)
+    for relief in (True, False):
+        python.reset(hold, enc, 0.0, relief=relief)
+        compiled.reset(hold, enc, 0.0, relief=relief)
+        assert compiled.settle_budget == python.settle_budget
+    python.reset(hold, enc, 0.0, relief=True)
+    assert python.settle_budget < compiled.settle_budget  # the two differ: not a constant

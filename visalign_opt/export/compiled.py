@@ -138,7 +138,21 @@ class CompiledController:
         self.params = controller.params
         self.dt = controller.dt
         self.settle_tolerance = controller.settle_tolerance
-        self._settle_budget = float(controller.settle_budget)
+        # the budget depends on whether the dither runs: with a failed drive it is off after
+        # a reset with relief (the Python controller's relief.enabled); both, from Python
+        self._failed_dither = controller._pose_mean is not None
+        relief = controller._relief
+        enabled = relief.enabled
+        try:
+            relief.enabled = True
+            on = float(controller.settle_budget)
+            relief.enabled = False
+            off = float(controller.settle_budget)
+        finally:
+            relief.enabled = enabled
+        self._budgets = {True: on, False: off}
+        self._dither_on = enabled
+        self._default_relief = bool(controller.relief)
         self._usable_stroke = float(controller.usable_stroke)
         self.reference: Reference | None = None
         self.fault: str | None = None
@@ -152,7 +166,7 @@ class CompiledController:
     @property
     def settle_budget(self) -> float:
         """Longest time from the reference's end until :meth:`finished` can be True [s]."""
-        return self._settle_budget
+        return self._budgets[self._dither_on]
 
     @property
     def usable_stroke(self) -> float:
@@ -220,6 +234,8 @@ class CompiledController:
                                  f"{enc} or the reference are not usable", name="reference")
         self.reference = reference
         self.fault = None
+        if self._failed_dither:  # the failed-drive dither is off in a hold with relief
+            self._dither_on = not (self._default_relief if relief is None else bool(relief))
 
     def step(self, t: float, encoders: object) -> np.ndarray:
         """Motor forces [N], shape (4,), for the readings ``encoders`` [m] at ``t`` [s]."""
