@@ -11,13 +11,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from visalign_opt import Pose2D
+from visalign_opt import Pose2D, paper_stage
+from visalign_opt.control import RedundantQPController
 from visalign_opt.control.controllers import redundant_qp
 from visalign_opt.control.reference import HoldReference
+from visalign_opt.control.trajectory import quintic_trajectory
 from visalign_opt.exceptions import CompilerNotFound, InputError, ParameterError
 from visalign_opt.export import TestVectors, VectorRecorder, build, compiler, export_controller
 from visalign_opt.export.build import CFLAGS, HARNESS
 from visalign_opt.export.writer import render
+from visalign_opt.loop import track
+from visalign_opt.params import PlantParams
 from visalign_opt.scenarios import (
     STANDARD_SCENARIOS,
     TUNING,
@@ -26,6 +30,8 @@ from visalign_opt.scenarios import (
     build_setup,
     random_scenarios,
 )
+from visalign_opt.sim.delay import CommandDelay
+from visalign_opt.sim.plant import StagePlant
 
 PHASES = {1, 2, 3, 4}  # move, settle, relief, done
 #: the standard worlds with the drawing's stage model (one set-up: one export serves all)
@@ -168,6 +174,28 @@ def test_safe_command_at_the_stops_replays_exactly(paper: tuple) -> None:
         if not allocation.found:
             safe.add(allocation.safe_command)
     assert "braking" in safe and setup.controller.fault is not None
+    report = _replay(folder, rec.vectors)
+    assert report["status"] == 0, report["stderr"]
+    assert report["mismatches"] == 0 and report["max_abs_error"] < 1e-9
+
+
+@pytest.mark.parametrize(("delay", "dt"), [(0, 2.5e-4), (1, 5e-4)])
+def test_other_delay_and_period_replay_exactly(delay: int, dt: float, tmp_path: Path) -> None:
+    """No computation delay, or a 0.5 ms period: a move and a hold with relief, the same."""
+    stage = paper_stage()
+    controller = RedundantQPController(stage, PlantParams(), dt, delay=delay)
+    rec = VectorRecorder(controller)
+    plant: object = StagePlant(stage, PlantParams())
+    if delay:
+        plant = CommandDelay(plant, delay)
+    goal = Pose2D(20e-6, -5e-6, 3e-5)
+    track(plant, rec, quintic_trajectory(stage, Pose2D(), goal, duration=0.02), dt=dt,
+          timeout=0.2)
+    track(plant, rec, HoldReference(stage, goal), dt=dt, timeout=0.15, relief=True)
+    assert _codes(rec.vectors) == PHASES
+    folder = export_controller(controller, tmp_path, vectors=rec.vectors)
+    assert f"#define VA_DELAY {delay} " in (folder / "visalign_config.h").read_text()
+    build(folder)
     report = _replay(folder, rec.vectors)
     assert report["status"] == 0, report["stderr"]
     assert report["mismatches"] == 0 and report["max_abs_error"] < 1e-9
