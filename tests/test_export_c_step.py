@@ -153,15 +153,14 @@ def test_fault_codes_and_safe_stop_replay_exactly(paper: tuple) -> None:
     assert report["code_mismatches"] == 0 and report["mismatches"] == 0
 
 
-def test_safe_command_at_the_stops_replays_exactly(paper: tuple) -> None:
-    """Readings racing into the stops (open loop): the braking safe command, the same forces.
+def _stop_session() -> tuple[TestVectors, set[str], bool]:
+    """Readings racing into the stops (open loop); the safe commands applied, and the fault.
 
     The encoders say the platform runs at 40 mm/s in x from 2.9 mm, past the usable stroke
     and back: the stroke rows become unreachable or contradictory, the allocator applies its
     braking command (found=False, which also freezes the integrator), and finally the
     readings go beyond the stops (a fault).
     """
-    _, _, folder = paper
     setup = build_setup(DRAWING[0], "qp4")
     rec = VectorRecorder(setup.controller)
     x0, dt = 2.9e-3, TUNING.dt
@@ -173,10 +172,33 @@ def test_safe_command_at_the_stops_replays_exactly(paper: tuple) -> None:
         allocation = setup.controller.last_allocation
         if not allocation.found:
             safe.add(allocation.safe_command)
-    assert "braking" in safe and setup.controller.fault is not None
-    report = _replay(folder, rec.vectors)
+    return rec.vectors, safe, setup.controller.fault is not None
+
+
+def test_safe_command_at_the_stops_replays_exactly(paper: tuple) -> None:
+    """The braking safe command near the stops (see _stop_session): the same forces."""
+    _, _, folder = paper
+    vectors, safe, faulted = _stop_session()
+    assert "braking" in safe and faulted
+    report = _replay(folder, vectors)
     assert report["status"] == 0, report["stderr"]
     assert report["mismatches"] == 0 and report["max_abs_error"] < 1e-9
+
+
+def test_no_undefined_behaviour_or_bad_access(paper: tuple) -> None:
+    """The step under AddressSanitizer and UBSan over the alignment, faults and the stops."""
+    _, vectors, folder = paper
+    combined = TestVectors(list(vectors.lines))
+    combined.extend(_fault_session())
+    combined.extend(_stop_session()[0])
+    combined.write(folder / "sanitized.txt")
+    subprocess.run([*compiler(), *CFLAGS, "-g", "-fsanitize=address,undefined",
+                    "-fno-sanitize-recover=all", "-o", "va_sanitized", "va_replay.c",
+                    "visalign_step.c", "-lm"], cwd=folder, check=True, capture_output=True)
+    proc = subprocess.run(["./va_sanitized", "sanitized.txt"], cwd=folder, capture_output=True,
+                          text=True, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert json.loads(proc.stdout)["mismatches"] == 0
 
 
 @pytest.mark.parametrize(("delay", "dt"), [(0, 2.5e-4), (1, 5e-4)])

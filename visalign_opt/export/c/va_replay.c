@@ -210,5 +210,10 @@ int main(int argc, char **argv)
         free(best);
     }
     printf("}\n");
+    for (i = 0; i < n; i++) {
+        free((void *)recs[i].line.nodes);
+        free((void *)recs[i].line.jerk);
+    }
+    free(recs);
     return (mismatches || resets_failed) ? 1 : 0;
 }
