@@ -847,6 +847,7 @@ static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4]
     if (VA_POSE_MEAN) { /* the failed-drive dither: off in a hold with relief */
         c->relief_enabled = !(relief < 0 ? VA_RELIEF : relief);
         c->pose_count = 0;
+        c->pose_next = 0;
     }
     for (k = 0; k < 3; k++) {
         if (!c->started) {
@@ -984,9 +985,10 @@ static double learned_force(const va_ctx *c)
  * period cancels; until the buffer is full, the latest pose. */
 static void pose_mean(va_ctx *c, const double pose[3], double out[3])
 {
-    int n = VA_DITHER_PERIOD, slot = (int)(c->pose_count % n), i, k;
+    int n = VA_DITHER_PERIOD, slot = c->pose_next, i, k;
     for (k = 0; k < 3; k++) c->pose_buf[slot][k] = pose[k];
-    c->pose_count += 1;
+    c->pose_next = (slot + 1) % n;
+    if (c->pose_count < n) c->pose_count += 1;
     for (k = 0; k < 3; k++) out[k] = pose[k];
     if (c->pose_count < n) return;
     for (k = 0; k < 3; k++) {
@@ -1026,7 +1028,8 @@ int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
     error = pose_error(ctx, judged);
     phase = relief_update(ctx, t, tau >= ctx->ref_duration, error <= ctx->tolerance,
                           tau >= ctx->ref_duration + VA_SETTLE_MAX, ctx->relieve);
-    if (phase != VA_PHASE_MOVE) ctx->after_move += 1;
+    /* (counted only as far as the comparison needs: no overflow in a hold of days) */
+    if (phase != VA_PHASE_MOVE && ctx->after_move <= VA_LEARN_PERIODS) ctx->after_move += 1;
     hold_only = phase == VA_PHASE_RELIEF && ctx->relieve && error <= VA_RELIEF_DEADBAND;
     learning = (phase == VA_PHASE_SETTLE && error > VA_INTEGRAL_LEARN_ERROR
                 && ctx->after_move > VA_LEARN_PERIODS);

@@ -97,7 +97,7 @@ typedef struct {
     double internal_command; /* the internal-force target of the last step [N] */
     /* relief phase machine; with a failed drive, the poses of one dither period */
     int phase, within_set, relief_enabled;
-    long pose_count;
+    int pose_count, pose_next; /* poses stored (at most VA_DITHER_PERIOD), next slot */
     double pose_buf[VA_DITHER_PERIOD][3];
     double within_since, decay_t0, decay, decay_f, decay_from, decay_sign;
     /* allocation */
