@@ -7,9 +7,14 @@ for the four-drive QP recipe ``qp4`` and the three-drive one with X (``qp3``) or
 compiler, and the harness replays every step through the C step (same phase and fault codes,
 forces within 1e-9 N + 1e-9 relative); then the same world is aligned again with
 :class:`~visalign_opt.export.CompiledController` (the loop on C), and its outcome, moves and
-true residual are compared with Python's.
+true residual are compared with Python's. As a yardstick of the closed loop's own
+sensitivity, the world also runs on the Python controller with the ``active-set`` QP backend
+(the algorithm the C step ports) instead of the recipe's DAQP: the two Python runs' QP
+answers differ by ~1e-13 N per step, and where a carriage's stick or slip hinges on that, the
+runs end nanometres apart.
 
-Prints one row per recipe and writes ``--json`` (default ``results/c_equivalence.json``).
+Prints one row per recipe and writes ``--json`` (default ``results/c_equivalence.json``);
+``--recipes`` picks some of them.
 """
 
 from __future__ import annotations
@@ -30,7 +35,9 @@ from visalign_opt.export.build import HARNESS
 from visalign_opt.reporting import is_fast, markdown_table, write_json
 from visalign_opt.scenarios import (
     CONTROLLERS,
+    TUNING,
     ControllerRecipe,
+    Scenario,
     align_setup,
     build_setup,
     random_scenarios,
@@ -54,32 +61,48 @@ def _replay(controller: object, vectors: object) -> dict:
     return json.loads(proc.stdout)
 
 
-def compare(scenario: object, recipe: ControllerRecipe, cache: Path) -> dict:
-    """One world and recipe: the replay's report and the loop on C against Python's."""
-    setup = build_setup(scenario, recipe)  # type: ignore[arg-type]
+def _residual_nm(a: object, b: object, arm: float) -> float:
+    """The largest difference of two alignments' true residuals, x, y and φ × arm [nm]."""
+    d = np.abs(a.final_true.as_array() - b.final_true.as_array())  # type: ignore[attr-defined]
+    return float(max(d[0], d[1], d[2] * arm) * 1e9)
+
+
+def compare(scenario: Scenario, recipe: ControllerRecipe, cache: Path) -> dict:
+    """One world and recipe: the replay's report and the loop on C against Python's.
+
+    Also the same world on the Python controller with the ``active-set`` QP backend (the
+    algorithm the C step ports; the recipe's default is DAQP): how far two Python runs whose
+    QP answers differ by ~1e-13 N end apart, the closed loop's own sensitivity.
+    """
+    setup = build_setup(scenario, recipe)
     recorder = VectorRecorder(setup.controller)
     python = align_setup(replace(setup, controller=recorder))
     report = _replay(setup.controller, recorder.vectors)
-    setup = build_setup(scenario, recipe)  # type: ignore[arg-type]
+    setup = build_setup(scenario, recipe)
     on_c = align_setup(replace(setup, controller=CompiledController(setup.controller,
                                                                     cache=cache)))
+    setup = build_setup(scenario, recipe)
+    twin = recipe.controller(setup.stage, setup.params, TUNING.dt, scenario.qp_preload,
+                             backend="active-set")
+    active_set = align_setup(replace(setup, controller=twin))
     arm = 0.5 * float(setup.stage.paper_h or 0.0)  # a rotation as a corner's displacement
-    diff = np.abs(on_c.final_true.as_array() - python.final_true.as_array())
     return {"steps": report["steps"], "mismatches": report["mismatches"],
             "code_mismatches": report["code_mismatches"],
             "max_abs_error_N": report["max_abs_error"],
             "same_outcome": bool(on_c.reason == python.reason
                                  and on_c.n_moves == python.n_moves),
-            "residual_diff_nm": float(max(diff[0], diff[1], diff[2] * arm) * 1e9),
+            "residual_diff_nm": _residual_nm(on_c, python, arm),
+            "c_vs_active_set_nm": _residual_nm(on_c, active_set, arm),
+            "active_set_vs_daqp_nm": _residual_nm(active_set, python, arm),
             "python": str(python.reason)}
 
 
-def run(n: int, seed: int) -> dict:
-    """Every recipe on the paper world and ``n`` random worlds (see the module docstring)."""
+def run(n: int, seed: int, recipes: Sequence[str] = tuple(r.name for r in RECIPES)) -> dict:
+    """The ``recipes`` on the paper world and ``n`` random worlds (see the module docstring)."""
     worlds = [paper_world(), *random_scenarios(n, seed)]
     rows, cases = [], []
     with tempfile.TemporaryDirectory() as cache:
-        for recipe in RECIPES:
+        for recipe in (r for r in RECIPES if r.name in recipes):
             per = [compare(w, recipe, Path(cache)) for w in worlds]
             cases += [{"recipe": recipe.name, "world": w.name, **c}
                       for w, c in zip(worlds, per, strict=True)]
@@ -91,8 +114,11 @@ def run(n: int, seed: int) -> dict:
                 "max_abs_error_N": max(c["max_abs_error_N"] for c in per),
                 "same_outcome": sum(c["same_outcome"] for c in per),
                 "max_residual_diff_nm": max(c["residual_diff_nm"] for c in per),
+                "within_1nm": sum(c["residual_diff_nm"] <= 1.0 for c in per),
+                "max_c_vs_active_set_nm": max(c["c_vs_active_set_nm"] for c in per),
+                "max_active_set_vs_daqp_nm": max(c["active_set_vs_daqp_nm"] for c in per),
                 "python_aligned": sum(c["python"] == "aligned" for c in per)})
-    return {"rows": rows, "cases": cases, "n": n, "seed": seed}
+    return {"rows": rows, "cases": cases, "n": n, "seed": seed, "recipes": list(recipes)}
 
 
 @cli_main("c_equivalence.py")
@@ -102,17 +128,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=seed_int, default=0, help="seed of the worlds")
     parser.add_argument("--json", type=output_file, default=DEFAULT_JSON, metavar="PATH",
                         help=f"write the results as JSON (default {DEFAULT_JSON})")
+    parser.add_argument("--recipes", nargs="+", choices=[r.name for r in RECIPES],
+                        default=[r.name for r in RECIPES], help="which recipes (default all)")
     parser.add_argument("--fast", action="store_true", help="one random world (smoke run)")
     args = parser.parse_args(argv)
     n = 1 if is_fast(args.fast) else args.n
-    res = run(n, args.seed)
+    res = run(n, args.seed, args.recipes)
     print(f"## The C step against Python: the paper world and {n} random worlds\n")
     print(markdown_table(res["rows"], ["recipe", "worlds", "steps", "mismatched_steps",
                                        "code_mismatches", "max_abs_error_N", "same_outcome",
-                                       "max_residual_diff_nm", "python_aligned"],
+                                       "max_residual_diff_nm", "within_1nm",
+                                       "max_c_vs_active_set_nm", "max_active_set_vs_daqp_nm",
+                                       "python_aligned"],
                          ["recipe", "worlds", "steps replayed", "steps off (1e-9)",
                           "code differences", "max |Δu| [N]", "same outcome (loop on C)",
-                          "max Δ true residual [nm]", "aligned (Python)"]))
+                          "max Δ true residual, C vs Python [nm]", "within 1 nm",
+                          "C vs Python active-set [nm]", "Python active-set vs DAQP [nm]",
+                          "aligned (Python)"]))
     write_json(args.json, res)
     print(f"wrote {args.json}", file=sys.stderr)
     return 0

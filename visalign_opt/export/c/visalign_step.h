@@ -51,7 +51,8 @@ extern "C" {
 #define VA_FAULT_KINEMATICS 20        /* readings that imply no real platform rotation */
 /* usage errors (nothing computed; forces_out is zero) */
 #define VA_ERROR_NOT_RESET 32  /* va_step before any reset */
-#define VA_ERROR_ARGUMENT 33   /* a reset with a NaN, a bad law or too many segments */
+#define VA_ERROR_ARGUMENT 33   /* a reset with a NaN, a bad law, too many segments or
+                                  readings that imply no real platform rotation */
 #define VA_ERROR_STROKE 34     /* a reference that ends beyond VA_USABLE_STROKE */
 
 /* -- the time law of a line reference ---------------------------------------------------- */
