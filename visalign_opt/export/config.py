@@ -117,6 +117,7 @@ def _controller(out: CNumbers, ctrl: RedundantQPController) -> None:
                "periods after the move before the integral may learn (INTEGRAL_LEARN_AFTER)")
     out.scalar("INTEGRAL_LEARN_ERROR", rq.INTEGRAL_LEARN_ERROR, "[m]")
     out.scalar("STEADY_FORCE_MIN", rq.STEADY_FORCE_MIN, "[N]")
+    out.scalar("MOVE_FORCE_MAX", rq.MOVE_FORCE_MAX, "[N]")
     out.scalar("RELIEF_DEADBAND", rq.RELIEF_DEADBAND, "[m]")
     out.scalar("INTEGRAL", bool(ctrl.integral), "the servo integrates")
     out.scalar("RELIEF", bool(ctrl.relief), "moves end with the relief proper by default")

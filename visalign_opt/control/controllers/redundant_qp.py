@@ -102,6 +102,13 @@ INTEGRAL_LEARN_ERROR = 3e-7
 #: twist on asymmetric guides is 0.1-1 N and must be kept (released at 1 N, the former value,
 #: the settle released and relearned it in turn and ended at the twist)
 STEADY_FORCE_MIN = 0.1
+#: a learned force below this lasts for the move it was learned in [N]; the next move (the
+#: hold after alignment) starts from the steady force learned before. What a settle learns on
+#: friction ×1.5-2 of the model, or from the dither's twist, helps that settle land; carried
+#: into the hold, the relief's sweep pushed the platform with it (on 1000 commissioned
+#: perturbed worlds 32 ended 5-9 µrad off after the hold; released, 27 of those land and the
+#: friction family is unchanged, 100 worlds of each law)
+MOVE_FORCE_MAX = 1.0
 
 #: velocity that smooths sign(v) in the kinetic-friction feed-forward [m/s]
 FRICTION_SMOOTHING = 1e-5
@@ -367,6 +374,8 @@ class RedundantQPController(ControllerBase):
             self._relief.enabled = not relieve
             self._pose_mean.reset()
         self._estimate(enc)
+        if self._started and self._learned and self._learned_force() < MOVE_FORCE_MAX:
+            self._servo_state[:, ST_INT] = self._int_base  # it lasted for its move
         previous = self._servo_state if self._started else None
         self._servo_state = self.design.initial_state(self._pose, previous=previous)
         self._started = True

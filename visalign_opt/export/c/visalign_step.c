@@ -38,6 +38,7 @@
 static double dmin(double a, double b) { return a < b ? a : b; }
 static double dmax(double a, double b) { return a > b ? a : b; }
 static int finite_(double x) { return fabs(x) < VA_INF; }
+static double learned_force(const va_ctx *c);
 
 /* ---- reference ----------------------------------------------------------------------- */
 typedef struct {
@@ -849,6 +850,9 @@ static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4]
         c->pose_count = 0;
         c->pose_next = 0;
     }
+    /* a learned force below VA_MOVE_FORCE_MAX lasted for its move (MOVE_FORCE_MAX) */
+    if (c->started && c->learned && learned_force(c) < VA_MOVE_FORCE_MAX)
+        for (k = 0; k < 3; k++) c->servo[k][VA_ST_INT] = c->int_base[k];
     for (k = 0; k < 3; k++) {
         if (!c->started) {
             for (i = 0; i < VA_N_STATE; i++) c->servo[k][i] = 0.0;
