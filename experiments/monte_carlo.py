@@ -24,10 +24,14 @@ from visalign_opt._cli_errors import (
     positive_int,
     seed_int,
 )
+from visalign_opt.export.recipes import SUFFIX, sweep_task_on
 from visalign_opt.metrics import summarise
 from visalign_opt.reporting import is_fast, markdown_table, write_json
 from visalign_opt.scenarios import CONTROLLERS, random_scenarios, sweep_task
 from visalign_opt.sweep import run_sweep, write_parquet
+
+#: the QP recipes on the C step (visalign_opt.export.recipes)
+ON_C = ("qp4" + SUFFIX, "qp3" + SUFFIX)
 
 
 @cli_main("monte_carlo.py")
@@ -37,7 +41,9 @@ def main(argv=None) -> int:
                         help="number of random scenarios (>= 1)")
     parser.add_argument("--seed", type=seed_int, default=0)
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS),
-                        choices=list(CONTROLLERS))
+                        choices=[*CONTROLLERS, *ON_C],
+                        help="the recipes (default all); qp4-c and qp3-c run the QP "
+                             "controller's step compiled to C (visalign_opt.export)")
     parser.add_argument("--n-jobs", type=n_jobs_int, default=-1,
                         help="joblib workers (-1: all cores; not 0)")
     parser.add_argument("--backend", type=joblib_backend, default=None,
@@ -87,11 +93,12 @@ def main(argv=None) -> int:
     items = [(s.to_dict(), c) for s in scenarios for c in args.controllers]
     keys = [f"seed{args.seed}/{s.name}/{c}" for s in scenarios for c in args.controllers]
     t0 = time.perf_counter()
-    rows = run_sweep(sweep_task, items, keys, results_path=args.results, n_jobs=args.n_jobs,
+    task = sweep_task_on if set(args.controllers) & set(ON_C) else sweep_task
+    rows = run_sweep(task, items, keys, results_path=args.results, n_jobs=args.n_jobs,
                      backend=args.backend, scheduler=args.scheduler, n_workers=args.n_workers,
                      progress=not args.no_progress)
     wall = time.perf_counter() - t0
-    summary = summarise(rows)
+    summary = summarise(rows, controllers=args.controllers)
     print(markdown_table(summary, ["controller", "runs", "success_rate", "true_success_rate",
                                    "tact_p50_s",
                                    "tact_p90_s", "tact_p99_s", "moves_mean", "one_move_rate",

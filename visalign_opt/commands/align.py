@@ -27,6 +27,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dphi-urad", type=finite_float, default=d.dphi * 1e6,
                         help="initial Δφ [µrad]")
     parser.add_argument("--controller", choices=sorted(CONTROLLERS), default="qp4")
+    parser.add_argument("--backend", choices=("python", "c"), default="python",
+                        help="run the QP controller's step in Python (default) or compiled to "
+                             "C (visalign_opt.export; needs a C compiler)")
     parser.add_argument("--base-offset-um", type=finite_float, default=0.0,
                         help="true base-point error of limb U along its axis [µm]")
     parser.add_argument("--friction-scale", type=positive_float, default=1.0,
@@ -49,18 +52,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Align and print the per-cycle report; exit 0 only when aligned."""
     from .._validate import write_text
+    from ..export.recipes import with_backend
     from ..scenarios import Scenario, run_scenario
 
     scenario = Scenario("cli", dx=args.dx_um * 1e-6, dy=args.dy_um * 1e-6,
                         dphi=args.dphi_urad * 1e-6, base_offset_u=args.base_offset_um * 1e-6,
                         friction_scale=args.friction_scale, backlash=args.backlash_um * 1e-6,
                         qp_preload=args.preload, seed=args.seed)
-    result, metrics = run_scenario(scenario, args.controller, max_cycles=args.max_cycles,
+    chosen = with_backend([args.controller], args.backend)[0]
+    result, metrics = run_scenario(scenario, chosen, max_cycles=args.max_cycles,
                                    record=args.record)
     print(result.report())
     if args.json:
         write_text(Path(args.json), json.dumps({"scenario": scenario.to_dict(),
                                                 "controller": args.controller,
+                                                "backend": args.backend,
                                                 "metrics": metrics}, indent=2) + "\n",
                    "--json")
     return 0 if result.success else 1

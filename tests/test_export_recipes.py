@@ -1,0 +1,62 @@
+"""The QP recipes on the C step: ``visalign align --backend c`` and ``monte_carlo.py qp4-c``.
+
+The reference is the same world run on the Python controller: the same outcome and moves,
+the true residual within 1 nm, the internal force after the hold within 1 mN.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import pytest
+
+from visalign_opt.cli import main
+from visalign_opt.exceptions import ParameterError
+from visalign_opt.export.compiled import CompiledController
+from visalign_opt.export.recipes import compiled_recipe, sweep_task_on, with_backend
+from visalign_opt.scenarios import CONTROLLERS, Scenario, build_setup, sweep_task
+
+WORLD = Scenario("c-world", dx=200e-6, dy=-40e-6, dphi=1.5e-3, friction_scale=1.3, seed=5)
+
+
+def test_a_qp_recipe_on_c_is_the_recipe_with_its_step_compiled() -> None:
+    chosen = compiled_recipe("qp4")
+    assert chosen.name == "qp4-c" and compiled_recipe(chosen) is chosen
+    assert chosen.axes == 4 and chosen.unpowered == CONTROLLERS["qp4"].unpowered
+    assert compiled_recipe("qp3").unpowered == ("X",)
+    assert pickle.loads(pickle.dumps(chosen)).name == "qp4-c"  # for the sweep's workers
+    assert isinstance(build_setup(WORLD, chosen).controller, CompiledController)
+    assert with_backend(["qp4", "pid4"], "python") == ["qp4", "pid4"]
+    for bad in ("pid4", "pid3", "nope"):
+        with pytest.raises(ParameterError):
+            compiled_recipe(bad)
+    with pytest.raises(ParameterError, match="backend"):
+        with_backend(["qp4"], "fortran")
+
+
+def test_the_sweep_task_on_c_gives_the_python_row() -> None:
+    python = sweep_task((WORLD.to_dict(), "qp4"))
+    on_c = sweep_task_on((WORLD.to_dict(), "qp4-c"))
+    assert sweep_task_on((WORLD.to_dict(), "qp4"))["controller"] == "qp4"
+    assert on_c["controller"] == "qp4-c" and python["success"]
+    for key in ("success", "reason", "cycles", "true_within_tolerance"):
+        assert on_c[key] == python[key], key
+    assert abs(on_c["residual_x_um"] - python["residual_x_um"]) < 1e-3
+    assert abs(on_c["residual_y_um"] - python["residual_y_um"]) < 1e-3
+    assert abs(on_c["hold_final_internal_N"] - python["hold_final_internal_N"]) < 1e-3
+
+
+def test_visalign_align_runs_on_the_c_step(tmp_path, capsys) -> None:
+    args = ["align", "--dx-um", "120", "--dphi-urad", "800", "--seed", "2"]
+    assert main([*args, "--json", str(tmp_path / "py.json")]) == 0
+    assert main([*args, "--backend", "c", "--json", str(tmp_path / "c.json")]) == 0
+    py = json.loads((tmp_path / "py.json").read_text())
+    on_c = json.loads((tmp_path / "c.json").read_text())
+    assert py["backend"] == "python" and on_c["backend"] == "c"
+    for key in ("residual_x_um", "residual_y_um"):
+        assert abs(on_c["metrics"][key] - py["metrics"][key]) < 1e-3, key
+    assert on_c["metrics"]["cycles"] == py["metrics"]["cycles"]
+    capsys.readouterr()
+    assert main(["align", "--controller", "pid4", "--backend", "c"]) == 2
+    assert "no C step" in capsys.readouterr().err

@@ -1,0 +1,98 @@
+"""The QP recipes on the C step: the same set-up, its controller step compiled.
+
+:func:`compiled_recipe` turns a QP recipe (``qp4``, ``qp3``, or one of its variants with
+other failed drives) into one whose controller is the :class:`CompiledController` of the
+Python controller the recipe builds, named ``<name>-c``; everything else (axes, planner,
+estimator, cameras) is the recipe's. ``visalign align --backend c`` and
+``monte_carlo.py --backend c`` run on it. Each set-up's numbers are compiled into its step,
+so a machine whose model differs (a commissioned one) builds once (about 1 s with gcc -O2),
+then the step is taken from the cache folder.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from ..control.controllers.redundant_qp import RedundantQPController
+from ..exceptions import ParameterError
+from ..setup.recipes import CONTROLLERS, ControllerRecipe, recipe
+from .compiled import CompiledController
+
+#: the two ways a recipe's controller step can run
+BACKENDS = ("python", "c")
+#: what a recipe's name ends in on the C step
+SUFFIX = "-c"
+
+
+class OnC:
+    """A recipe's controller factory whose controller runs its step in C (picklable).
+
+    Args:
+        factory: the recipe's ``controller(stage, params, dt, preload, **options)``.
+    """
+
+    def __init__(self, factory: Any) -> None:
+        self.factory = factory
+
+    def __call__(self, *args: Any, **kwargs: Any) -> CompiledController:
+        """The recipe's controller, compiled (built on first use of its set-up)."""
+        controller = self.factory(*args, **kwargs)
+        if not isinstance(controller, RedundantQPController):
+            raise ParameterError(f"only the QP recipes have a C step, not one that builds a "
+                                 f"{type(controller).__name__}", name="controller")
+        return CompiledController(controller)
+
+
+def compiled_recipe(name: str | ControllerRecipe) -> ControllerRecipe:
+    """The recipe ``name`` with its controller step compiled to C (``<name>-c``).
+
+    Raises:
+        ParameterError: an unknown recipe, or one whose controller is not the QP controller
+            (the joint PIDs have no C step).
+    """
+    chosen = recipe(name)
+    if isinstance(chosen.controller, OnC):
+        return chosen
+    factory = getattr(chosen.controller, "func", chosen.controller)  # a partial's function
+    if factory is not CONTROLLERS["qp4"].controller:
+        raise ParameterError(f"recipe {chosen.name!r} has no C step: only the QP recipes "
+                             "(qp4, qp3 and their failed-drive variants)", name="controller",
+                             value=chosen.name)
+    return replace(chosen, name=f"{chosen.name}{SUFFIX}",
+                   description=f"{chosen.description}; the step compiled to C",
+                   controller=OnC(chosen.controller))
+
+
+def sweep_task_on(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
+    """:func:`~visalign_opt.scenarios.sweep_task` that also takes ``<name>-c`` (picklable).
+
+    ``item``: ``(scenario.to_dict(), controller name)``; a name ending in ``-c`` runs the
+    recipe before it on the C step (:func:`compiled_recipe`). Returns the metrics row.
+    """
+    from ..setup.runs import run_scenario, sweep_task
+    from ..setup.scenario import Scenario
+
+    scenario_dict, name = item
+    if not (isinstance(name, str) and name.endswith(SUFFIX)):
+        return sweep_task(item)
+    scenario = Scenario.from_dict(scenario_dict)
+    _, m = run_scenario(scenario, compiled_recipe(name[:-len(SUFFIX)]))
+    return {"scenario": scenario.name, "controller": name, **m}
+
+
+def with_backend(names: list[str], backend: str) -> list[str | ControllerRecipe]:
+    """The recipes ``names`` on ``backend`` (``"python"``: as they are; ``"c"``: compiled).
+
+    Raises:
+        ParameterError: an unknown backend, or a recipe without a C step on ``"c"``.
+    """
+    if backend not in BACKENDS:
+        raise ParameterError(f"backend must be one of {BACKENDS}, got {backend!r}",
+                             name="backend", value=backend)
+    if backend == "python":
+        return list(names)
+    return [compiled_recipe(n) for n in names]
+
+
+__all__ = ["BACKENDS", "SUFFIX", "OnC", "compiled_recipe", "sweep_task_on", "with_backend"]
