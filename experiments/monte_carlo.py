@@ -34,6 +34,18 @@ from visalign_opt.sweep import run_sweep, write_parquet
 ON_C = ("qp4" + SUFFIX, "qp3" + SUFFIX)
 
 
+def _table(summary: list[dict]) -> str:
+    """The summary rows as a Markdown table."""
+    return markdown_table(summary, ["controller", "runs", "success_rate", "true_success_rate",
+                                    "tact_p50_s", "tact_p90_s", "tact_p99_s", "moves_mean",
+                                    "one_move_rate", "hold_internal_abs_p90_N",
+                                    "hold_internal_abs_p99_N", "hold_drift_p99_um"],
+                          ["controller", "runs", "success", "true residual in tol",
+                           "tact p50 [s]", "tact p90 [s]", "tact p99 [s]", "moves (mean)",
+                           "one move", "|nᵀf| after hold p90 [N]", "|nᵀf| p99 [N]",
+                           "hold drift p99 [µm]"])
+
+
 @cli_main("monte_carlo.py")
 def main(argv=None) -> int:
     parser = ArgumentParser(description=__doc__)
@@ -99,15 +111,14 @@ def main(argv=None) -> int:
                      progress=not args.no_progress)
     wall = time.perf_counter() - t0
     summary = summarise(rows, controllers=args.controllers)
-    print(markdown_table(summary, ["controller", "runs", "success_rate", "true_success_rate",
-                                   "tact_p50_s",
-                                   "tact_p90_s", "tact_p99_s", "moves_mean", "one_move_rate",
-                                   "hold_internal_abs_p90_N", "hold_internal_abs_p99_N",
-                                   "hold_drift_p99_um"],
-                         ["controller", "runs", "success", "true residual in tol",
-                          "tact p50 [s]", "tact p90 [s]",
-                          "tact p99 [s]", "moves (mean)", "one move", "|nᵀf| after hold p90 [N]",
-                          "|nᵀf| p99 [N]", "hold drift p99 [µm]"]))
+    print(_table(summary))
+    by_law = {}
+    if args.friction_family:  # the family's two laws apart
+        law = {s.name: s.friction.law for s in scenarios}
+        for name in sorted(set(law.values())):
+            by_law[name] = summarise([r for r in rows if law[r["scenario"]] == name],
+                                     controllers=args.controllers)
+            print(f"\nfriction law {name}:\n{_table(by_law[name])}")
     if args.parquet:
         print(f"table: {write_parquet(rows, args.parquet)}")
     if args.plots:
@@ -119,6 +130,7 @@ def main(argv=None) -> int:
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
                            "perturbed": args.perturbed,
                            "friction_family": args.friction_family,
+                           "summary_by_friction_law": by_law,
                            "commissioned": commissioned,
                            "wall_s": wall,
                            "engine": (f"dask:{args.scheduler}" if args.scheduler
