@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+from subprocesses import sigint_default
 
 from visalign_opt.commands.serve import is_local, listen
 from visalign_opt.exceptions import InputError
@@ -46,7 +47,7 @@ def test_other_hosts_get_a_warning_and_ctrl_c_stops_it():
     """``--host 0.0.0.0`` warns on stderr; the server prints its address and stops on Ctrl-C."""
     proc = subprocess.Popen([sys.executable, "-m", "visalign_opt.cli", "serve", "--host",
                              "0.0.0.0", "--port", "0"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
     try:
         assert proc.stdout is not None and proc.stderr is not None
         assert "the operator station is at http://0.0.0.0:" in proc.stdout.readline()

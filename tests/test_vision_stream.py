@@ -14,6 +14,7 @@ from dataclasses import asdict
 import cv2
 import numpy as np
 import pytest
+from subprocesses import sigint_default
 
 from visalign_opt._cli_errors import EXIT_ERROR, EXIT_FAILED, EXIT_INTERRUPTED
 from visalign_opt.exceptions import InputError
@@ -203,21 +204,15 @@ def test_cli_exits_1_on_a_blank_frame_with_the_same_lines(video, frames):
     assert all(r[k] == w[k] for r, w in zip(lines, want, strict=True) for k in keys)
 
 
-def _sigint_default() -> None:
-    """In the child before it starts: SIGINT back to its default action."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_cli_stops_on_ctrl_c(tmp_path, frames, workers):
     """Ctrl-C to the process group mid-video: exit 130, one line on stderr, no hang."""
     long_video = _video(tmp_path / "long.avi", [frames[i % N] for i in range(2000)])
-    # Ctrl-C as on a terminal, also when the suite runs in the background (a shell starts
-    # background jobs with SIGINT ignored, and Python keeps a SIGINT it finds ignored)
+    # Ctrl-C as on a terminal, however the suite was started (see subprocesses.py)
     proc = subprocess.Popen([sys.executable, "-m", "visalign_opt.cli", "detect", long_video,
                              "--json", "--workers", workers], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, start_new_session=True,
-                            preexec_fn=_sigint_default)
+                            preexec_fn=sigint_default)
     try:
         assert os.read(proc.stdout.fileno(), 1 << 16)  # the stream has started
         os.killpg(proc.pid, signal.SIGINT)
