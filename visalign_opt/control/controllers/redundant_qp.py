@@ -94,8 +94,8 @@ INTEGRAL_LEARN_AFTER = 20e-3
 #: off. Learning beyond 10 counts (1 µm, the former value) left that twist: on 200
 #: commissioned perturbed worlds of the friction family the true residual after the hold was
 #: in tolerance in 68.5 % (Karnopp-Stribeck 50 %, LuGre 88 %); at 3 counts with a learned
-#: force kept from 0.1 N (below), 90 % (81 %, 99 %), and on the plain perturbed worlds as
-#: before (99.5 % of 200)
+#: force kept from 0.1 N and released for the hold (below), 89.3 % of 1000 (78.7 %, 99.2 %),
+#: and on the plain perturbed worlds 99.5 % of 1000 (99.4 % before)
 INTEGRAL_LEARN_ERROR = 3e-7
 #: a learned force smaller than this is released after the settle like the move's [N]: what a
 #: friction-slowed settle learns near the learning threshold is a few tens of mN; a dither's
@@ -107,7 +107,7 @@ STEADY_FORCE_MIN = 0.1
 #: friction ×1.5-2 of the model, or from the dither's twist, helps that settle land; carried
 #: into the hold, the relief's sweep pushed the platform with it (on 1000 commissioned
 #: perturbed worlds 32 ended 5-9 µrad off after the hold; released, 27 of those land and the
-#: friction family is unchanged, 100 worlds of each law)
+#: friction family is unchanged: 89.4 % and 89.3 % of 1000 in tolerance)
 MOVE_FORCE_MAX = 1.0
 
 #: velocity that smooths sign(v) in the kinetic-friction feed-forward [m/s]
