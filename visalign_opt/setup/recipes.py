@@ -132,11 +132,12 @@ def recipe(name: str | ControllerRecipe) -> ControllerRecipe:
 
 
 @lru_cache(maxsize=8)
-def _planner(dynamics: PlantParams | None = None, stage: Stage | None = None) -> Any:
-    """The minimum-time planner for ``stage`` (default the drawing's), cached.
+def _planner(dynamics: PlantParams | None = None,
+             size: tuple[float, float] | None = None) -> Any:
+    """The minimum-time planner for the paper stage of ``size`` (h, stroke) [m].
 
-    Built once per process, stage and force model (a stage hashes by identity: one build per
-    set-up, about 40 ms).
+    Default the drawing's. Built once per process, stage size and force model (about 40 ms):
+    every set-up on the drawing's model shares one, a commissioned machine adds its own.
 
     Without ``dynamics`` it plans with kinematic limits only (``TUNING.fast_limits``): their
     8 m/s² is below what the drives can give with three axes as well as four (≈ 12.6 and
@@ -148,8 +149,8 @@ def _planner(dynamics: PlantParams | None = None, stage: Stage | None = None) ->
     from ..control.trajectory import KinematicLimits, TrajectoryPlanner
 
     v, a, j = TUNING.fast_limits if dynamics is None else TUNING.force_limits
-    return TrajectoryPlanner(paper_stage() if stage is None else stage,
-                             KinematicLimits(velocity=v, acceleration=a, jerk=j),
+    stage = paper_stage() if size is None else paper_stage(*size)
+    return TrajectoryPlanner(stage, KinematicLimits(velocity=v, acceleration=a, jerk=j),
                              dynamics=dynamics)
 
 
@@ -190,9 +191,12 @@ def make_plan(name: str | ControllerRecipe, dynamics: PlantParams | None = None
     if dynamics is not None and not isinstance(dynamics, PlantParams):
         raise ParameterError(f"dynamics must be PlantParams or None, got "
                              f"{type(dynamics).__name__}", name="dynamics")
+    from ..control.trajectory.trajectory import require_paper
+
     # planned with the stage the loop positions by (a commissioned machine's calibration):
     # its joint targets are the loop's
-    return lambda stage, p0, p1: _planner(dynamics, stage).plan(p0, p1)
+    return lambda stage, p0, p1: _planner(dynamics, (require_paper(stage),
+                                                     stage.stroke)).plan(p0, p1)
 
 
 def _stage_params(stage: Any, params: Any) -> None:
