@@ -70,15 +70,12 @@ def sweep_task_on(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
     ``item``: ``(scenario.to_dict(), controller name)``; a name ending in ``-c`` runs the
     recipe before it on the C step (:func:`compiled_recipe`). Returns the metrics row.
     """
-    from ..setup.runs import run_scenario, sweep_task
-    from ..setup.scenario import Scenario
+    from ..setup.runs import sweep_task
 
     scenario_dict, name = item
-    if not (isinstance(name, str) and name.endswith(SUFFIX)):
-        return sweep_task(item)
-    scenario = Scenario.from_dict(scenario_dict)
-    _, m = run_scenario(scenario, compiled_recipe(name[:-len(SUFFIX)]))
-    return {"scenario": scenario.name, "controller": name, **m}
+    if isinstance(name, str) and name.endswith(SUFFIX):
+        return sweep_task((scenario_dict, compiled_recipe(name[:-len(SUFFIX)])))
+    return sweep_task(item)
 
 
 def with_backend(names: list[str], backend: str) -> list[str | ControllerRecipe]:

@@ -72,11 +72,13 @@ def align_setup(setup: Setup, *, tolerance: Tolerance | None = None, max_cycles:
                  coarse_fraction=TUNING.coarse_fraction, **options)
 
 
-def sweep_task(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
+def sweep_task(item: tuple[dict[str, Any], str | ControllerRecipe]) -> dict[str, Any]:
     """One Monte-Carlo task (picklable): ``(scenario.to_dict(), controller)`` → metrics row.
 
+    ``controller``: a recipe's name, or a recipe; the row names it.
+
     Raises:
-        ParameterError: ``item`` is not a (scenario dict, controller name) pair of valid values.
+        ParameterError: ``item`` is not a (scenario dict, controller) pair of valid values.
     """
     if not isinstance(item, tuple | list) or len(item) != 2:
         raise ParameterError(f"a sweep item must be (scenario dict, controller), got {item!r}",
@@ -84,7 +86,7 @@ def sweep_task(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
     scenario_dict, controller = item
     scenario = Scenario.from_dict(scenario_dict)
     _, m = run_scenario(scenario, controller)
-    return {"scenario": scenario.name, "controller": controller, **m}
+    return {"scenario": scenario.name, "controller": recipe(controller).name, **m}
 
 
 def compare_controllers(*, fast: bool = False, plots: str | Path | None = None,
