@@ -119,6 +119,9 @@ def _controller(out: CNumbers, ctrl: RedundantQPController) -> None:
     out.scalar("STEADY_FORCE_MIN", rq.STEADY_FORCE_MIN, "[N]")
     out.scalar("MOVE_FORCE_MAX", rq.MOVE_FORCE_MAX, "[N]")
     out.scalar("RELIEF_DEADBAND", rq.RELIEF_DEADBAND, "[m]")
+    out.scalar("TRIM_ERROR", rq.TRIM_ERROR, "a trim beyond this pose error [m]")
+    out.scalar("TRIMS", int(ctrl.trims), "most trims after a relief proper")
+    out.scalar("TRIM_LEARN_ERROR", rq.TRIM_LEARN_ERROR, "a trim's decay learns beyond [m]")
     out.scalar("INTEGRAL", bool(ctrl.integral), "the servo integrates")
     out.scalar("RELIEF", bool(ctrl.relief), "moves end with the relief proper by default")
     out.scalar("PRELOAD", ctrl.preload, "internal-force setpoint [N]")
@@ -145,6 +148,7 @@ def _relief_numbers(out: CNumbers, relief: object) -> None:
     out.scalar("RELIEF_WINDOW", opts.window, "settled this long [s]")
     out.scalar("RELIEF_SETTLE_DECAY", opts.settle_decay, "[s]")
     out.scalar("RELIEF_RELIEF_DECAY", opts.relief_decay, "[s]")
+    out.scalar("RELIEF_TRIM_DECAY", opts.trim_decay, "[s]")
     out.scalar("RELIEF_RELIEF_FREQUENCY", opts.relief_frequency, "[Hz]")
     out.scalar("RELIEF_RELIEF_AMPLITUDE", opts.relief_amplitude, "x F_slip [-]")
 

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..._validate import finite, flag, instant, positive
+from ..._validate import finite, flag, instant, integer, positive
 from ...exceptions import ControlError, ParameterError
 from ...params import PlantParams
 from ...pose import Pose2D
@@ -110,11 +110,29 @@ STEADY_FORCE_MIN = 0.1
 #: friction family is unchanged: 89.4 % and 89.3 % of 1000 in tolerance)
 MOVE_FORCE_MAX = 1.0
 
+#: after the relief proper, a measured pose error beyond this is trimmed [m] (two corner
+#: counts: 2 µrad, whose drift with the 2 µrad guard band of the look keeps 5 µrad). On
+#: stick-slip guides whose carriages differ (±30 %) the sweep's carriages break away one after
+#: another, and its last slips leave the platform where they dragged it (up to 8 µrad, seen
+#: by the encoders as on the true pose); the position loop alone cannot move stuck carriages.
+#: The trim settles again (dither on: the servo positions the platform on kinetic friction,
+#: its integral learning through the decay that follows) and decays slowly, with no second
+#: sweep. On 120 commissioned perturbed worlds of the friction family the true residual after
+#: the hold went from 90.8 % to 100 % in tolerance (|φ| p99 from 8.1 to 4.0 µrad), |nᵀf| p90
+#: from 1.69 to 1.36 N
+TRIM_ERROR = 3e-7
+#: in a trim's decay the integral learns beyond this error [m]: one count (with the settle's
+#: three counts the decay let the platform drift up to 2 µrad: |φ| p99 4.8 µrad on the same
+#: worlds)
+TRIM_LEARN_ERROR = 1e-7
+
 #: velocity that smooths sign(v) in the kinetic-friction feed-forward [m/s]
 FRICTION_SMOOTHING = 1e-5
 
 #: the longest period of a failed-drive dither [control periods] (0.25 s at 0.25 ms)
 MAX_DITHER_PERIOD = 1000
+#: most trims per move [-]
+MAX_TRIMS = 10
 
 
 @njit(cache=True)
@@ -214,6 +232,9 @@ class RedundantQPController(ControllerBase):
             ``frequency`` is rounded to a whole number of periods.
         failed_drive_dither: with a failed drive, end each move with the rotation dither
             (False: the stage settles on its P/D terms and stiction alone).
+        trims: after the relief proper, settle again up to this many times while the
+            measured pose error exceeds ``TRIM_ERROR`` (0: the relief's last slips stay; the
+            pose first at the cost of some locked force, see ``TRIM_ERROR``).
         **allocator_options: passed to :class:`RedundantAllocator` (weights, stroke margin,
             brake_accel, velocity_limit, reserve, strict).
     """
@@ -225,7 +246,7 @@ class RedundantQPController(ControllerBase):
                  velocity_cutoff: float = 200.0, rest_window: float = 0.005,
                  settle_tolerance: float = 0.1e-6, settle_max: float = 0.1,
                  relief_options: ReliefOptions | None = None,
-                 failed_drive_dither: bool = True,
+                 failed_drive_dither: bool = True, trims: int = 1,
                  **allocator_options: Any) -> None:
         delay = drive_delay(delay)
         design = design_servo(stage, params, positive(dt, "dt"), delay=delay,
@@ -258,6 +279,9 @@ class RedundantQPController(ControllerBase):
         self.integral = flag(integral, "integral")
         self.settle_tolerance = positive(settle_tolerance, "settle_tolerance")
         self._tolerance = self.settle_tolerance
+        self.trims = integer(trims, "trims", minimum=0, maximum=MAX_TRIMS)
+        self._trims = 0  # trims in this move
+        self._trim_t0 = 0.0  # when the latest trim started [s]
         n0 = stage.internal_mode(Pose2D())
         self.slip_force = p.friction_static / float(np.min(np.abs(n0)))  # F_slip [N]
         options = ReliefOptions() if relief_options is None else relief_options
@@ -318,7 +342,9 @@ class RedundantQPController(ControllerBase):
     def settle_budget(self) -> float:
         """Longest time from the reference's end until :meth:`finished` can be True [s]."""
         relief = self._pose_mean is None  # none with the failed-drive dither
-        return (self.settle_max + self._relief.decay_time(relief) + self._rest_window
+        trims = self.trims * (self.settle_max + self._relief.decay_time(False, True)) if (
+            relief and self._relief.enabled) else 0.0
+        return (self.settle_max + self._relief.decay_time(relief) + trims + self._rest_window
                 + 4.0 * self.dt)
 
     @property
@@ -389,6 +415,7 @@ class RedundantQPController(ControllerBase):
         self._relief.begin_move(t)
         self._after_move = 0
         self._learned = False
+        self._trims = 0
         # what the integrals carry into this move is the steady force learned before (the
         # friction part was released): the release after the move goes back to it
         self._int_base[:] = self._servo_state[:, ST_INT]
@@ -407,7 +434,17 @@ class RedundantQPController(ControllerBase):
                             else self._pose_mean.add(self._pose))
         phase = self._relief.update(
             t, reference_over=tau >= self._duration, within=error <= self._tolerance,
-            timed_out=tau >= self._duration + self.settle_max, relieve=self._relieve)
+            timed_out=(t - self._trim_t0 >= self.settle_max if self._relief.trimming
+                       else tau >= self._duration + self.settle_max), relieve=self._relieve)
+        if (phase == Phase.DONE and (self._relieve or self._relief.trimming)
+                and self._trims < self.trims and error > TRIM_ERROR):
+            # the relief proper (or the trim before) left the platform off: trim
+            self._trims += 1
+            self._relieve = False
+            self._trim_t0 = t
+            self._after_move = 0
+            self._relief.settle_again(t)
+            phase = Phase.SETTLE
         rp, r = ref.pose, self._ref
         r[0, 0], r[0, 1], r[0, 2] = rp.x, rp.y, rp.phi
         r[1] = ref.velocity
@@ -428,7 +465,9 @@ class RedundantQPController(ControllerBase):
             self._after_move += 1
         hold_only = bool(phase == Phase.RELIEF and self._relieve
                          and error <= RELIEF_DEADBAND)
-        learning = (phase == Phase.SETTLE and error > INTEGRAL_LEARN_ERROR
+        trimming = self._relief.trimming and phase == Phase.RELIEF  # a trim's slow decay
+        learning = ((phase == Phase.SETTLE and error > INTEGRAL_LEARN_ERROR
+                     or trimming and error > TRIM_LEARN_ERROR)
                     and self._after_move > self._learn_periods)
         self._learned = self._learned or learning
         integrate = (self.integral and self._unsaturated() and not hold_only

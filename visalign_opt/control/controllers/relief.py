@@ -27,6 +27,9 @@ The treatment, per move (:class:`InternalForceRelief` is its phase machine):
   dead band (see the controller). The last slips leave the locked internal force near the
   preload: over 1000 random worlds 0.6 N median, 1.9 N at p99 (a carriage's last slip is a
   stick-slip jump of the order of F_s − F_c).
+* a *trim* (:meth:`InternalForceRelief.settle_again`), when the relief proper has left the
+  platform off: ``SETTLE`` once more, then a decay of ``trim_decay`` from the settling
+  amplitude (see the controller's ``trims``).
 * ``DONE`` — dither off; the servo keeps the loop closed with its integrator held (it cannot
   hunt against stiction it no longer integrates).
 
@@ -78,10 +81,13 @@ class ReliefOptions:
         frequency: dither frequency [Hz].
         window: the measured error must stay within tolerance this long to count settled [s].
         settle_decay: decay time from ``amplitude`` to ``floor`` after a move [s].
-        relief_decay: decay time of the relief proper (the hold after alignment) [s].
+        relief_decay: decay time of the relief proper (the hold after alignment) [s]: eight
+            half periods of the sweep (as 1 s at 4 Hz did), 0.4 s shorter, so that a trim
+            fits in the 1.2 s hold after it.
         relief_frequency: dither frequency of the relief proper [Hz]: far below the servo's
             crossover (≈ 70 Hz), so that the closed loop holds the platform against what the
-            slips push it by, and the carriages follow quasi-statically.
+            slips push it by, and the carriages follow quasi-statically (5 Hz and 4 Hz left
+            the same force on the default world, 0.51 N).
         relief_amplitude: starting amplitude of the relief proper, × F_slip [-]: above the
             slip level of the friction spread the relief is made for (×0.8–1.25), not the
             settling dither's ×2: a smaller sweep moves the platform less.
@@ -89,6 +95,9 @@ class ReliefOptions:
             failed drive) [s]: the carriages stop sliding one after another while the
             servo still holds the mean pose, so the platform stops where the servo put it;
             after 6 ms it stops a few µrad off.
+        trim_decay: decay time after a trim's settle [s]: slow, so that the carriages stop
+            one after another at small amplitude (a 6 ms decay, as after a move, left
+            9.8 N at p90 on Karnopp–Stribeck guides of the friction family; 0.12 s 2.2 N).
     """
 
     amplitude: float = 3.0
@@ -96,14 +105,15 @@ class ReliefOptions:
     frequency: float = 330.0
     window: float = 0.002
     settle_decay: float = 0.006
-    relief_decay: float = 1.0
-    relief_frequency: float = 4.0
+    relief_decay: float = 0.8
+    relief_frequency: float = 5.0
     relief_amplitude: float = 1.6
     moving_decay: float = 0.02
+    trim_decay: float = 0.12
 
     def __post_init__(self) -> None:
         for name in ("amplitude", "frequency", "window", "settle_decay", "relief_decay",
-                     "relief_frequency", "relief_amplitude", "moving_decay"):
+                     "relief_frequency", "relief_amplitude", "moving_decay", "trim_decay"):
             positive(getattr(self, name), f"relief {name}")
         positive(self.floor, "relief floor")
         if self.floor >= min(self.amplitude, self.relief_amplitude):
@@ -141,13 +151,18 @@ class InternalForceRelief:
         self._decay_from = self.amplitude  # decay starting amplitude [N]
         self._decay_sign = 1.0  # the decay's sine continues the settle's (continuous) [-]
         self._within_since: float | None = None
+        self.trimming = False  # the settle runs again after a relief proper (settle_again)
 
-    def decay_time(self, relieve: bool) -> float:
-        """Duration of the decay [s] after a move (``relieve``: the relief proper)."""
-        relieve = flag(relieve, "relieve")
+    def decay_time(self, relieve: bool, trim: bool = False) -> float:
+        """Duration of the decay [s] after a move.
+
+        ``relieve``: the relief proper; ``trim``: after a trim's settle.
+        """
+        relieve, trim = flag(relieve, "relieve"), flag(trim, "trim")
         if not self.enabled:
             return 0.0
-        span = self.options.relief_decay if relieve else self.options.settle_decay
+        span = (self.options.relief_decay if relieve else
+                self.options.trim_decay if trim else self.options.settle_decay)
         frequency = self._decay_frequency(relieve)
         half_periods = max(1, math.ceil(2.0 * span * frequency))
         return half_periods / (2.0 * frequency)
@@ -160,6 +175,17 @@ class InternalForceRelief:
         self._t0 = instant(t, "t")
         self.phase = Phase.MOVE
         self._within_since = None
+        self.trimming = False
+
+    def settle_again(self, t: float) -> None:
+        """Back to the settle phase at ``t`` [s], the dither restarted: a trim.
+
+        Its decay (the next :meth:`update` with ``relieve`` False) lasts ``trim_decay``.
+        """
+        self._t0 = instant(t, "t")
+        self.phase = Phase.SETTLE
+        self._within_since = None
+        self.trimming = True
 
     def update(self, t: float, *, reference_over: bool, within: bool, timed_out: bool,
                relieve: bool) -> Phase:
@@ -196,7 +222,7 @@ class InternalForceRelief:
                     k = math.ceil((t - self._t0) / half - 1e-9)
                     self._decay_t0 = self._t0 + k * half
                     self._decay_sign = -1.0 if k % 2 else 1.0
-                self._decay = self.decay_time(relieve)
+                self._decay = self.decay_time(relieve, self.trimming and not relieve)
                 self._decay_f = self._decay_frequency(relieve)
                 self._decay_from = (self.options.relief_amplitude * self.slip_force if relieve
                                     else self.amplitude)

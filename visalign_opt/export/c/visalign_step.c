@@ -291,11 +291,11 @@ static double decay_frequency(int relieve)
     return relieve ? VA_RELIEF_RELIEF_FREQUENCY : VA_RELIEF_FREQUENCY;
 }
 
-static double decay_time(const va_ctx *c, int relieve)
+static double decay_time(const va_ctx *c, int relieve, int trim)
 {
     double span, frequency, half_periods;
     if (!c->relief_enabled) return 0.0;
-    span = relieve ? VA_RELIEF_RELIEF_DECAY : VA_RELIEF_SETTLE_DECAY;
+    span = relieve ? VA_RELIEF_RELIEF_DECAY : trim ? VA_RELIEF_TRIM_DECAY : VA_RELIEF_SETTLE_DECAY;
     frequency = decay_frequency(relieve);
     half_periods = dmax(1.0, ceil(2.0 * span * frequency));
     return half_periods / (2.0 * frequency);
@@ -320,11 +320,11 @@ static int relief_update(va_ctx *c, double t, int reference_over, int within, in
             c->decay_sign = 1.0;
             if (VA_RELIEF_CONTINUOUS) {
                 double half = 0.5 / VA_RELIEF_FREQUENCY;
-                double k = ceil((t - c->t0) / half - 1e-9);
-                c->decay_t0 = c->t0 + k * half;
+                double k = ceil((t - c->dither_t0) / half - 1e-9);
+                c->decay_t0 = c->dither_t0 + k * half;
                 c->decay_sign = fmod(k, 2.0) != 0.0 ? -1.0 : 1.0;
             }
-            c->decay = decay_time(c, relieve);
+            c->decay = decay_time(c, relieve, c->trimming && !relieve);
             c->decay_f = decay_frequency(relieve);
             c->decay_from = relieve ? VA_RELIEF_RELIEF_AMPLITUDE * VA_RELIEF_SLIP_FORCE
                                     : VA_RELIEF_AMPLITUDE_N;
@@ -341,7 +341,7 @@ static double relief_dither(const va_ctx *c, double t)
         || c->phase == VA_PHASE_DONE)
         return 0.0;
     if (c->phase != VA_PHASE_RELIEF || t < c->decay_t0)
-        return VA_RELIEF_AMPLITUDE_N * sin(2.0 * VA_PI * VA_RELIEF_FREQUENCY * (t - c->t0));
+        return VA_RELIEF_AMPLITUDE_N * sin(2.0 * VA_PI * VA_RELIEF_FREQUENCY * (t - c->dither_t0));
     tau = t - c->decay_t0;
     start = c->decay_from;
     amplitude = start * pow(VA_RELIEF_FLOOR_N / start, tau / c->decay);
@@ -839,6 +839,9 @@ static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4]
     if (paper_forward(enc, pose) != 0) return VA_ERROR_ARGUMENT;
     for (k = 0; k < 3; k++) c->pose[k] = pose[k];
     c->t0 = t;
+    c->dither_t0 = t;
+    c->trims = 0;
+    c->trimming = 0;
     c->at_rest = 0;
     for (i = 0; i < 4; i++) c->u[i] = 0.0;
     c->fault = 0;
@@ -1031,12 +1034,27 @@ int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
         for (i = 0; i < 3; i++) judged[i] = ctx->pose[i];
     error = pose_error(ctx, judged);
     phase = relief_update(ctx, t, tau >= ctx->ref_duration, error <= ctx->tolerance,
-                          tau >= ctx->ref_duration + VA_SETTLE_MAX, ctx->relieve);
+                          ctx->trimming ? t - ctx->trim_t0 >= VA_SETTLE_MAX
+                                        : tau >= ctx->ref_duration + VA_SETTLE_MAX,
+                          ctx->relieve);
+    if (phase == VA_PHASE_DONE && (ctx->relieve || ctx->trimming) && ctx->trims < VA_TRIMS
+        && error > VA_TRIM_ERROR) { /* the relief proper (or a trim) left the pose off */
+        ctx->trims += 1;
+        ctx->relieve = 0;
+        ctx->trim_t0 = t;
+        ctx->after_move = 0;
+        ctx->dither_t0 = t; /* settle again (relief.py settle_again) */
+        ctx->phase = VA_PHASE_SETTLE;
+        ctx->within_set = 0;
+        ctx->trimming = 1;
+        phase = VA_PHASE_SETTLE;
+    }
     /* (counted only as far as the comparison needs: no overflow in a hold of days) */
     if (phase != VA_PHASE_MOVE && ctx->after_move <= VA_LEARN_PERIODS) ctx->after_move += 1;
     hold_only = phase == VA_PHASE_RELIEF && ctx->relieve && error <= VA_RELIEF_DEADBAND;
-    learning = (phase == VA_PHASE_SETTLE && error > VA_INTEGRAL_LEARN_ERROR
-                && ctx->after_move > VA_LEARN_PERIODS);
+    learning = ((phase == VA_PHASE_SETTLE && error > VA_INTEGRAL_LEARN_ERROR)
+                || (ctx->trimming && phase == VA_PHASE_RELIEF && error > VA_TRIM_LEARN_ERROR))
+               && ctx->after_move > VA_LEARN_PERIODS;
     ctx->learned = ctx->learned || learning;
     unsaturated = !ctx->have_allocation || (ctx->alloc_found && !ctx->alloc_limited);
     integrate = (VA_INTEGRAL && unsaturated && !hold_only

@@ -39,7 +39,9 @@ extern "C" {
 /* phases (the controller runs; forces_out holds the command) */
 #define VA_PHASE_IDLE 0   /* never returned by va_step */
 #define VA_PHASE_MOVE 1   /* the reference runs */
-#define VA_PHASE_SETTLE 2 /* reference over; dither on; waiting for the measured error */
+#define VA_PHASE_SETTLE 2 /* reference over; dither on; waiting for the measured error (also
+                             a trim: after the relief proper left the pose beyond
+                             VA_TRIM_ERROR, up to VA_TRIMS times) */
 #define VA_PHASE_RELIEF 3 /* the dither decays (the relief proper in a hold with relief) */
 #define VA_PHASE_DONE 4   /* dither off; the servo holds */
 /* faults (the safe stop: forces_out is zero, now and at every step until the next reset) */
@@ -98,6 +100,8 @@ typedef struct {
     double internal_command; /* the internal-force target of the last step [N] */
     /* relief phase machine; with a failed drive, the poses of one dither period */
     int phase, within_set, relief_enabled;
+    int trims, trimming;      /* trims in this move; a trim's settle or decay runs */
+    double dither_t0, trim_t0; /* the settling dither's phase origin [s]; the trim's start [s] */
     int pose_count, pose_next; /* poses stored (at most VA_DITHER_PERIOD), next slot */
     double pose_buf[VA_DITHER_PERIOD][3];
     double within_since, decay_t0, decay, decay_f, decay_from, decay_sign;
