@@ -3,7 +3,9 @@
  *
  * Build it against an exported controller folder (visalign export-controller FOLDER):
  *     cc -std=c99 -Wall -Wextra -Werror -O2 -I FOLDER -o cyclic_task \
- *        examples/cyclic_task.c FOLDER/visalign_step.c -lm
+ *        examples/cyclic_task.c FOLDER/visalign_step.c FOLDER/visalign_params.c -lm
+ * (visalign_params.c: the set-up's numbers, va_default_params; a drive that commissions its
+ * own model fills a va_params of its own instead)
  * Run:
  *     ./cyclic_task ENCODERS.csv FORCES.csv [X Y PHI]
  *
@@ -38,7 +40,10 @@ int main(int argc, char **argv)
         fprintf(stderr, "cyclic_task: cannot open %s or %s\n", argv[1], argv[2]);
         return 2;
     }
-    va_init(&ctx);
+    if (va_init(&ctx, &va_default_params) != 0) { /* the set-up's numbers: visalign_params.c */
+        fprintf(stderr, "cyclic_task: va_init refused the set-up's params\n");
+        return 2;
+    }
     fprintf(out, "t,code,U,V,W,X\n");
     while (fgets(line, sizeof line, in)) {
         double t, enc[4], forces[4];

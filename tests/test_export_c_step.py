@@ -18,8 +18,8 @@ from visalign_opt.control.reference import HoldReference
 from visalign_opt.control.trajectory import quintic_trajectory
 from visalign_opt.exceptions import CompilerNotFound, InputError, ParameterError
 from visalign_opt.export import TestVectors, VectorRecorder, build, compiler, export_controller
-from visalign_opt.export.build import CFLAGS, HARNESS
-from visalign_opt.export.writer import render
+from visalign_opt.export.build import CFLAGS, HARNESS, PARAMS_SOURCE
+from visalign_opt.export.writer import render, step_sources
 from visalign_opt.loop import track
 from visalign_opt.params import PlantParams
 from visalign_opt.scenarios import (
@@ -108,7 +108,7 @@ def test_commissioned_setup_replays_exactly(tmp_path: Path) -> None:
     h = controller.stage.paper_h  # type: ignore[attr-defined]
     assert h != 0.15
     folder = export_controller(controller, tmp_path, vectors=vectors)
-    assert f"#define VA_PAPER_H {h!r} " in (folder / "visalign_config.h").read_text()
+    assert f"    .paper_h = {h!r}, " in (folder / PARAMS_SOURCE).read_text()
     build(folder)
     report = _replay(folder, vectors)
     assert report["status"] == 0, report["stderr"]
@@ -194,7 +194,8 @@ def test_no_undefined_behaviour_or_bad_access(paper: tuple) -> None:
     combined.write(folder / "sanitized.txt")
     subprocess.run([*compiler(), *CFLAGS, "-g", "-fsanitize=address,undefined",
                     "-fno-sanitize-recover=all", "-o", "va_sanitized", "va_replay.c",
-                    "visalign_step.c", "-lm"], cwd=folder, check=True, capture_output=True)
+                    "visalign_step.c", PARAMS_SOURCE, "-lm"], cwd=folder, check=True,
+                   capture_output=True)
     proc = subprocess.run(["./va_sanitized", "sanitized.txt"], cwd=folder, capture_output=True,
                           text=True, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -216,7 +217,7 @@ def test_other_delay_and_period_replay_exactly(delay: int, dt: float, tmp_path: 
     track(plant, rec, HoldReference(stage, goal), dt=dt, timeout=0.15, relief=True)
     assert _codes(rec.vectors) == PHASES
     folder = export_controller(controller, tmp_path, vectors=rec.vectors)
-    assert f"#define VA_DELAY {delay} " in (folder / "visalign_config.h").read_text()
+    assert f"    .delay = {delay}, " in (folder / PARAMS_SOURCE).read_text()
     build(folder)
     report = _replay(folder, rec.vectors)
     assert report["status"] == 0, report["stderr"]
@@ -240,24 +241,27 @@ def test_numbers_come_from_the_python_modules(paper: tuple,
                                               monkeypatch: pytest.MonkeyPatch) -> None:
     """A module constant of the controller changes the export (nothing is retyped in C)."""
     controller, _, folder = paper
-    header = (folder / "visalign_config.h").read_text()
-    assert f"#define VA_INTEGRAL_LEARN_ERROR {redundant_qp.INTEGRAL_LEARN_ERROR!r} " in header
+    numbers = (folder / PARAMS_SOURCE).read_text()
+    assert f"    .integral_learn_error = {redundant_qp.INTEGRAL_LEARN_ERROR!r}, " in numbers
     monkeypatch.setattr(redundant_qp, "INTEGRAL_LEARN_ERROR", 2.5e-6)
     monkeypatch.setattr(redundant_qp, "STEADY_FORCE_MIN", 1.75)
-    changed = render(controller)["visalign_config.h"]
-    assert "#define VA_INTEGRAL_LEARN_ERROR 2.5e-06 " in changed
-    assert "#define VA_STEADY_FORCE_MIN 1.75 " in changed
-    c_source = (folder / "visalign_step.c").read_text()
-    for value in ("2.5e-06", "1e-06", "0.0005", "3e-07", "330", "0.075"):
-        assert value not in c_source  # the logic carries no set-up number
+    changed = render(controller)
+    assert "    .integral_learn_error = 2.5e-06, " in changed[PARAMS_SOURCE]
+    assert "    .steady_force_min = 1.75, " in changed[PARAMS_SOURCE]
+    for name, text in step_sources().items():  # the step itself carries no set-up number
+        assert changed[name] == text
+        for value in ("2.5e-06", "1e-06", "0.0005", "3e-07", "330", "0.075", "0.15"):
+            assert value not in text, (name, value)
 
 
 def test_generated_code_compiles_without_warnings(paper: tuple) -> None:
     """The step, on its own, under the strict flags: no message from the compiler."""
     _, _, folder = paper
-    proc = subprocess.run([*compiler(), *CFLAGS, "-pedantic", "-c", "visalign_step.c", "-o",
-                           "strict.o"], cwd=folder, capture_output=True, text=True, check=False)
-    assert proc.returncode == 0 and proc.stderr == ""
+    for source in ("visalign_step.c", PARAMS_SOURCE):
+        proc = subprocess.run([*compiler(), *CFLAGS, "-pedantic", "-c", source, "-o",
+                               "strict.o"], cwd=folder, capture_output=True, text=True,
+                              check=False)
+        assert proc.returncode == 0 and proc.stderr == "", source
 
 
 def test_step_uses_no_heap_or_system_calls(paper: tuple) -> None:
@@ -294,8 +298,8 @@ def test_failed_drive_alignments_replay_exactly(tmp_path: Path) -> None:
         assert render(ctrl) == render(controller)
         vectors.extend(recorded)
     folder = export_controller(controller, tmp_path, vectors=vectors)
-    header = (folder / "visalign_config.h").read_text()
-    assert "#define VA_FAILED 1 " in header and "#define VA_POSE_MEAN 1 " in header
+    numbers = (folder / PARAMS_SOURCE).read_text()
+    assert "    .failed = 1, " in numbers and "    .pose_mean = 1, " in numbers
     build(folder)
     report = _replay(folder, vectors)
     assert report["status"] == 0, report["stderr"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from visalign_opt.cli import main
+from visalign_opt.export.build import PARAMS_SOURCE
 from visalign_opt.export.writer import TEMPLATES
 
 
@@ -14,10 +15,10 @@ def test_export_and_check_replays_the_vectors(tmp_path: Path, capsys) -> None:
     assert main(["export-controller", str(folder), "--uncommissioned", "--check"]) == 0
     out = capsys.readouterr().out
     assert "0 mismatches" in out
-    for name in (*TEMPLATES, "visalign_config.h", "visalign_config.inc", "vectors.txt"):
+    for name in (*TEMPLATES, "visalign_config.h", PARAMS_SOURCE, "vectors.txt"):
         assert (folder / name).is_file()
-    header = (folder / "visalign_config.h").read_text()
-    assert "#define VA_PAPER_H 0.15 " in header  # the drawing's stage model
+    numbers = (folder / PARAMS_SOURCE).read_text()
+    assert "    .paper_h = 0.15, " in numbers  # the drawing's stage model
     assert "drawing stage model" in (folder / "vectors.txt").read_text()
 
 
@@ -26,10 +27,9 @@ def test_failed_drive_recipe_exports(tmp_path: Path, capsys) -> None:
     folder = tmp_path / "qp3"
     assert main(["export-controller", str(folder), "--controller", "qp3", "--uncommissioned"]
                 ) == 0
-    header = (folder / "visalign_config.h").read_text()
-    assert "#define VA_FAILED 1 " in header
-    tables = (folder / "visalign_config.inc").read_text()
-    assert "va_force_lo[4] = {-200.0, -200.0, -200.0, 0.0}" in tables
+    numbers = (folder / PARAMS_SOURCE).read_text()
+    assert "    .failed = 1, " in numbers
+    assert "    .force_lo = {-200.0, -200.0, -200.0, 0.0}, " in numbers
 
 
 def test_a_bad_folder_is_refused_in_one_line(tmp_path: Path, capsys) -> None:

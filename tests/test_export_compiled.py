@@ -9,13 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from visalign_opt import Pose2D
+from visalign_opt import Pose2D, paper_stage
+from visalign_opt.control import RedundantQPController
 from visalign_opt.control.reference import HoldReference
 from visalign_opt.exceptions import CompilerNotFound, ControlError, StrokeError
 from visalign_opt.export import CompiledController
 from visalign_opt.export.compiled import compiled_library
-from visalign_opt.export.writer import render
 from visalign_opt.loop.protocols import Controller
+from visalign_opt.params import PlantParams
 from visalign_opt.scenarios import STANDARD_SCENARIOS, align_setup, build_setup, random_scenarios
 
 
@@ -46,14 +47,18 @@ def test_alignment_on_c_matches_python(scenario, recipe: str, cache: Path) -> No
     assert len(on_c.hold.t) == len(python.hold.t)  # the hold ran as long
 
 
-def test_library_is_built_once_per_setup(cache: Path) -> None:
-    """A second controller of the same set-up loads the cached library (no rebuild)."""
-    controller = build_setup(STANDARD_SCENARIOS[0], "qp4").controller
-    library = compiled_library(render(controller), cache)
+def test_one_library_serves_every_setup(cache: Path) -> None:
+    """Commissioned models, the drawing's, a failed drive, no delay: one build, loaded once."""
+    library = compiled_library(None, cache)
     stamp = library.stat().st_mtime_ns
-    CompiledController(controller, cache=cache)
-    assert compiled_library(render(controller), cache) == library
+    setups = [build_setup(STANDARD_SCENARIOS[1], "qp4").controller,
+              build_setup(replace(STANDARD_SCENARIOS[0], commissioned=False), "qp4").controller,
+              build_setup(STANDARD_SCENARIOS[0], "qp3").controller,
+              RedundantQPController(paper_stage(), PlantParams(), 5e-4, delay=0)]
+    for controller in setups:
+        assert CompiledController(controller, cache=cache).library == library
     assert library.stat().st_mtime_ns == stamp
+    assert [p for p in cache.iterdir() if not p.name.startswith(".")] == [library.parent]
 
 
 def test_missing_compiler_is_named_at_first_build(tmp_path: Path,

@@ -11,7 +11,7 @@ import numpy as np
 from visalign_opt import Pose2D
 from visalign_opt.control.reference import HoldReference
 from visalign_opt.export import VectorRecorder, compiler, export_controller
-from visalign_opt.export.build import CFLAGS
+from visalign_opt.export.build import CFLAGS, PARAMS_SOURCE
 from visalign_opt.scenarios import STANDARD_SCENARIOS, TUNING, build_setup
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "cyclic_task.c"
@@ -36,7 +36,8 @@ def test_cyclic_task_reproduces_the_python_hold(tmp_path: Path) -> None:
     folder = export_controller(setup.controller, tmp_path / "qp4")
     binary = tmp_path / "cyclic_task"
     subprocess.run([*compiler(), *CFLAGS, "-I", str(folder), "-o", str(binary), str(EXAMPLE),
-                    str(folder / "visalign_step.c"), "-lm"], check=True, capture_output=True)
+                    str(folder / "visalign_step.c"), str(folder / PARAMS_SOURCE), "-lm"],
+                   check=True, capture_output=True)
     encoders = tmp_path / "encoders.csv"
     encoders.write_text("t,U,V,W,X\n" + "".join(",".join(repr(float(v)) for v in row) + "\n"
                                                 for row in samples))

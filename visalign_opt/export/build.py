@@ -2,7 +2,10 @@
 
 :func:`compiler` finds the compiler (``CC``, else ``cc``, ``gcc`` or ``clang`` on the path);
 :func:`build` compiles the shared library and the test-vector harness with the flags the
-generated code is held to (:data:`CFLAGS`), without needing ``make``.
+generated code is held to (:data:`CFLAGS`), without needing ``make``. The library holds the
+step and, when the folder has them, the set-up's numbers (``visalign_params.c``); without
+them (the step's sources only, as :class:`~visalign_opt.export.CompiledController` builds it)
+it serves any set-up whose ``va_params`` the caller fills.
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ from ..exceptions import CompilerNotFound, InputError, VisalignError
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2")
 LIBRARY = "libvisalign_step.so"
 HARNESS = "va_replay"
+#: the set-up's numbers in an export (``va_default_params``)
+PARAMS_SOURCE = "visalign_params.c"
 
 
 class BuildError(VisalignError):
@@ -54,7 +59,8 @@ def _run(cmd: list[str], folder: Path) -> None:
 def build(folder: str | os.PathLike[str], *, harness: bool = True) -> Path:
     """Compile ``folder``'s step into :data:`LIBRARY` (and the harness); the library's path.
 
-    Any compiler message (a warning too: ``-Werror``) fails the build.
+    Any compiler message (a warning too: ``-Werror``) fails the build. The harness needs
+    the set-up's numbers (:data:`PARAMS_SOURCE`); the library takes them when present.
 
     Raises:
         InputError: ``folder`` is not a folder holding an export.
@@ -65,11 +71,17 @@ def build(folder: str | os.PathLike[str], *, harness: bool = True) -> Path:
     if not (out / "visalign_step.c").is_file():
         raise InputError(f"folder: {out} holds no exported step (visalign_step.c)",
                          name="folder")
+    sources = ["visalign_step.c"]
+    if (out / PARAMS_SOURCE).is_file():
+        sources.append(PARAMS_SOURCE)
+    elif harness:
+        raise InputError(f"folder: {out} holds no set-up's numbers ({PARAMS_SOURCE}) for the "
+                         "harness", name="folder")
     cc = compiler()
-    _run([*cc, *CFLAGS, "-fPIC", "-shared", "-o", LIBRARY, "visalign_step.c", "-lm"], out)
+    _run([*cc, *CFLAGS, "-fPIC", "-shared", "-o", LIBRARY, *sources, "-lm"], out)
     if harness:
-        _run([*cc, *CFLAGS, "-o", HARNESS, "va_replay.c", "visalign_step.c", "-lm"], out)
+        _run([*cc, *CFLAGS, "-o", HARNESS, "va_replay.c", *sources, "-lm"], out)
     return out / LIBRARY
 
 
-__all__ = ["CFLAGS", "HARNESS", "LIBRARY", "BuildError", "build", "compiler"]
+__all__ = ["CFLAGS", "HARNESS", "LIBRARY", "PARAMS_SOURCE", "BuildError", "build", "compiler"]

@@ -1,15 +1,20 @@
 """The loop on C: :class:`CompiledController` runs the exported step through ctypes.
 
 It implements the :class:`~visalign_opt.loop.protocols.Controller` protocol of the
-:class:`~visalign_opt.control.RedundantQPController` it is made from: the set-up is exported
-(:func:`~visalign_opt.export.writer.render`), compiled once into a cache folder named by the
-hash of the generated sources (``$XDG_CACHE_HOME/visalign_opt/cstep``, by default under
-``~/.cache``) and loaded; every ``step`` is one call of ``va_step``.
+:class:`~visalign_opt.control.RedundantQPController` it is made from. The step's sources
+(:func:`~visalign_opt.export.writer.step_sources`) are the same for every set-up: they are
+compiled once into a cache folder named by their hash (``$XDG_CACHE_HOME/visalign_opt/cstep``,
+by default under ``~/.cache``) and loaded once per process; the set-up's numbers
+(:func:`~visalign_opt.export.config.controller_params`) are handed to ``va_init`` as a
+``va_params`` struct (:class:`~visalign_opt.export.params.Params`, filled through ctypes), so
+every machine model, delay, period and drive count runs on the one build. Every ``step`` is
+one call of ``va_step``.
 """
 
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import math
 import os
@@ -25,10 +30,12 @@ from ..control.controllers.relief import Phase
 from ..control.reference import HoldReference, Reference, as_reference
 from ..control.trajectory import Trajectory
 from ..control.trajectory.laws import JerkLaw, QuinticLaw
-from ..exceptions import ControlError, InputError, ParameterError, StrokeError
+from ..exceptions import ControlError, InputError, ParameterError, StrokeError, VisalignError
 from .build import LIBRARY, build
+from .config import controller_params
+from .params import Params, params_struct
 from .vectors import LAW_JERK, LAW_QUINTIC
-from .writer import render
+from .writer import step_sources
 
 _PHASES = {0: Phase.IDLE, 1: Phase.MOVE, 2: Phase.SETTLE, 3: Phase.RELIEF, 4: Phase.DONE}
 #: what each VA_FAULT_* code means (visalign_step.h)
@@ -59,13 +66,17 @@ def cache_root() -> Path:
     return Path(base) / "visalign_opt" / "cstep"
 
 
-def compiled_library(files: dict[str, str], cache: Path | None = None) -> Path:
-    """The shared library of an export (``files``: name → text), built on first use.
+def compiled_library(files: dict[str, str] | None = None, cache: Path | None = None) -> Path:
+    """The shared library of the step's sources (``files``: name → text), built on first use.
+
+    ``files`` defaults to :func:`~visalign_opt.export.writer.step_sources`: the same for
+    every set-up, so one build serves them all (the numbers come at ``va_init``).
 
     Raises:
         CompilerNotFound: no C compiler (only when it is not built yet).
         BuildError: the compiler refused the code.
     """
+    files = step_sources() if files is None else files
     digest = hashlib.sha256()
     for name in sorted(files):
         digest.update(name.encode() + b"\0" + files[name].encode() + b"\0")
@@ -89,11 +100,23 @@ def compiled_library(files: dict[str, str], cache: Path | None = None) -> Path:
     return library
 
 
-def _load(library: Path) -> ctypes.CDLL:
+@functools.lru_cache(maxsize=8)
+def load_library(library: Path) -> ctypes.CDLL:
+    """The built step at ``library``, loaded (once per process) with its signatures.
+
+    Raises:
+        VisalignError: a library whose ``va_params`` is not :class:`Params` (built from
+            other sources than this package's).
+    """
     lib = ctypes.CDLL(str(library))
     ctx, d4, i = ctypes.c_void_p, _DOUBLE_P, ctypes.c_int
     lib.va_ctx_size.restype = ctypes.c_ulong
-    lib.va_init.argtypes = [ctx]
+    lib.va_params_size.restype = ctypes.c_ulong
+    if lib.va_params_size() != ctypes.sizeof(Params):
+        raise VisalignError(f"{library} has a va_params of {lib.va_params_size()} bytes, this "
+                            f"package's has {ctypes.sizeof(Params)}: rebuild the step")
+    lib.va_init.argtypes = [ctx, ctypes.POINTER(Params)]
+    lib.va_init.restype = i
     lib.va_reset_hold.argtypes = [ctx, ctypes.c_double, d4, d4, ctypes.c_double, i]
     lib.va_reset_line.argtypes = [ctx, ctypes.c_double, d4, ctypes.POINTER(_Line),
                                   ctypes.c_double, i]
@@ -105,22 +128,41 @@ def _load(library: Path) -> ctypes.CDLL:
     return lib
 
 
+def init(lib: ctypes.CDLL, ctx: ctypes.c_void_p, params: Params) -> None:
+    """``va_init(ctx, params)`` of the loaded step ``lib``.
+
+    Raises:
+        ParameterError: ``params`` not a :class:`Params`, or one the step refuses (a delay,
+            dither period, period, stage size or flag out of its range).
+    """
+    if not isinstance(params, Params):
+        raise ParameterError(f"params must be a va_params struct (Params), got "
+                             f"{type(params).__name__}", name="params")
+    code = lib.va_init(ctx, ctypes.byref(params))
+    if code != 0:
+        raise ParameterError(f"the C step refused the set-up's numbers (va_init code {code}): "
+                             f"delay {params.delay}, dither period {params.dither_period}, "
+                             f"dt {params.dt}, h {params.paper_h}", name="params")
+
+
 class CompiledController:
     """A :class:`RedundantQPController`'s step compiled to C, behind the same protocol.
 
     Args:
-        controller: the set-up to compile (on the paper stage, four drives or three; its
-            state is not used, only its numbers).
-        cache: the folder for compiled steps (default :func:`cache_root`).
+        controller: the set-up to run (on the paper stage, four drives or three; its state
+            is not used, only its numbers, read by
+            :func:`~visalign_opt.export.config.controller_params` and handed to the step).
+        cache: the folder for the compiled step (default :func:`cache_root`); the step is
+            built there on first use, once for every set-up.
 
     ``last_allocation`` is None (the C step reports its allocation by
     :attr:`allocation_found` and :attr:`allocation_limited`); ``raise_on_fault`` as on the
     Python controller.
 
     Raises:
-        ParameterError: a controller the C step does not cover.
+        ParameterError: a controller the C step does not cover, or numbers the step refuses.
         InputError: a ``cache`` that cannot be written.
-        CompilerNotFound: no C compiler to build the step (on first use of a set-up).
+        CompilerNotFound: no C compiler to build the step (when it is not built yet).
     """
 
     #: raise :class:`ControlError` on a fault instead of commanding the safe stop
@@ -128,12 +170,13 @@ class CompiledController:
 
     def __init__(self, controller: RedundantQPController, *,
                  cache: str | os.PathLike[str] | None = None) -> None:
-        files = render(controller)
+        values = controller_params(controller)
         folder = None if cache is None else output_path(cache, "cache", kind="dir")
-        self._lib = _load(compiled_library(files, folder))
+        self.library = compiled_library(None, folder)
+        self._lib = load_library(self.library)
         self._buffer = ctypes.create_string_buffer(int(self._lib.va_ctx_size()))  # the va_ctx
         self._ctx = ctypes.cast(self._buffer, ctypes.c_void_p)
-        self._lib.va_init(self._ctx)
+        init(self._lib, self._ctx, params_struct(values))
         self.stage = controller.stage
         self.params = controller.params
         self.dt = controller.dt
@@ -288,4 +331,5 @@ def _line(reference: Reference) -> tuple[_Line, tuple[np.ndarray, ...]]:
                          f"{type(law).__name__}", name="reference")
 
 
-__all__ = ["FAULT_MESSAGES", "CompiledController", "cache_root", "compiled_library"]
+__all__ = ["FAULT_MESSAGES", "CompiledController", "cache_root", "compiled_library", "init",
+           "load_library"]

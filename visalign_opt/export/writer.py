@@ -1,10 +1,12 @@
 """Write a controller set-up as a self-contained C99 folder.
 
-:func:`export_controller` writes the documented header ``visalign_step.h``, the step's source
-``visalign_step.c`` (the logic: a port of the Python kernels, kept as templates beside this
-module), the set-up's numbers ``visalign_config.h`` / ``visalign_config.inc`` (read from the
-Python objects by :mod:`.config`), the test-vector harness ``va_replay.c``, a ``Makefile`` and,
-when given, the test vectors ``vectors.txt``.
+:func:`export_controller` writes the step's sources (:func:`step_sources`: the documented
+header ``visalign_step.h`` with the ``va_params`` declaration, the logic ``visalign_step.c``,
+a port of the Python kernels kept as templates beside this module, and the structural
+constants ``visalign_config.h``; the same for every set-up), the set-up's numbers as the
+filled initializer ``va_default_params`` in ``visalign_params.c`` (read from the Python
+objects by :mod:`.config`), the test-vector harness ``va_replay.c``, a ``Makefile`` and, when
+given, the test vectors ``vectors.txt``.
 """
 
 from __future__ import annotations
@@ -14,25 +16,45 @@ from pathlib import Path
 
 from .._validate import output_path
 from ..exceptions import ParameterError
-from .config import config_header, config_tables, controller_numbers
+from .build import PARAMS_SOURCE
+from .config import controller_params, structural_header
+from .params import params_source, struct_declaration
 from .vectors import TestVectors
 
 #: the hand-written C files copied into every export
 TEMPLATES = ("visalign_step.h", "visalign_step.c", "va_replay.c", "Makefile")
 #: where they live in the package
 TEMPLATE_DIR = Path(__file__).parent / "c"
+#: the line of the header template that the ``va_params`` declaration replaces
+PARAMS_MARK = "/* @VA_PARAMS@ */"
+
+
+def step_sources() -> dict[str, str]:
+    """The sources of the step itself (name → text): the same for every set-up.
+
+    The header (with the ``va_params`` declaration made from
+    :data:`~visalign_opt.export.params.FIELDS`), the logic and the structural constants;
+    what the shared library is compiled from.
+    """
+    header = (TEMPLATE_DIR / "visalign_step.h").read_text()
+    if header.count(PARAMS_MARK) != 1:  # the template and this module belong together
+        raise RuntimeError(f"visalign_step.h must hold {PARAMS_MARK} once")
+    return {"visalign_step.h": header.replace(PARAMS_MARK, struct_declaration()),
+            "visalign_step.c": (TEMPLATE_DIR / "visalign_step.c").read_text(),
+            "visalign_config.h": structural_header()}
 
 
 def render(controller: object, title: str = "") -> dict[str, str]:
-    """The export's file names and texts (templates and the set-up's numbers)."""
+    """The export's file names and texts (the step, its harness and the set-up's numbers)."""
     if not isinstance(title, str):
         raise ParameterError(f"title must be a string, got {type(title).__name__}",
                              name="title")
-    numbers = controller_numbers(controller)  # type: ignore[arg-type]
-    title = title or f"{type(controller).__name__}, dt {numbers.scalars['VA_DT']} s"
-    files = {name: (TEMPLATE_DIR / name).read_text() for name in TEMPLATES}
-    files["visalign_config.h"] = config_header(numbers, title)
-    files["visalign_config.inc"] = config_tables(numbers)
+    values = controller_params(controller)  # type: ignore[arg-type]
+    title = title or f"{type(controller).__name__}, dt {values['dt']} s"
+    files = step_sources()
+    for name in TEMPLATES:
+        files.setdefault(name, (TEMPLATE_DIR / name).read_text())
+    files[PARAMS_SOURCE] = params_source(values, title)
     return files
 
 
@@ -46,7 +68,7 @@ def export_controller(controller: object, folder: str | os.PathLike[str], *,
         folder: the output folder.
         vectors: recorded test vectors (:class:`~visalign_opt.export.VectorRecorder`) to
             write as ``vectors.txt`` (``make test`` replays them); none by default.
-        title: one line describing the set-up, written into ``visalign_config.h``.
+        title: one line describing the set-up, written into ``visalign_params.c``.
 
     Returns:
         The folder.
@@ -69,4 +91,5 @@ def export_controller(controller: object, folder: str | os.PathLike[str], *,
     return out
 
 
-__all__ = ["TEMPLATES", "TEMPLATE_DIR", "export_controller", "render"]
+__all__ = ["PARAMS_MARK", "TEMPLATES", "TEMPLATE_DIR", "export_controller",
+           "render", "step_sources"]

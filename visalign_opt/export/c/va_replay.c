@@ -139,11 +139,14 @@ int main(int argc, char **argv)
         return 2;
     }
     if (argc >= 4 && strcmp(argv[2], "--time") == 0) n_time = atol(argv[3]);
-    va_init(&ctx);
+    if (va_init(&ctx, &va_default_params) != 0) {
+        fprintf(stderr, "va_replay: va_init refused the set-up's params (visalign_params.c)\n");
+        return 2;
+    }
     for (i = 0; i < n; i++) {
         const record *r = &recs[i];
         if (r->kind == 'I') {
-            va_init(&ctx);
+            va_init(&ctx, &va_default_params);
         } else if (r->kind != 'S') {
             if (apply_reset(&ctx, r) != 0) resets_failed++;
         } else {
@@ -178,11 +181,11 @@ int main(int argc, char **argv)
         long done = 0, s, best_worst = 0;
         for (s = 0; s < steps; s++) best[s] = -1;
         while (done < n_time) {
-            va_init(&ctx);
+            va_init(&ctx, &va_default_params);
             for (i = 0, s = 0; i < n && done < n_time; i++) {
                 const record *r = &recs[i];
                 if (r->kind == 'I') {
-                    va_init(&ctx);
+                    va_init(&ctx, &va_default_params);
                 } else if (r->kind != 'S') {
                     apply_reset(&ctx, r);
                 } else {

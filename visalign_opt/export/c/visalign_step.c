@@ -5,14 +5,14 @@
  * servo/law.py (servo_step), allocation/_kernels.py (fill, row check, verification),
  * allocation/active_set.py (gi_kernel), allocation/_safe_kernel.py (the safe command),
  * stage/_kernels.py (paper FK, Jacobian, internal mode, task inertia), trajectory/laws.py
- * and trajectory/trajectory.py (the reference).  Every number is in visalign_config.h /
- * visalign_config.inc, written from the Python objects; the tolerances written here are the
- * solver's own numerical guards, as in the Python kernels.
+ * and trajectory/trajectory.py (the reference).  Every number of the set-up is in the
+ * context's va_params (P below: ctx->p, copied at va_init), written from the Python objects;
+ * the tolerances written here are the solver's own numerical guards, as in the Python
+ * kernels.  Only the layouts and buffer sizes of visalign_config.h are compiled in.
  */
 #include <math.h>
 
 #include "visalign_step.h"
-#include "visalign_config.inc"
 
 #define VA_PI 3.14159265358979323846
 #define VA_INF HUGE_VAL
@@ -87,8 +87,9 @@ static void law_eval(const va_ctx *c, double t, double *s, double *sd, double *s
 
 static void ref_at(const va_ctx *c, double t, ref_sample *r)
 {
+    const va_params *P = &c->p;
     int i;
-    double s, sd, sdd, cc, phi, a, phid, h = VA_PAPER_H;
+    double s, sd, sdd, cc, phi, a, phid, h = P->paper_h;
     for (i = 0; i < 3; i++) r->vel[i] = r->acc[i] = 0.0;
     for (i = 0; i < 4; i++) r->qd[i] = 0.0;
     if (c->ref_kind == 0 || t >= c->ref_duration) {
@@ -117,13 +118,13 @@ static void ref_at(const va_ctx *c, double t, ref_sample *r)
 }
 
 /* ---- stage kinematics (stage/_kernels.py) -------------------------------------------- */
-static int paper_forward(const double q[4], double out[3])
+static int paper_forward(const va_params *P, const double q[4], double out[3])
 {
     double cc, arg;
     out[0] = 0.5 * (q[0] - q[2]);
     out[1] = 0.5 * (q[1] - q[3]);
     cc = 0.25 * (q[0] + q[1] + q[2] + q[3]);
-    arg = (1.0 + 2.0 * cc / VA_PAPER_H) / sqrt(2.0);
+    arg = (1.0 + 2.0 * cc / P->paper_h) / sqrt(2.0);
     if (!(-1.0 <= arg && arg <= 1.0)) {
         out[2] = NAN;
         return 1;
@@ -132,18 +133,18 @@ static int paper_forward(const double q[4], double out[3])
     return 0;
 }
 
-static double jacobian_phi(int i, double c, double s)
+static double jacobian_phi(const va_params *P, int i, double c, double s)
 {
-    return c * va_ik_coef[i][VA_IK_BETA] - s * va_ik_coef[i][VA_IK_ALPHA];
+    return c * P->ik_coef[i][VA_IK_BETA] - s * P->ik_coef[i][VA_IK_ALPHA];
 }
 
-static void jacobian(double c, double s, double jac[4][3])
+static void jacobian(const va_params *P, double c, double s, double jac[4][3])
 {
     int i;
     for (i = 0; i < 4; i++) {
-        jac[i][0] = va_ik_coef[i][VA_IK_AX];
-        jac[i][1] = va_ik_coef[i][VA_IK_AY];
-        jac[i][2] = jacobian_phi(i, c, s);
+        jac[i][0] = P->ik_coef[i][VA_IK_AX];
+        jac[i][1] = P->ik_coef[i][VA_IK_AY];
+        jac[i][2] = jacobian_phi(P, i, c, s);
     }
 }
 
@@ -172,13 +173,13 @@ static void null_vector(double jac[4][3], double out[4])
     for (i = 0; i < 4; i++) out[i] *= scale;
 }
 
-static void task_inertia(double jac[4][3], double out[3][3])
+static void task_inertia(const va_params *P, double jac[4][3], double out[3][3])
 {
     int i;
-    double m00 = VA_ALLOC_PLATFORM_MASS, m11 = VA_ALLOC_PLATFORM_MASS;
-    double m22 = VA_ALLOC_PLATFORM_INERTIA, m01 = 0.0, m02 = 0.0, m12 = 0.0;
+    double m00 = P->alloc_platform_mass, m11 = P->alloc_platform_mass;
+    double m22 = P->alloc_platform_inertia, m01 = 0.0, m02 = 0.0, m12 = 0.0;
     for (i = 0; i < 4; i++) {
-        double mc = va_carriage_mass[i];
+        double mc = P->carriage_mass[i];
         m00 += mc * jac[i][0] * jac[i][0];
         m11 += mc * jac[i][1] * jac[i][1];
         m22 += mc * jac[i][2] * jac[i][2];
@@ -195,12 +196,13 @@ static void task_inertia(double jac[4][3], double out[3][3])
 }
 
 /* ---- servo law (servo/law.py servo_step) --------------------------------------------- */
-static void servo_step(double state[3][VA_N_STATE], const double y[3], const double r[3],
-                       const double rd[3], const double rdd[3], int integrate, double out[3])
+static void servo_step(const va_params *P, double state[3][VA_N_STATE], const double y[3],
+                       const double r[3], const double rd[3], const double rdd[3], int integrate,
+                       double out[3])
 {
     int i;
     for (i = 0; i < 3; i++) {
-        const double *k = va_servo_coef[i];
+        const double *k = P->servo_coef[i];
         double *s = state[i];
         double dt = k[VA_COEF_DT], delay = k[VA_COEF_DELAY];
         double innov = y[i] - s[VA_ST_POS];
@@ -237,66 +239,68 @@ static void servo_step(double state[3][VA_N_STATE], const double y[3], const dou
 static double task_kernel(va_ctx *c, const double enc[4], const ref_sample *ref, int integrate,
                           double bleed, int hold_only, int *moved_out)
 {
+    const va_params *P = &c->p;
     int i, j, k, moved = 0;
     double acc[3], jac[4][3], fric[4], mp[3], cs, sn, internal = 0.0;
     for (i = 0; i < 4; i++)
-        if (fabs(enc[i] - c->rest_anchor[i]) > VA_REST_TOL) moved = 1;
+        if (fabs(enc[i] - c->rest_anchor[i]) > P->rest_tol) moved = 1;
     if (moved)
         for (i = 0; i < 4; i++) c->rest_anchor[i] = enc[i];
     for (i = 0; i < 4; i++) {
-        double vel = (enc[i] - c->enc_prev[i]) / VA_TASK_DT;
-        c->vel_filt[i] += VA_TASK_ALPHA * (vel - c->vel_filt[i]);
+        double vel = (enc[i] - c->enc_prev[i]) / P->task_dt;
+        c->vel_filt[i] += P->task_alpha * (vel - c->vel_filt[i]);
         c->enc_prev[i] = enc[i];
         c->qd[i] = c->vel_filt[i];
     }
     for (k = 0; k < 3; k++)
         c->servo[k][VA_ST_INT] = c->int_base[k] + (c->servo[k][VA_ST_INT] - c->int_base[k])
                                  * bleed;
-    servo_step(c->servo, c->pose, ref->pose, ref->vel, ref->acc, integrate, acc);
+    servo_step(P, c->servo, c->pose, ref->pose, ref->vel, ref->acc, integrate, acc);
     if (hold_only)
-        for (k = 0; k < 3; k++) acc[k] = va_servo_coef[k][VA_COEF_KI] * c->servo[k][VA_ST_INT];
+        for (k = 0; k < 3; k++) acc[k] = P->servo_coef[k][VA_COEF_KI] * c->servo[k][VA_ST_INT];
     cs = cos(c->pose[2]);
     sn = sin(c->pose[2]);
     for (i = 0; i < 4; i++) {
-        jac[i][0] = va_ik_coef[i][VA_IK_AX];
-        jac[i][1] = va_ik_coef[i][VA_IK_AY];
-        jac[i][2] = jacobian_phi(i, cs, sn);
+        jac[i][0] = P->ik_coef[i][VA_IK_AX];
+        jac[i][1] = P->ik_coef[i][VA_IK_AY];
+        jac[i][2] = jacobian_phi(P, i, cs, sn);
     }
     for (i = 0; i < 4; i++) {
         double v = ref->qd[i];
-        double ratio = v / VA_TASK_VS; /* squared by a product, as the compiled Python */
-        double level = VA_TASK_FC + (VA_TASK_FS - VA_TASK_FC) * exp(-(ratio * ratio));
-        fric[i] = level * v / (fabs(v) + VA_TASK_VEPS) + VA_TASK_FV * v;
+        double ratio = v / P->task_vs; /* squared by a product, as the compiled Python */
+        double level = P->task_fc + (P->task_fs - P->task_fc) * exp(-(ratio * ratio));
+        fric[i] = level * v / (fabs(v) + P->task_veps) + P->task_fv * v;
     }
-    mp[0] = VA_TASK_MP;
-    mp[1] = VA_TASK_MP;
-    mp[2] = VA_TASK_IP;
+    mp[0] = P->task_mp;
+    mp[1] = P->task_mp;
+    mp[2] = P->task_ip;
     for (k = 0; k < 3; k++) {
         double total = mp[k] * acc[k];
         for (i = 0; i < 4; i++) {
             double jv = 0.0;
             for (j = 0; j < 3; j++) jv += jac[i][j] * acc[j];
-            total += jac[i][k] * (VA_TASK_MC * jv + fric[i]);
+            total += jac[i][k] * (P->task_mc * jv + fric[i]);
         }
         c->wrench[k] = total;
     }
-    for (i = 0; i < 4; i++) internal += fric[i] * va_null0[i];
+    for (i = 0; i < 4; i++) internal += fric[i] * P->null0[i];
     *moved_out = moved;
     return internal;
 }
 
 /* ---- relief phase machine (controllers/relief.py) ------------------------------------ */
-static double decay_frequency(int relieve)
+static double decay_frequency(const va_params *P, int relieve)
 {
-    return relieve ? VA_RELIEF_RELIEF_FREQUENCY : VA_RELIEF_FREQUENCY;
+    return relieve ? P->relief_relief_frequency : P->relief_frequency;
 }
 
 static double decay_time(const va_ctx *c, int relieve)
 {
+    const va_params *P = &c->p;
     double span, frequency, half_periods;
     if (!c->relief_enabled) return 0.0;
-    span = relieve ? VA_RELIEF_RELIEF_DECAY : VA_RELIEF_SETTLE_DECAY;
-    frequency = decay_frequency(relieve);
+    span = relieve ? P->relief_relief_decay : P->relief_settle_decay;
+    frequency = decay_frequency(P, relieve);
     half_periods = dmax(1.0, ceil(2.0 * span * frequency));
     return half_periods / (2.0 * frequency);
 }
@@ -304,6 +308,7 @@ static double decay_time(const va_ctx *c, int relieve)
 static int relief_update(va_ctx *c, double t, int reference_over, int within, int timed_out,
                          int relieve)
 {
+    const va_params *P = &c->p;
     if (c->phase == VA_PHASE_MOVE && reference_over) c->phase = VA_PHASE_SETTLE;
     if (c->phase == VA_PHASE_SETTLE) {
         int held;
@@ -313,21 +318,21 @@ static int relief_update(va_ctx *c, double t, int reference_over, int within, in
             c->within_set = 1;
             c->within_since = t;
         }
-        held = c->within_set && t - c->within_since >= VA_RELIEF_WINDOW;
+        held = c->within_set && t - c->within_since >= P->relief_window;
         if (held || timed_out) {
             c->phase = VA_PHASE_RELIEF;
             c->decay_t0 = t;
             c->decay_sign = 1.0;
-            if (VA_RELIEF_CONTINUOUS) {
-                double half = 0.5 / VA_RELIEF_FREQUENCY;
+            if (P->relief_continuous) {
+                double half = 0.5 / P->relief_frequency;
                 double k = ceil((t - c->t0) / half - 1e-9);
                 c->decay_t0 = c->t0 + k * half;
                 c->decay_sign = fmod(k, 2.0) != 0.0 ? -1.0 : 1.0;
             }
             c->decay = decay_time(c, relieve);
-            c->decay_f = decay_frequency(relieve);
-            c->decay_from = relieve ? VA_RELIEF_RELIEF_AMPLITUDE * VA_RELIEF_SLIP_FORCE
-                                    : VA_RELIEF_AMPLITUDE_N;
+            c->decay_f = decay_frequency(P, relieve);
+            c->decay_from = relieve ? P->relief_relief_amplitude * P->relief_slip_force
+                                    : P->relief_amplitude_n;
         }
     }
     if (c->phase == VA_PHASE_RELIEF && t - c->decay_t0 >= c->decay) c->phase = VA_PHASE_DONE;
@@ -336,25 +341,26 @@ static int relief_update(va_ctx *c, double t, int reference_over, int within, in
 
 static double relief_dither(const va_ctx *c, double t)
 {
+    const va_params *P = &c->p;
     double tau, start, amplitude;
     if (!c->relief_enabled || c->phase == VA_PHASE_IDLE || c->phase == VA_PHASE_MOVE
         || c->phase == VA_PHASE_DONE)
         return 0.0;
     if (c->phase != VA_PHASE_RELIEF || t < c->decay_t0)
-        return VA_RELIEF_AMPLITUDE_N * sin(2.0 * VA_PI * VA_RELIEF_FREQUENCY * (t - c->t0));
+        return P->relief_amplitude_n * sin(2.0 * VA_PI * P->relief_frequency * (t - c->t0));
     tau = t - c->decay_t0;
     start = c->decay_from;
-    amplitude = start * pow(VA_RELIEF_FLOOR_N / start, tau / c->decay);
+    amplitude = start * pow(P->relief_floor_n / start, tau / c->decay);
     return c->decay_sign * amplitude * sin(2.0 * VA_PI * c->decay_f * tau);
 }
 
 /* ---- allocation: fill and check (allocation/_kernels.py) ----------------------------- */
-static double tol_(double value, double bound)
+static double tol_(const va_params *P, double value, double bound)
 {
-    return VA_VERIFY_ATOL + VA_VERIFY_RTOL * dmax(fabs(value), fabs(bound));
+    return P->verify_atol + P->verify_rtol * dmax(fabs(value), fabs(bound));
 }
 
-static int rows_verdict(double G[4][4], double bl[8], double bu[8])
+static int rows_verdict(const va_params *P, double G[4][4], double bl[8], double bu[8])
 {
     int k, i, j, verdict = 0;
     for (k = 0; k < 8; k++) {
@@ -363,10 +369,10 @@ static int rows_verdict(double G[4][4], double bl[8], double bu[8])
             verdict |= REJECT_NONFINITE;
             continue;
         }
-        if (fabs(lo) == VA_INF) lo = lo > 0.0 ? VA_BIG : -VA_BIG;
-        if (fabs(hi) == VA_INF) hi = hi > 0.0 ? VA_BIG : -VA_BIG;
+        if (fabs(lo) == VA_INF) lo = lo > 0.0 ? P->big : -P->big;
+        if (fabs(hi) == VA_INF) hi = hi > 0.0 ? P->big : -P->big;
         if (lo > hi) {
-            if (lo - hi > tol_(lo, hi))
+            if (lo - hi > tol_(P, lo, hi))
                 verdict |= REJECT_CONTRADICTORY;
             else
                 lo = hi = 0.5 * (lo + hi);
@@ -384,7 +390,7 @@ static int rows_verdict(double G[4][4], double bl[8], double bu[8])
         }
         lo = bl[4 + i];
         hi = bu[4 + i];
-        if (reach_lo - hi > tol_(reach_lo, hi) || lo - reach_hi > tol_(lo, reach_hi))
+        if (reach_lo - hi > tol_(P, reach_lo, hi) || lo - reach_hi > tol_(P, lo, reach_hi))
             verdict |= REJECT_UNREACHABLE;
     }
     return verdict;
@@ -393,6 +399,7 @@ static int rows_verdict(double G[4][4], double bl[8], double bu[8])
 static int fill(va_ctx *c, double phi, const double wrench[3], double target, const double q[4],
                 const double qd[4])
 {
+    const va_params *P = &c->p;
     int i, j, k, changed = 0;
     double probe = phi * 0.0 + target * 0.0, cs, sn, w[3], mass[3][3], minv_jt[4][4];
     double m00, m11, m22, m01, m02, m12, c00, c01, c02, c11, c12, c22, det;
@@ -400,7 +407,7 @@ static int fill(va_ctx *c, double phi, const double wrench[3], double target, co
     for (i = 0; i < 4; i++) probe += q[i] * 0.0 + qd[i] * 0.0;
     cs = cos(phi);
     sn = sin(phi);
-    jacobian(cs, sn, c->jac);
+    jacobian(P, cs, sn, c->jac);
     null_vector(c->jac, c->n);
     for (k = 0; k < 3; k++) {
         double col = 0.0;
@@ -410,20 +417,20 @@ static int fill(va_ctx *c, double phi, const double wrench[3], double target, co
     for (i = 0; i < 4; i++) {
         double jw_w = 0.0;
         for (k = 0; k < 3; k++) jw_w += c->jac[i][k] * w[k] * wrench[k];
-        c->c[i] = -2.0 * (jw_w + VA_ALLOC_RHO * target * c->n[i] + VA_ALLOC_EPS * c->u_prev[i]);
+        c->c[i] = -2.0 * (jw_w + P->alloc_rho * target * c->n[i] + P->alloc_eps * c->u_prev[i]);
         probe += c->c[i] * 0.0;
         for (j = 0; j < 4; j++) {
             double acc = 0.0, value;
             for (k = 0; k < 3; k++) acc += c->jac[i][k] * w[k] * c->jac[j][k];
-            value = 2.0 * (acc + VA_ALLOC_RHO * c->n[i] * c->n[j] + (i == j ? VA_ALLOC_EPS : 0.0));
+            value = 2.0 * (acc + P->alloc_rho * c->n[i] * c->n[j] + (i == j ? P->alloc_eps : 0.0));
             probe += value * 0.0;
-            if (fabs(value - c->H[i][j]) > VA_H_TOL) {
+            if (fabs(value - c->H[i][j]) > P->h_tol) {
                 changed |= CHANGED_H;
                 c->H[i][j] = value;
             }
         }
     }
-    task_inertia(c->jac, mass);
+    task_inertia(P, c->jac, mass);
     m00 = mass[0][0];
     m11 = mass[1][1];
     m22 = mass[2][2];
@@ -455,45 +462,45 @@ static int fill(va_ctx *c, double phi, const double wrench[3], double target, co
         for (j = 0; j < 4; j++) {
             double value = minv_jt[3][j] / norm;
             probe += value * 0.0;
-            if (fabs(value - c->G[i][j]) > VA_G_TOL) {
+            if (fabs(value - c->G[i][j]) > P->g_tol) {
                 changed |= CHANGED_G;
                 c->G[i][j] = value;
             }
         }
-        up = VA_ALLOC_ROOM - q[i];
-        down = VA_ALLOC_ROOM + q[i];
-        v_hi = dmin(dmin(sqrt(2.0 * VA_ALLOC_BRAKE * dmax(up, 0.0)), VA_ALLOC_RATE * up),
-                    VA_ALLOC_VLIM);
-        v_lo = -dmin(dmin(sqrt(2.0 * VA_ALLOC_BRAKE * dmax(down, 0.0)), VA_ALLOC_RATE * down),
-                     VA_ALLOC_VLIM);
-        c->bu[4 + i] = (v_hi - qd[i]) / (VA_ALLOC_DT * norm);
-        c->bl[4 + i] = (v_lo - qd[i]) / (VA_ALLOC_DT * norm);
+        up = P->alloc_room - q[i];
+        down = P->alloc_room + q[i];
+        v_hi = dmin(dmin(sqrt(2.0 * P->alloc_brake * dmax(up, 0.0)), P->alloc_rate * up),
+                    P->alloc_vlim);
+        v_lo = -dmin(dmin(sqrt(2.0 * P->alloc_brake * dmax(down, 0.0)), P->alloc_rate * down),
+                     P->alloc_vlim);
+        c->bu[4 + i] = (v_hi - qd[i]) / (P->alloc_dt * norm);
+        c->bl[4 + i] = (v_lo - qd[i]) / (P->alloc_dt * norm);
     }
     if (probe != 0.0) return changed | REJECT_NONFINITE;
-    return changed | rows_verdict(c->G, c->bl, c->bu);
+    return changed | rows_verdict(P, c->G, c->bl, c->bu);
 }
 
 /* ---- verification (allocation/_kernels.py post_kernel) ------------------------------- */
 /* Returns -1 (verified), a violated constraint 0..7, or 8 (non-finite); sets *limited. */
-static int post_check(double u[4], double G[4][4], const double bl[8], const double bu[8],
-                      int *limited)
+static int post_check(const va_params *P, double u[4], double G[4][4], const double bl[8],
+                      const double bu[8], int *limited)
 {
     int i, j, violated = -1, active[8];
     *limited = 0;
     for (i = 0; i < 4; i++)
         if (!finite_(u[i])) return 8;
     for (i = 0; i < 4; i++)
-        if (bl[i] - u[i] > tol_(u[i], bl[i]) || u[i] - bu[i] > tol_(u[i], bu[i])) return i;
+        if (bl[i] - u[i] > tol_(P, u[i], bl[i]) || u[i] - bu[i] > tol_(P, u[i], bu[i])) return i;
     for (i = 0; i < 4; i++) u[i] = dmin(dmax(u[i], bl[i]), bu[i]);
     for (i = 0; i < 4; i++) {
         double row = 0.0, lo, hi;
-        active[i] = (u[i] - bl[i] < VA_ACTIVE_TOL) || (bu[i] - u[i] < VA_ACTIVE_TOL);
+        active[i] = (u[i] - bl[i] < P->active_tol) || (bu[i] - u[i] < P->active_tol);
         for (j = 0; j < 4; j++) row += G[i][j] * u[j];
         lo = bl[4 + i];
         hi = bu[4 + i];
-        active[4 + i] = (row - lo < VA_ACTIVE_TOL) || (hi - row < VA_ACTIVE_TOL);
-        if (violated == -1 && ((lo > -VA_ABSENT && lo - row > tol_(row, lo))
-                               || (hi < VA_ABSENT && row - hi > tol_(row, hi)) || !finite_(row)))
+        active[4 + i] = (row - lo < P->active_tol) || (hi - row < P->active_tol);
+        if (violated == -1 && ((lo > -P->absent && lo - row > tol_(P, row, lo))
+                               || (hi < P->absent && row - hi > tol_(P, row, hi)) || !finite_(row)))
             violated = 4 + i;
     }
     for (i = 0; i < 8; i++) *limited = *limited || (active[i] && bl[i] != bu[i]);
@@ -684,7 +691,8 @@ static int spd_inverse(double H[4][4], double out[4][4])
     return 1;
 }
 
-static int within_(const double x[4], double G[4][4], const double sl[8], const double su[8])
+static int within_(const va_params *P, const double x[4], double G[4][4], const double sl[8],
+                   const double su[8])
 {
     int k, j;
     for (k = 0; k < 8; k++) {
@@ -696,21 +704,21 @@ static int within_(const double x[4], double G[4][4], const double sl[8], const 
             for (j = 0; j < 4; j++) v += G[k - 4][j] * x[j];
         }
         if (!finite_(v)) return 0;
-        if (sl[k] > -VA_ABSENT && sl[k] - v > tol_(v, sl[k])) return 0;
-        if (su[k] < VA_ABSENT && v - su[k] > tol_(v, su[k])) return 0;
+        if (sl[k] > -P->absent && sl[k] - v > tol_(P, v, sl[k])) return 0;
+        if (su[k] < P->absent && v - su[k] > tol_(P, v, su[k])) return 0;
     }
     return 1;
 }
 
-static int safe_command(double H[4][4], const double c[4], double G[4][4], const double bl[8],
-                        const double bu[8], int first, double x[4])
+static int safe_command(const va_params *P, double H[4][4], const double c[4], double G[4][4],
+                        const double bl[8], const double bu[8], int first, double x[4])
 {
     double hinv[4][4], h1[4][4], c1[4], sl[8], su[8];
     static const double zeros[4] = {0.0, 0.0, 0.0, 0.0};
     int i, j, k;
     if (first <= SAFE_EXACT) {
-        if (spd_inverse(H, hinv) && gi_kernel(hinv, c, G, bl, bu, x, VA_SAFE_TOL) == GI_OPTIMAL
-            && within_(x, G, bl, bu)) {
+        if (spd_inverse(H, hinv) && gi_kernel(hinv, c, G, bl, bu, x, P->safe_tol) == GI_OPTIMAL
+            && within_(P, x, G, bl, bu)) {
             for (k = 0; k < 4; k++) x[k] = dmin(dmax(x[k], bl[k]), bu[k]);
             return SAFE_EXACT;
         }
@@ -718,8 +726,8 @@ static int safe_command(double H[4][4], const double c[4], double G[4][4], const
     }
     if (first <= SAFE_BRAKING) {
         for (i = 0; i < 4; i++) {
-            c1[i] = VA_SAFE_TRACKING_WEIGHT * c[i];
-            for (j = 0; j < 4; j++) h1[i][j] = VA_SAFE_TRACKING_WEIGHT * H[i][j];
+            c1[i] = P->safe_tracking_weight * c[i];
+            for (j = 0; j < 4; j++) h1[i][j] = P->safe_tracking_weight * H[i][j];
         }
         for (k = 0; k < 4; k++) {
             sl[k] = bl[k];
@@ -749,8 +757,8 @@ static int safe_command(double H[4][4], const double c[4], double G[4][4], const
             sl[4 + i] = new_lo;
             su[4 + i] = new_hi;
         }
-        if (spd_inverse(h1, hinv) && gi_kernel(hinv, c1, G, sl, su, x, VA_SAFE_TOL) == GI_OPTIMAL
-            && within_(x, G, sl, su)) {
+        if (spd_inverse(h1, hinv) && gi_kernel(hinv, c1, G, sl, su, x, P->safe_tol) == GI_OPTIMAL
+            && within_(P, x, G, sl, su)) {
             for (k = 0; k < 4; k++) x[k] = dmin(dmax(x[k], bl[k]), bu[k]);
             return SAFE_BRAKING;
         }
@@ -763,6 +771,7 @@ static int safe_command(double H[4][4], const double c[4], double G[4][4], const
 static void allocate(va_ctx *c, double phi, const double wrench[3], double target,
                      const double q[4], const double qd[4])
 {
+    const va_params *P = &c->p;
     int code = fill(c, phi, wrench, target, q, qd), first, limited, k;
     double u[4];
     if (code & CHANGED_H) c->hinv_stale = 1;
@@ -772,8 +781,8 @@ static void allocate(va_ctx *c, double phi, const double wrench[3], double targe
     } else {
         int flag = GI_NO_PROGRESS;
         if (c->hinv_stale && spd_inverse(c->H, c->hinv)) c->hinv_stale = 0;
-        if (!c->hinv_stale) flag = gi_kernel(c->hinv, c->c, c->G, c->bl, c->bu, u, VA_GI_TOL);
-        if (flag == GI_OPTIMAL && post_check(u, c->G, c->bl, c->bu, &limited) == -1) {
+        if (!c->hinv_stale) flag = gi_kernel(c->hinv, c->c, c->G, c->bl, c->bu, u, P->gi_tol);
+        if (flag == GI_OPTIMAL && post_check(P, u, c->G, c->bl, c->bu, &limited) == -1) {
             for (k = 0; k < 4; k++) c->u[k] = c->u_prev[k] = u[k];
             c->alloc_found = 1;
             c->alloc_limited = limited;
@@ -783,34 +792,45 @@ static void allocate(va_ctx *c, double phi, const double wrench[3], double targe
         c->hinv_stale = 1; /* the backend failed: it starts afresh (as the Python reset) */
         first = SAFE_EXACT;
     }
-    c->alloc_safe_stage = safe_command(c->H, c->c, c->G, c->bl, c->bu, first, u);
-    post_check(u, c->G, c->bl, c->bu, &limited);
+    c->alloc_safe_stage = safe_command(P, c->H, c->c, c->G, c->bl, c->bu, first, u);
+    post_check(P, u, c->G, c->bl, c->bu, &limited);
     for (k = 0; k < 4; k++) c->u[k] = c->u_prev[k] = u[k];
     c->alloc_found = 0;
     c->alloc_limited = limited;
 }
 
 /* ---- the controller ------------------------------------------------------------------ */
-void va_init(va_ctx *ctx)
+/* The params that size a buffer or choose a branch, within what the code was built for. */
+static int params_usable(const va_params *P)
 {
+    return P->delay >= 0 && P->dither_period >= 1 && P->dither_period <= VA_MAX_DITHER_PERIOD
+           && P->learn_periods >= 0 && P->dt > 0.0 && P->paper_h > 0.0
+           && (P->failed == 0 || P->failed == 1) && (P->pose_mean == 0 || P->pose_mean == 1);
+}
+
+int va_init(va_ctx *ctx, const va_params *params)
+{
+    const va_params *P = &ctx->p;
     int i;
     unsigned char *p = (unsigned char *)ctx;
     unsigned long n;
     double bl[8], bu[8];
     static const double zeros[4] = {0.0, 0.0, 0.0, 0.0};
+    if (params == 0 || !params_usable(params)) return VA_ERROR_ARGUMENT;
     for (n = 0; n < sizeof(*ctx); n++) p[n] = 0;
+    ctx->p = *params;
     ctx->phase = VA_PHASE_IDLE;
-    ctx->relief_enabled = VA_RELIEF_ENABLED;
-    ctx->tolerance = VA_SETTLE_TOLERANCE;
+    ctx->relief_enabled = P->relief_enabled;
+    ctx->tolerance = P->settle_tolerance;
     ctx->hinv_stale = 1;
     ctx->decay_sign = 1.0;
-    ctx->decay_f = VA_RELIEF_FREQUENCY;
-    ctx->decay_from = VA_RELIEF_AMPLITUDE_N;
+    ctx->decay_f = P->relief_frequency;
+    ctx->decay_from = P->relief_amplitude_n;
     for (i = 0; i < 4; i++) {
-        ctx->bl[i] = va_force_lo[i];
-        ctx->bu[i] = va_force_hi[i];
-        ctx->bl[4 + i] = -VA_BIG;
-        ctx->bu[4 + i] = VA_BIG;
+        ctx->bl[i] = P->force_lo[i];
+        ctx->bu[i] = P->force_hi[i];
+        ctx->bl[4 + i] = -P->big;
+        ctx->bu[4 + i] = P->big;
     }
     /* the QP data at home, as the Python allocator's construction leaves it (its warm-up
        fill): H and G are rewritten per step only where they moved beyond H_TOL / G_TOL, so
@@ -824,34 +844,36 @@ void va_init(va_ctx *ctx)
         ctx->bl[i] = bl[i];
         ctx->bu[i] = bu[i];
     }
+    return 0;
 }
 
 static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4],
                  double settle_tolerance, int relief)
 {
+    const va_params *P = &c->p;
     int i, k;
     double pose[3];
     if (!finite_(t) || relief < -1 || relief > 1) return VA_ERROR_ARGUMENT;
     for (i = 0; i < 4; i++)
         if (!finite_(enc[i]) || !finite_(q_end[i])) return VA_ERROR_ARGUMENT;
     for (i = 0; i < 4; i++)
-        if (fabs(q_end[i]) - VA_USABLE_STROKE > 0.0) return VA_ERROR_STROKE;
-    if (paper_forward(enc, pose) != 0) return VA_ERROR_ARGUMENT;
+        if (fabs(q_end[i]) - P->usable_stroke > 0.0) return VA_ERROR_STROKE;
+    if (paper_forward(P, enc, pose) != 0) return VA_ERROR_ARGUMENT;
     for (k = 0; k < 3; k++) c->pose[k] = pose[k];
     c->t0 = t;
     c->at_rest = 0;
     for (i = 0; i < 4; i++) c->u[i] = 0.0;
     c->fault = 0;
-    c->tolerance = (settle_tolerance >= 0.0) ? dmax(VA_SETTLE_TOLERANCE, settle_tolerance)
-                                             : VA_SETTLE_TOLERANCE;
-    c->relieve = (relief < 0 ? VA_RELIEF : relief) && !VA_FAILED;
-    if (VA_POSE_MEAN) { /* the failed-drive dither: off in a hold with relief */
-        c->relief_enabled = !(relief < 0 ? VA_RELIEF : relief);
+    c->tolerance = (settle_tolerance >= 0.0) ? dmax(P->settle_tolerance, settle_tolerance)
+                                             : P->settle_tolerance;
+    c->relieve = (relief < 0 ? P->relief : relief) && !P->failed;
+    if (P->pose_mean) { /* the failed-drive dither: off in a hold with relief */
+        c->relief_enabled = !(relief < 0 ? P->relief : relief);
         c->pose_count = 0;
         c->pose_next = 0;
     }
-    /* a learned force below VA_MOVE_FORCE_MAX lasted for its move (MOVE_FORCE_MAX) */
-    if (c->started && c->learned && learned_force(c) < VA_MOVE_FORCE_MAX)
+    /* a learned force below P->move_force_max lasted for its move (MOVE_FORCE_MAX) */
+    if (c->started && c->learned && learned_force(c) < P->move_force_max)
         for (k = 0; k < 3; k++) c->servo[k][VA_ST_INT] = c->int_base[k];
     for (k = 0; k < 3; k++) {
         if (!c->started) {
@@ -873,7 +895,7 @@ static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4]
     c->after_move = 0;
     c->learned = 0;
     for (k = 0; k < 3; k++) c->int_base[k] = c->servo[k][VA_ST_INT];
-    c->internal_command = VA_PRELOAD;
+    c->internal_command = P->preload;
     c->have_reference = 1;
     return 0;
 }
@@ -881,6 +903,7 @@ static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4]
 int va_reset_hold(va_ctx *ctx, double t, const double enc[4], const double pose[3],
                   double settle_tolerance, int relief)
 {
+    const va_params *P = &ctx->p;
     double q[4], cs, sn;
     int i, code;
     for (i = 0; i < 3; i++)
@@ -888,9 +911,9 @@ int va_reset_hold(va_ctx *ctx, double t, const double enc[4], const double pose[
     cs = cos(pose[2]);
     sn = sin(pose[2]);
     for (i = 0; i < 4; i++)
-        q[i] = (va_ik_coef[i][VA_IK_AX] * pose[0] + va_ik_coef[i][VA_IK_AY] * pose[1]
-                + va_ik_coef[i][VA_IK_ALPHA] * cs + va_ik_coef[i][VA_IK_BETA] * sn)
-               - va_ik_coef[i][VA_IK_K];
+        q[i] = (P->ik_coef[i][VA_IK_AX] * pose[0] + P->ik_coef[i][VA_IK_AY] * pose[1]
+                + P->ik_coef[i][VA_IK_ALPHA] * cs + P->ik_coef[i][VA_IK_BETA] * sn)
+               - P->ik_coef[i][VA_IK_K];
     code = begin(ctx, t, enc, q, settle_tolerance, relief);
     if (code) return code;
     ctx->ref_kind = 0;
@@ -899,16 +922,17 @@ int va_reset_hold(va_ctx *ctx, double t, const double enc[4], const double pose[
     return 0;
 }
 
-static void z_of_pose(const double pose[3], double z[3])
+static void z_of_pose(const va_params *P, const double pose[3], double z[3])
 {
     z[0] = pose[0];
     z[1] = pose[1];
-    z[2] = 0.5 * VA_PAPER_H * (cos(pose[2]) + sin(pose[2]) - 1.0);
+    z[2] = 0.5 * P->paper_h * (cos(pose[2]) + sin(pose[2]) - 1.0);
 }
 
 int va_reset_line(va_ctx *ctx, double t, const double enc[4], const va_line *line,
                   double settle_tolerance, int relief)
 {
+    const va_params *P = &ctx->p;
     int i, code, n = line->n_segments;
     double z1[3];
     if (!(line->duration >= 0.0) || !finite_(line->duration)) return VA_ERROR_ARGUMENT;
@@ -946,50 +970,54 @@ int va_reset_line(va_ctx *ctx, double t, const double enc[4], const va_line *lin
         ctx->ref_start[i] = line->start[i];
         ctx->ref_goal[i] = ctx->goal[i] = line->goal[i];
     }
-    z_of_pose(line->start, ctx->ref_z0);
-    z_of_pose(line->goal, z1);
+    z_of_pose(P, line->start, ctx->ref_z0);
+    z_of_pose(P, line->goal, z1);
     for (i = 0; i < 3; i++) ctx->ref_dz[i] = z1[i] - ctx->ref_z0[i];
     return 0;
 }
 
 static int check_encoders(va_ctx *c, double t, const double enc[4])
 {
+    const va_params *P = &c->p;
     int i;
     double closure = 0.0;
     for (i = 0; i < 4; i++)
         if (!finite_(enc[i])) return VA_FAULT_ENCODER_NONFINITE;
     if (!finite_(t)) return VA_FAULT_TIME_NONFINITE;
     for (i = 0; i < 4; i++)
-        if (fabs(enc[i]) > VA_READING_LIMIT) return VA_FAULT_ENCODER_RANGE;
-    for (i = 0; i < 4; i++) closure += va_closure_mode[i] * enc[i];
-    if (fabs(closure) > VA_CLOSURE_LIMIT) return VA_FAULT_ENCODER_CLOSURE;
+        if (fabs(enc[i]) > P->reading_limit) return VA_FAULT_ENCODER_RANGE;
+    for (i = 0; i < 4; i++) closure += P->closure_mode[i] * enc[i];
+    if (fabs(closure) > P->closure_limit) return VA_FAULT_ENCODER_CLOSURE;
     (void)c;
     return 0;
 }
 
 static double pose_error(const va_ctx *c, const double p[3])
 {
+    const va_params *P = &c->p;
     const double *g = c->goal;
-    return dmax(dmax(fabs(g[0] - p[0]), fabs(g[1] - p[1])), fabs(g[2] - p[2]) * VA_PHI_ARM);
+    return dmax(dmax(fabs(g[0] - p[0]), fabs(g[1] - p[1])), fabs(g[2] - p[2]) * P->phi_arm);
 }
 
 static double learned_force(const va_ctx *c)
 {
+    const va_params *P = &c->p;
     int k;
     double worst = 0.0;
     for (k = 0; k < 3; k++) {
-        double held = (va_servo_coef[k][VA_COEF_KI] * (c->servo[k][VA_ST_INT] - c->int_base[k])
-                       * va_force_scale[k]);
+        double held = (P->servo_coef[k][VA_COEF_KI] * (c->servo[k][VA_ST_INT] - c->int_base[k])
+                       * P->force_scale[k]);
         worst = dmax(worst, fabs(held));
     }
     return worst;
 }
 
-/* The mean of the last VA_DITHER_PERIOD poses (relief.py PeriodMean.add): a dither of that
+/* The mean of the last P->dither_period poses (relief.py PeriodMean.add): a dither of that
  * period cancels; until the buffer is full, the latest pose. */
 static void pose_mean(va_ctx *c, const double pose[3], double out[3])
 {
-    int n = VA_DITHER_PERIOD, slot = c->pose_next, i, k;
+    const va_params *P = &c->p;
+    int n = P->dither_period, slot = c->pose_next, i, k;
     for (k = 0; k < 3; k++) c->pose_buf[slot][k] = pose[k];
     c->pose_next = (slot + 1) % n;
     if (c->pose_count < n) c->pose_count += 1;
@@ -1004,6 +1032,7 @@ static void pose_mean(va_ctx *c, const double pose[3], double out[3])
 
 int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
 {
+    const va_params *P = &ctx->p;
     int i, fault, phase, hold_only, learning, integrate, releasing, unsaturated, moved;
     double tau, error, target, fric_internal, judged[3];
     ref_sample ref;
@@ -1013,7 +1042,7 @@ int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
     }
     if (!ctx->fault) {
         fault = check_encoders(ctx, t, enc);
-        if (!fault && paper_forward(enc, ctx->pose) != 0) fault = VA_FAULT_KINEMATICS;
+        if (!fault && paper_forward(P, enc, ctx->pose) != 0) fault = VA_FAULT_KINEMATICS;
         if (fault) {
             ctx->fault = fault;
             for (i = 0; i < 4; i++) ctx->u[i] = 0.0;
@@ -1024,35 +1053,35 @@ int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
         return ctx->fault;
     }
     tau = t - ctx->t0;
-    ref_at(ctx, tau + VA_DELAY * VA_DT, &ref);
-    if (VA_POSE_MEAN)
+    ref_at(ctx, tau + P->delay * P->dt, &ref);
+    if (P->pose_mean)
         pose_mean(ctx, ctx->pose, judged);
     else
         for (i = 0; i < 3; i++) judged[i] = ctx->pose[i];
     error = pose_error(ctx, judged);
     phase = relief_update(ctx, t, tau >= ctx->ref_duration, error <= ctx->tolerance,
-                          tau >= ctx->ref_duration + VA_SETTLE_MAX, ctx->relieve);
+                          tau >= ctx->ref_duration + P->settle_max, ctx->relieve);
     /* (counted only as far as the comparison needs: no overflow in a hold of days) */
-    if (phase != VA_PHASE_MOVE && ctx->after_move <= VA_LEARN_PERIODS) ctx->after_move += 1;
-    hold_only = phase == VA_PHASE_RELIEF && ctx->relieve && error <= VA_RELIEF_DEADBAND;
-    learning = (phase == VA_PHASE_SETTLE && error > VA_INTEGRAL_LEARN_ERROR
-                && ctx->after_move > VA_LEARN_PERIODS);
+    if (phase != VA_PHASE_MOVE && ctx->after_move <= P->learn_periods) ctx->after_move += 1;
+    hold_only = phase == VA_PHASE_RELIEF && ctx->relieve && error <= P->relief_deadband;
+    learning = (phase == VA_PHASE_SETTLE && error > P->integral_learn_error
+                && ctx->after_move > P->learn_periods);
     ctx->learned = ctx->learned || learning;
     unsaturated = !ctx->have_allocation || (ctx->alloc_found && !ctx->alloc_limited);
-    integrate = (VA_INTEGRAL && unsaturated && !hold_only
+    integrate = (P->integral && unsaturated && !hold_only
                  && (phase == VA_PHASE_MOVE || learning));
     releasing = phase != VA_PHASE_MOVE
-                && !(ctx->learned && (learning || learned_force(ctx) >= VA_STEADY_FORCE_MIN));
-    fric_internal = task_kernel(ctx, enc, &ref, integrate, releasing ? VA_BLEED : 1.0,
+                && !(ctx->learned && (learning || learned_force(ctx) >= P->steady_force_min));
+    fric_internal = task_kernel(ctx, enc, &ref, integrate, releasing ? P->bleed : 1.0,
                                 hold_only, &moved);
     if (moved) ctx->rest_since = t;
-    ctx->at_rest = t - ctx->rest_since >= VA_REST_WINDOW;
-    if (!VA_POSE_MEAN) {
-        target = VA_PRELOAD + fric_internal + relief_dither(ctx, t);
+    ctx->at_rest = t - ctx->rest_since >= P->rest_window;
+    if (!P->pose_mean) {
+        target = P->preload + fric_internal + relief_dither(ctx, t);
     } else { /* a failed drive: the dither rotates the platform */
         double dither = relief_dither(ctx, t);
-        target = VA_PRELOAD + fric_internal;
-        for (i = 0; i < 3; i++) ctx->wrench[i] += dither * va_dither_wrench[i];
+        target = P->preload + fric_internal;
+        for (i = 0; i < 3; i++) ctx->wrench[i] += dither * P->dither_wrench[i];
     }
     ctx->internal_command = target;
     allocate(ctx, ctx->pose[2], ctx->wrench, target, enc, ctx->qd);
@@ -1066,6 +1095,8 @@ int va_finished(const va_ctx *ctx)
 }
 
 unsigned long va_ctx_size(void) { return (unsigned long)sizeof(va_ctx); }
+
+unsigned long va_params_size(void) { return (unsigned long)sizeof(va_params); }
 
 int va_phase(const va_ctx *ctx) { return ctx->phase; }
 

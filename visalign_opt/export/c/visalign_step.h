@@ -7,23 +7,27 @@
  * relief phase machine, and the per-step allocation QP (4 motor forces; force bounds, stroke
  * rows) solved by a Goldfarb-Idnani dual active set with fixed iteration bounds, with the
  * safe command (exact, braking, zero) when no verified solution exists.  With a failed
- * drive (VA_FAILED: its force bounds are [0, 0]) the same QP runs the stage on three, and the
+ * drive (failed: its force bounds are [0, 0]) the same QP runs the stage on three, and the
  * dither rotates the platform instead (the settle then judges the pose averaged over one
- * dither period of VA_DITHER_PERIOD control periods).
+ * dither period of dither_period control periods).
  *
  * Real-time rules: no heap (the caller owns one va_ctx, e.g. a static), no system calls,
- * every loop has a fixed bound, only <math.h>.  The numbers of one controller set-up are in
- * visalign_config.h, written by the exporter from the Python objects.
+ * every loop has a fixed bound, only <math.h>.  The numbers of one controller set-up (the
+ * machine model, the servo design, the allocation, the period and delay, the drives) are a
+ * va_params block handed to va_init and copied into the context: one build of this code
+ * serves every set-up.  An export's visalign_params.c holds its set-up's block,
+ * va_default_params, written by the exporter from the Python objects; visalign_config.h holds
+ * only the layouts and buffer sizes the code is shaped by.
  *
  * Units: SI throughout.  Time t [s] (any origin, increasing by one period per call),
  * encoders (U, V, W, X) [m], poses (x [m], y [m], phi [rad]), forces [N].
  *
- * Cyclic use, once per period dt (VA_DT):
+ * Cyclic use, once per period dt (params.dt):
  *     static va_ctx ctx;                     -- once
- *     va_init(&ctx);                         -- once
+ *     va_init(&ctx, &va_default_params);     -- once (or any filled va_params)
  *     va_reset_line(&ctx, t, enc, &line, -1.0, -1);   -- at the start of each move
  *     code = va_step(&ctx, t, enc, forces);  -- every period: forces act from the next
- *                                               period on (VA_DELAY periods of delay)
+ *                                               period on (params.delay periods of delay)
  *     va_finished(&ctx)                      -- move over, settled, at rest
  */
 #ifndef VISALIGN_STEP_H
@@ -46,14 +50,25 @@ extern "C" {
 #define VA_FAULT_ENCODER_NONFINITE 16 /* an encoder reading is NaN or infinite */
 #define VA_FAULT_TIME_NONFINITE 17    /* t is NaN or infinite */
 #define VA_FAULT_ENCODER_RANGE 18     /* a reading beyond the stroke and its end stops */
-#define VA_FAULT_ENCODER_CLOSURE 19   /* closure residual |n'q| beyond VA_CLOSURE_LIMIT
+#define VA_FAULT_ENCODER_CLOSURE 19   /* closure residual |n'q| beyond closure_limit
                                          (a slipped or broken encoder) */
 #define VA_FAULT_KINEMATICS 20        /* readings that imply no real platform rotation */
 /* usage errors (nothing computed; forces_out is zero) */
 #define VA_ERROR_NOT_RESET 32  /* va_step before any reset */
 #define VA_ERROR_ARGUMENT 33   /* a reset with a NaN, a bad law, too many segments or
-                                  readings that imply no real platform rotation */
-#define VA_ERROR_STROKE 34     /* a reference that ends beyond VA_USABLE_STROKE */
+                                  readings that imply no real platform rotation; va_init
+                                  with params the code was not built for */
+#define VA_ERROR_STROKE 34     /* a reference that ends beyond usable_stroke */
+
+/* -- the set-up's numbers ----------------------------------------------------------------- */
+/* SI units as marked; flags are 0 or 1.  Filled by the exporter (va_default_params of an
+ * export's visalign_params.c) or, from Python, by visalign_opt.export.CompiledController,
+ * both from the one field list of visalign_opt/export/params.py.  va_init refuses a block
+ * whose delay, dither_period (1..VA_MAX_DITHER_PERIOD), dt, paper_h or flags are out of range. */
+/* @VA_PARAMS@ */
+
+/* the set-up an export was written for (its visalign_params.c) */
+extern const va_params va_default_params;
 
 /* -- the time law of a line reference ---------------------------------------------------- */
 #define VA_LAW_QUINTIC 0 /* s = 10 tau^3 - 15 tau^4 + 6 tau^5, tau = t / duration */
@@ -79,6 +94,7 @@ typedef struct {
 /* The controller's state: allocate one (static storage is fine); fields are read-only for
  * the caller (phase, fault, at_rest, the last allocation's flags). */
 typedef struct {
+    va_params p; /* the set-up's numbers (a copy of va_init's) */
     /* reference */
     int have_reference, ref_kind; /* ref_kind 0: hold, 1: line */
     double ref_start[3], ref_goal[3], ref_q0[4], ref_dq[4], ref_z0[3], ref_dz[3];
@@ -98,8 +114,8 @@ typedef struct {
     double internal_command; /* the internal-force target of the last step [N] */
     /* relief phase machine; with a failed drive, the poses of one dither period */
     int phase, within_set, relief_enabled;
-    int pose_count, pose_next; /* poses stored (at most VA_DITHER_PERIOD), next slot */
-    double pose_buf[VA_DITHER_PERIOD][3];
+    int pose_count, pose_next; /* poses stored (at most p.dither_period), next slot */
+    double pose_buf[VA_MAX_DITHER_PERIOD][3];
     double within_since, decay_t0, decay, decay_f, decay_from, decay_sign;
     /* allocation */
     double H[4][4], c[4], G[4][4], bl[8], bu[8], jac[4][3], n[4], hinv[4][4];
@@ -108,14 +124,15 @@ typedef struct {
     int have_allocation, alloc_found, alloc_limited, alloc_safe_stage;
 } va_ctx;
 
-/* Once, before anything else: the controller as built (no move, no fault). */
-void va_init(va_ctx *ctx);
+/* Once, before anything else: the controller of the set-up params (copied; no move, no
+ * fault).  Returns 0, or VA_ERROR_ARGUMENT for params out of range (ctx untouched then). */
+int va_init(va_ctx *ctx, const va_params *params);
 
 /* Start a move at time t [s] from the readings enc [m] (bumpless: the servo's integrators,
  * filter and last command carry over; the observer restarts at the measured pose).
  * settle_tolerance [m]: the move counts settled within this error (never tighter than
- * VA_SETTLE_TOLERANCE; negative or NaN: VA_SETTLE_TOLERANCE).  relief: 1 the move ends with
- * the relief proper (the hold after alignment), 0 not, -1 the set-up's default (VA_RELIEF).
+ * params.settle_tolerance; negative or NaN: that).  relief: 1 the move ends with the relief
+ * proper (the hold after alignment), 0 not, -1 the set-up's default (params.relief).
  * Returns 0, VA_ERROR_ARGUMENT or VA_ERROR_STROKE (nothing changed then). */
 int va_reset_hold(va_ctx *ctx, double t, const double enc[4], const double pose[3],
                   double settle_tolerance, int relief);
@@ -132,6 +149,7 @@ int va_finished(const va_ctx *ctx);
 
 /* For bindings from other languages (the fields above, read through functions). */
 unsigned long va_ctx_size(void);          /* sizeof(va_ctx) [bytes] */
+unsigned long va_params_size(void);       /* sizeof(va_params) [bytes] */
 int va_phase(const va_ctx *ctx);          /* VA_PHASE_* */
 int va_fault(const va_ctx *ctx);          /* 0 or VA_FAULT_* */
 /* The last step's allocation: found (1: a verified QP solution, 0: the safe command was
