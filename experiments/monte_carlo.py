@@ -27,11 +27,55 @@ from visalign_opt._cli_errors import (
 from visalign_opt.export.recipes import SUFFIX, sweep_task_on
 from visalign_opt.metrics import summarise
 from visalign_opt.reporting import is_fast, markdown_table, write_json
-from visalign_opt.scenarios import CONTROLLERS, random_scenarios, sweep_task
+from visalign_opt.scenarios import CONTROLLERS, random_scenarios
 from visalign_opt.sweep import run_sweep, write_parquet
 
 #: the QP recipes on the C step (visalign_opt.export.recipes)
 ON_C = ("qp4" + SUFFIX, "qp3" + SUFFIX)
+#: what must agree between a recipe's row on Python and on the C step, world by world
+SAME_OUTCOME = ("success", "reason", "cycles", "true_within_tolerance")
+
+
+def _compute(rows: list[dict], controllers: list[str]) -> list[dict]:
+    """Per controller: the summed wall time of its runs in their workers (``task_s``) [s].
+
+    Rows resumed from a results file written before ``task_s`` existed are not counted.
+    """
+    out = []
+    for name in controllers:
+        times = [r["task_s"] for r in rows if r["controller"] == name and "task_s" in r]
+        out.append({"controller": name, "timed_runs": len(times), "compute_s": sum(times),
+                    "per_run_s": sum(times) / len(times) if times else None})
+    return out
+
+
+def _c_vs_python(rows: list[dict], controllers: list[str]) -> list[dict]:
+    """Each recipe run on Python and on C (``qp4`` and ``qp4-c``): the rows world by world.
+
+    Same outcome: :data:`SAME_OUTCOME` equal; the true residual's difference in x, y [nm]
+    and phi [nrad]; the speed-up of the summed run times (Python / C).
+    """
+    out = []
+    for name in controllers:
+        if name + SUFFIX not in controllers:
+            continue
+        py = {r["scenario"]: r for r in rows if r["controller"] == name}
+        on_c = {r["scenario"]: r for r in rows if r["controller"] == name + SUFFIX}
+        worlds = sorted(set(py) & set(on_c))
+        same = [w for w in worlds if all(py[w].get(k) == on_c[w].get(k) for k in SAME_OUTCOME)]
+        diff = [max(abs(py[w]["residual_x_um"] - on_c[w]["residual_x_um"]),
+                    abs(py[w]["residual_y_um"] - on_c[w]["residual_y_um"]),
+                    abs(py[w]["residual_phi_urad"] - on_c[w]["residual_phi_urad"])) * 1e3
+                for w in worlds]
+        timed = [w for w in worlds if "task_s" in py[w] and "task_s" in on_c[w]]
+        t_py = sum(py[w]["task_s"] for w in timed)
+        t_c = sum(on_c[w]["task_s"] for w in timed)
+        out.append({"recipe": name, "worlds": len(worlds), "same_outcome": len(same),
+                    "max_residual_diff_nm": max(diff) if diff else None,
+                    "within_1nm": sum(d <= 1.0 for d in diff),
+                    "python_s": t_py, "c_s": t_c,
+                    "speedup": t_py / t_c if t_c > 0 else None})
+    return out
 
 
 def _table(summary: list[dict]) -> str:
@@ -105,8 +149,7 @@ def main(argv=None) -> int:
     items = [(s.to_dict(), c) for s in scenarios for c in args.controllers]
     keys = [f"seed{args.seed}/{s.name}/{c}" for s in scenarios for c in args.controllers]
     t0 = time.perf_counter()
-    task = sweep_task_on if set(args.controllers) & set(ON_C) else sweep_task
-    rows = run_sweep(task, items, keys, results_path=args.results, n_jobs=args.n_jobs,
+    rows = run_sweep(sweep_task_on, items, keys, results_path=args.results, n_jobs=args.n_jobs,
                      backend=args.backend, scheduler=args.scheduler, n_workers=args.n_workers,
                      progress=not args.no_progress)
     wall = time.perf_counter() - t0
@@ -125,6 +168,17 @@ def main(argv=None) -> int:
         from visalign_opt.reporting import plot_sweep
 
         print(f"figure: {plot_sweep(rows, Path(args.plots) / 'sweep.png')}")
+    compute = _compute(rows, args.controllers)
+    print("\n" + markdown_table(compute, ["controller", "timed_runs", "compute_s", "per_run_s"],
+                                ["controller", "runs timed", "run time, summed [s]",
+                                 "per run [s]"]))
+    on_c = _c_vs_python(rows, args.controllers)
+    if on_c:
+        print("\nthe same worlds on Python and on the C step:\n" + markdown_table(
+            on_c, ["recipe", "worlds", "same_outcome", "max_residual_diff_nm", "within_1nm",
+                   "python_s", "c_s", "speedup"],
+            ["recipe", "worlds", "same outcome", "max Δ true residual [nm, nrad]",
+             "within 1 nm", "Python [s]", "C [s]", "speed-up"]))
     print(f"\n{len(items)} runs in {wall:.1f} s of wall time (runs finished earlier and "
           "resumed from the results file cost nothing)")
     write_json(args.json, {"summary": summary, "n_scenarios": n, "seed": args.seed,
@@ -132,7 +186,7 @@ def main(argv=None) -> int:
                            "friction_family": args.friction_family,
                            "summary_by_friction_law": by_law,
                            "commissioned": commissioned,
-                           "wall_s": wall,
+                           "wall_s": wall, "compute": compute, "c_vs_python": on_c,
                            "engine": (f"dask:{args.scheduler}" if args.scheduler
                                       else "ray" if args.backend == "ray"
                                       else f"joblib:{args.backend or 'loky'}"),

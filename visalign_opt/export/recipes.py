@@ -4,13 +4,15 @@
 other failed drives) into one whose controller is the :class:`CompiledController` of the
 Python controller the recipe builds, named ``<name>-c``; everything else (axes, planner,
 estimator, cameras) is the recipe's. ``visalign align --backend c`` and
-``monte_carlo.py --backend c`` run on it. Each set-up's numbers are compiled into its step,
-so a machine whose model differs (a commissioned one) builds once (about 1 s with gcc -O2),
-then the step is taken from the cache folder.
+``monte_carlo.py --controllers qp4-c`` run on it. The step is built once (about 1 s with
+gcc -O2) into the cache folder and serves every set-up: each machine's numbers (a
+commissioned model, a failed drive) are handed to it at ``va_init``, so a Monte Carlo of
+commissioned worlds pays no build per world.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from typing import Any
 
@@ -68,14 +70,20 @@ def sweep_task_on(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
     """:func:`~visalign_opt.scenarios.sweep_task` that also takes ``<name>-c`` (picklable).
 
     ``item``: ``(scenario.to_dict(), controller name)``; a name ending in ``-c`` runs the
-    recipe before it on the C step (:func:`compiled_recipe`). Returns the metrics row.
+    recipe before it on the C step (:func:`compiled_recipe`). Returns the metrics row, with
+    ``task_s``: the run's wall time in its worker (set-up, commissioning, alignment and
+    hold) [s], to compare the controllers' cost.
     """
     from ..setup.runs import sweep_task
 
+    t0 = time.perf_counter()
     scenario_dict, name = item
     if isinstance(name, str) and name.endswith(SUFFIX):
-        return sweep_task((scenario_dict, compiled_recipe(name[:-len(SUFFIX)])))
-    return sweep_task(item)
+        row = sweep_task((scenario_dict, compiled_recipe(name[:-len(SUFFIX)])))
+    else:
+        row = sweep_task(item)
+    row["task_s"] = time.perf_counter() - t0
+    return row
 
 
 def with_backend(names: list[str], backend: str) -> list[str | ControllerRecipe]:
