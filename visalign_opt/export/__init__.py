@@ -1,11 +1,13 @@
 """The controller off the desk: a generated, allocation-free C step of the QP controller.
 
 * :func:`export_controller` writes a controller set-up as a self-contained C99 folder
-  (:mod:`.writer`; the numbers come from the Python objects, :mod:`.config`);
+  (:mod:`.writer`; the numbers come from the Python objects, :mod:`.config`, as a runtime
+  ``va_params`` block whose one field list is :mod:`.params`);
 * :class:`VectorRecorder` / :class:`TestVectors` record the Python controller in the closed
   loop as test vectors the C harness replays (:mod:`.vectors`);
 * :func:`build` compiles a folder with the system compiler (:mod:`.build`);
-* :class:`CompiledController` runs the loop on the compiled step (:mod:`.compiled`).
+* :class:`CompiledController` runs the loop on the compiled step (:mod:`.compiled`): one
+  build serves every set-up, whose numbers it hands over at ``va_init``.
 """
 
 from __future__ import annotations
