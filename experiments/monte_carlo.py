@@ -37,15 +37,20 @@ SAME_OUTCOME = ("success", "reason", "cycles", "true_within_tolerance")
 
 
 def _compute(rows: list[dict], controllers: list[str]) -> list[dict]:
-    """Per controller: the summed wall time of its runs in their workers (``task_s``) [s].
+    """Per controller: its runs' summed wall time in their workers [s].
 
-    Rows resumed from a results file written before ``task_s`` existed are not counted.
+    ``compute_s``: the runs after the machine's commissioning (``task_s``);
+    ``commission_s``: the commissionings (a Python QP run, the same for every recipe, paid by
+    a world's first run in a process). Rows resumed from a results file written before these
+    existed are not counted.
     """
     out = []
     for name in controllers:
-        times = [r["task_s"] for r in rows if r["controller"] == name and "task_s" in r]
-        out.append({"controller": name, "timed_runs": len(times), "compute_s": sum(times),
-                    "per_run_s": sum(times) / len(times) if times else None})
+        mine = [r for r in rows if r["controller"] == name and "task_s" in r]
+        task = sum(r["task_s"] for r in mine)
+        out.append({"controller": name, "timed_runs": len(mine), "compute_s": task,
+                    "per_run_s": task / len(mine) if mine else None,
+                    "commission_s": sum(r.get("commission_s", 0.0) for r in mine)})
     return out
 
 
@@ -53,7 +58,7 @@ def _c_vs_python(rows: list[dict], controllers: list[str]) -> list[dict]:
     """Each recipe run on Python and on C (``qp4`` and ``qp4-c``): the rows world by world.
 
     Same outcome: :data:`SAME_OUTCOME` equal; the true residual's difference in x, y [nm]
-    and phi [nrad]; the speed-up of the summed run times (Python / C).
+    and phi [nrad]; the speed-up of the summed run times after the commissioning (Python / C).
     """
     out = []
     for name in controllers:
@@ -169,9 +174,10 @@ def main(argv=None) -> int:
 
         print(f"figure: {plot_sweep(rows, Path(args.plots) / 'sweep.png')}")
     compute = _compute(rows, args.controllers)
-    print("\n" + markdown_table(compute, ["controller", "timed_runs", "compute_s", "per_run_s"],
+    print("\n" + markdown_table(compute, ["controller", "timed_runs", "compute_s", "per_run_s",
+                                          "commission_s"],
                                 ["controller", "runs timed", "run time, summed [s]",
-                                 "per run [s]"]))
+                                 "per run [s]", "commissioning, summed [s]"]))
     on_c = _c_vs_python(rows, args.controllers)
     if on_c:
         print("\nthe same worlds on Python and on the C step:\n" + markdown_table(

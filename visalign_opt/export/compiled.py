@@ -157,7 +157,8 @@ class CompiledController:
 
     ``last_allocation`` is None (the C step reports its allocation by
     :attr:`allocation_found` and :attr:`allocation_limited`); ``raise_on_fault`` as on the
-    Python controller.
+    Python controller; ``library`` is the path of the shared library it runs on (the same
+    for every set-up).
 
     Raises:
         ParameterError: a controller the C step does not cover, or numbers the step refuses.

@@ -282,8 +282,12 @@ def params_source(values: Mapping[str, object], title: str) -> str:
              "const va_params va_default_params = {"]
     for f in FIELDS:
         v = checked[f.name]
-        lines.append(f"    .{f.name} = {_initializer(v.tolist() if f.shape else v)}, "
-                     f"/* {f.doc} */")
+        if len(f.shape) == 2:  # a matrix: one row a line
+            rows = ",\n        ".join(_initializer(row) for row in v.tolist())
+            lines.append(f"    /* {f.doc} */\n    .{f.name} = {{\n        {rows}}},")
+        else:
+            lines.append(f"    .{f.name} = {_initializer(v.tolist() if f.shape else v)}, "
+                         f"/* {f.doc} */")
     lines += ["};", ""]
     return "\n".join(lines)
 

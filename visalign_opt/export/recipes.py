@@ -71,18 +71,29 @@ def sweep_task_on(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
 
     ``item``: ``(scenario.to_dict(), controller name)``; a name ending in ``-c`` runs the
     recipe before it on the C step (:func:`compiled_recipe`). Returns the metrics row, with
-    ``task_s``: the run's wall time in its worker (set-up, commissioning, alignment and
-    hold) [s], to compare the controllers' cost.
+    the run's wall time in its worker, in two parts [s]: ``commission_s``, the machine's
+    commissioning (:func:`~visalign_opt.scenarios.commission`: a Python QP run, the same for
+    every recipe, cached per world in a process, so 0 when this process commissioned the world
+    already or the world is not commissioned) and ``task_s``, the rest (set-up, alignment,
+    hold): what the controllers' costs are compared by.
     """
+    from ..setup.build import commission
     from ..setup.runs import sweep_task
+    from ..setup.scenario import Scenario
 
     t0 = time.perf_counter()
+    if isinstance(item, tuple | list) and len(item) == 2 and isinstance(item[0], dict):
+        scenario = Scenario.from_dict(item[0])
+        if scenario.commissioned:
+            commission(scenario)
+    t1 = time.perf_counter()
     scenario_dict, name = item
     if isinstance(name, str) and name.endswith(SUFFIX):
         row = sweep_task((scenario_dict, compiled_recipe(name[:-len(SUFFIX)])))
     else:
         row = sweep_task(item)
-    row["task_s"] = time.perf_counter() - t0
+    row["commission_s"] = t1 - t0
+    row["task_s"] = time.perf_counter() - t1
     return row
 
 
