@@ -1,6 +1,7 @@
 """Where a Monte-Carlo world's time goes: the recipes' runs under cProfile, by subsystem.
 
-``--n`` random worlds (commissioned, as ``monte_carlo.py`` runs them) are run with each recipe
+``--n`` random worlds (commissioned, as ``monte_carlo.py`` runs them) are first commissioned
+(a Python QP run, whatever the recipe; profiled on its own), then run with each recipe
 (``--controllers``, default ``qp4`` and ``qp4-c``: the QP controller in Python and its step
 compiled to C) after one warm-up world (kernels loaded, the C step built and loaded); the
 profile's own time per function is summed by subsystem: the plant simulation, the camera
@@ -16,16 +17,17 @@ Prints the table and writes ``--json`` (default ``results/profile_world.json``).
 from __future__ import annotations
 
 import cProfile
+import functools
 import pstats
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 from visalign_opt._cli_errors import ArgumentParser, cli_main, output_file, positive_int, seed_int
 from visalign_opt.export.recipes import sweep_task_on
 from visalign_opt.reporting import is_fast, markdown_table, write_json
-from visalign_opt.scenarios import CONTROLLERS, random_scenarios
+from visalign_opt.scenarios import CONTROLLERS, commission, random_scenarios
 
 DEFAULT_JSON = "results/profile_world.json"
 #: subsystem → path fragments of its modules, first match wins (checked in this order)
@@ -46,6 +48,8 @@ SUBSYSTEMS = (
     ("input checks and poses", ("visalign_opt/_validate", "visalign_opt/pose")),
 )
 OTHER = "other (numpy and Python internals)"
+#: the column of the worlds' commissioning
+COMMISSIONING = "commissioning"
 
 
 def _subsystem(filename: str) -> str | None:
@@ -97,34 +101,48 @@ def breakdown(stats: pstats.Stats) -> dict[str, float]:
     return out
 
 
-def profile(worlds: list, controller: str) -> dict:
-    """Profile ``worlds`` on ``controller`` (after a warm-up world); the breakdown."""
-    sweep_task_on((worlds[0].to_dict(), controller))  # warm-up: kernels, the C step
+def _runs(items: list[tuple[dict, str]]) -> None:
+    for item in items:
+        sweep_task_on(item)
+
+
+def _profiled(work: Callable[[], object]) -> dict:
+    """Run ``work`` under cProfile; its wall time and the breakdown."""
     prof = cProfile.Profile()
     t0 = time.perf_counter()
     prof.enable()
-    for world in worlds[1:]:
-        sweep_task_on((world.to_dict(), controller))
+    work()
     prof.disable()
-    wall = time.perf_counter() - t0
-    return {"profiled_wall_s": wall, "own_s": breakdown(pstats.Stats(prof))}
+    return {"profiled_wall_s": time.perf_counter() - t0,
+            "own_s": breakdown(pstats.Stats(prof))}
 
 
 def run(n: int, seed: int, controllers: Sequence[str]) -> dict:
-    """Profile ``n`` commissioned worlds on each controller; the breakdown side by side."""
+    """Profile ``n`` commissioned worlds: their commissioning, then each controller's runs.
+
+    After a warm-up world per controller (kernels, the C step), the worlds' commissioning
+    (:func:`~visalign_opt.scenarios.commission`, a Python QP run whatever the recipe) is
+    profiled on its own; the controllers' runs then find it cached, as a world's second run
+    in a Monte-Carlo worker does.
+    """
     worlds = [replace(s, name=f"{s.name}c", commissioned=True)
               for s in random_scenarios(n + 1, seed)]
-    per = {c: profile(worlds, c) for c in controllers}
+    for c in controllers:
+        sweep_task_on((worlds[0].to_dict(), c))
+    per = {COMMISSIONING: _profiled(lambda: [commission(w) for w in worlds[1:]])}
+    for c in controllers:
+        items = [(w.to_dict(), c) for w in worlds[1:]]
+        per[c] = _profiled(functools.partial(_runs, items))
     rows = []
     for name in [*(n for n, _ in SUBSYSTEMS), OTHER]:
         row: dict = {"subsystem": name}
-        for c in controllers:
-            own = per[c]["own_s"]
+        for c, res in per.items():
+            own = res["own_s"]
             row[f"{c}_s"] = own[name]
             row[f"{c}_share"] = own[name] / sum(own.values())
         rows.append(row)
-    return {"controllers": list(controllers), "worlds": n, "seed": seed,
-            "profiled_wall_s": {c: per[c]["profiled_wall_s"] for c in controllers},
+    return {"columns": list(per), "worlds": n, "seed": seed,
+            "profiled_wall_s": {c: res["profiled_wall_s"] for c, res in per.items()},
             "rows": rows}
 
 
@@ -142,8 +160,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     res = run(1 if is_fast(args.fast) else args.n, args.seed, args.controllers)
     walls = ", ".join(f"{c} {w:.2f} s" for c, w in res["profiled_wall_s"].items())
     print(f"## {res['worlds']} commissioned worlds under the profiler: {walls}\n")
-    cols = [k for c in res["controllers"] for k in (f"{c}_s", f"{c}_share")]
-    heads = [h for c in res["controllers"] for h in (f"{c} own time [s]", f"{c} share")]
+    cols = [k for c in res["columns"] for k in (f"{c}_s", f"{c}_share")]
+    heads = [h for c in res["columns"] for h in (f"{c} [s]", f"{c} share")]
     print(markdown_table(res["rows"], ["subsystem", *cols], ["subsystem", *heads]))
     write_json(args.json, res)
     print(f"wrote {args.json}", file=sys.stderr)
