@@ -237,7 +237,7 @@ def _c_type(f: Field) -> str:
 
 
 def struct_declaration() -> str:
-    """The C ``typedef struct { ... } va_params;`` with every member's unit."""
+    """The C declaration of ``va_params`` (a typedef struct), every member with its unit."""
     lines = ["typedef struct {"]
     for f in FIELDS:
         dims = "".join(f"[{n}]" for n in f.shape)
