@@ -12,8 +12,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from visalign_opt import Pose2D, paper_stage
+from visalign_opt.control import RedundantQPController
 from visalign_opt.control.controllers.relief import Phase
 from visalign_opt.control.reference import HoldReference
+from visalign_opt.control.trajectory import quintic_trajectory
 from visalign_opt.exceptions import ParameterError
 from visalign_opt.export import CompiledController, compiler, export_controller
 from visalign_opt.export.build import CFLAGS, PARAMS_SOURCE
@@ -26,7 +29,11 @@ from visalign_opt.export.params import (
     check_params,
     params_struct,
 )
+from visalign_opt.loop import track
+from visalign_opt.params import PlantParams
 from visalign_opt.scenarios import STANDARD_SCENARIOS, align_setup, build_setup
+from visalign_opt.sim.delay import CommandDelay
+from visalign_opt.sim.plant import StagePlant
 
 #: a commissioned model (an h error measured on the machine) and the drawing's
 MODELS = [(STANDARD_SCENARIOS[1], "qp4"),
@@ -56,6 +63,7 @@ class Shadow:
     def __init__(self, python: Any, compiled: CompiledController) -> None:
         self.python, self.compiled = python, compiled
         self.worst, self.phase_mismatches, self.steps = 0.0, 0, 0
+        self.phases: set[Phase] = set()
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.python, name)
@@ -72,6 +80,7 @@ class Shadow:
         self.phase_mismatches += (self.compiled.phase != self.python.phase
                                   or (self.compiled.fault is None) != (self.python.fault is None))
         self.steps += 1
+        self.phases.add(self.python.phase)
         return u
 
     def finished(self, t: float) -> bool:
@@ -90,6 +99,27 @@ def test_models_share_one_library_and_each_runs_its_own_numbers(cache: Path) -> 
         result = align_setup(replace(setup, controller=shadow))
         assert result.reason == "aligned" and shadow.steps > 4000
         assert shadow.worst <= 1e-9 and shadow.phase_mismatches == 0
+
+
+@pytest.mark.parametrize(("delay", "dt"), [(0, 2.5e-4), (1, 5e-4)])
+def test_other_delay_and_period_run_on_the_same_build(delay: int, dt: float,
+                                                      cache: Path) -> None:
+    """No delay, or a 0.5 ms period: the one build, stepping as the Python controller."""
+    stage = paper_stage()
+    python = RedundantQPController(stage, PlantParams(), dt, delay=delay)
+    on_c = CompiledController(python, cache=cache)
+    assert on_c.library == CompiledController(build_setup(*MODELS[0]).controller,
+                                              cache=cache).library
+    shadow = Shadow(python, on_c)
+    plant: object = StagePlant(stage, PlantParams())
+    if delay:
+        plant = CommandDelay(plant, delay)
+    goal = Pose2D(20e-6, -5e-6, 3e-5)
+    track(plant, shadow, quintic_trajectory(stage, Pose2D(), goal, duration=0.02), dt=dt,
+          timeout=0.2)
+    track(plant, shadow, HoldReference(stage, goal), dt=dt, timeout=0.15, relief=True)
+    assert shadow.phases == {Phase.MOVE, Phase.SETTLE, Phase.RELIEF, Phase.DONE}
+    assert shadow.worst <= 1e-9 and shadow.phase_mismatches == 0
 
 
 def test_one_model_on_another_models_numbers_differs(cache: Path) -> None:
