@@ -19,8 +19,10 @@ from ..control.allocation.active_set import ActiveSetBackend
 from ..control.allocation.problem import BIG
 from ..control.controllers import redundant_qp
 from ..control.controllers.redundant_qp import RedundantQPController
+from ..control.servo import law
 from ..exceptions import ParameterError
-from .params import check_params, layout_constants
+from ..stage import _kernels as stage_kernels
+from .params import MAX_DITHER_PERIOD, check_params
 
 
 def controller_params(controller: RedundantQPController) -> dict[str, Any]:
@@ -99,6 +101,20 @@ def _allocator(out: dict[str, Any], ctrl: RedundantQPController) -> None:
                carriage_mass=alloc._mass_c)
 
 
+def layout_constants() -> dict[str, int]:
+    """The structural constants: layouts of the servo state and coefficients, IK columns."""
+    out = {}
+    for name in ("ST_POS", "ST_VEL", "ST_INT", "ST_CMD", "ST_F1", "ST_F2", "N_STATE",
+                 "COEF_KP", "COEF_KD", "COEF_KI", "COEF_L_POS", "COEF_L_VEL", "COEF_DT",
+                 "COEF_DELAY", "COEF_B0", "COEF_B1", "COEF_B2", "COEF_A1", "COEF_A2",
+                 "COEF_I_LIMIT", "COEF_I_DEADBAND", "N_COEF"):
+        out[name] = int(getattr(law, name))
+    for name in ("AX", "AY", "ALPHA", "BETA", "K"):
+        out[f"IK_{name}"] = int(getattr(stage_kernels, f"COEF_{name}"))
+    out["MAX_DITHER_PERIOD"] = MAX_DITHER_PERIOD
+    return out
+
+
 def structural_header() -> str:
     """``visalign_config.h``: the compile-time constants, the same for every set-up."""
     lines = ["/* visalign_config.h -- written by visalign_opt.export; do not edit. */",
@@ -112,4 +128,4 @@ def structural_header() -> str:
     return "\n".join(lines)
 
 
-__all__ = ["controller_params", "structural_header"]
+__all__ = ["controller_params", "layout_constants", "structural_header"]

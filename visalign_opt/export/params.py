@@ -32,7 +32,6 @@ import numpy as np
 from .._validate import as_array, flag, integer, real
 from ..control.servo import law
 from ..exceptions import InputError, ParameterError
-from ..stage import _kernels as stage_kernels
 
 #: the longest failed-drive dither period the context has room for [control periods]
 MAX_DITHER_PERIOD = 256
@@ -292,19 +291,5 @@ def params_source(values: Mapping[str, object], title: str) -> str:
     return "\n".join(lines)
 
 
-def layout_constants() -> dict[str, int]:
-    """The structural constants: layouts of the servo state and coefficients, IK columns."""
-    out = {}
-    for name in ("ST_POS", "ST_VEL", "ST_INT", "ST_CMD", "ST_F1", "ST_F2", "N_STATE",
-                 "COEF_KP", "COEF_KD", "COEF_KI", "COEF_L_POS", "COEF_L_VEL", "COEF_DT",
-                 "COEF_DELAY", "COEF_B0", "COEF_B1", "COEF_B2", "COEF_A1", "COEF_A2",
-                 "COEF_I_LIMIT", "COEF_I_DEADBAND", "N_COEF"):
-        out[name] = int(getattr(law, name))
-    for name in ("AX", "AY", "ALPHA", "BETA", "K"):
-        out[f"IK_{name}"] = int(getattr(stage_kernels, f"COEF_{name}"))
-    out["MAX_DITHER_PERIOD"] = MAX_DITHER_PERIOD
-    return out
-
-
-__all__ = ["FIELDS", "MAX_DITHER_PERIOD", "Field", "Params", "check_params", "layout_constants",
-           "params_source", "params_struct", "struct_declaration"]
+__all__ = ["FIELDS", "MAX_DITHER_PERIOD", "Field", "Params", "check_params", "params_source",
+           "params_struct", "struct_declaration"]
