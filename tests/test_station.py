@@ -217,6 +217,20 @@ def test_compare_runs_both_controllers_on_the_same_world():
     assert result["compare"][0]["scenario"] == result["compare"][1]["scenario"]
 
 
+def test_the_c_step_runs_on_the_station_as_python_does():
+    """A lane on the compiled step (qp4-c) aligns the paper world as the Python lane does."""
+    station = Station()
+    run = station.start(RunRequest(controller="qp4-c", compare="qp4", speed=100.0))
+    assert run.wait(120)
+    on_c, python = (r["metrics"] for r in run.result()["compare"])
+    assert [r["controller"] for r in run.result()["compare"]] == ["qp4-c", "qp4"]
+    assert on_c["success"] and on_c["cycles"] == python["cycles"]
+    for axis in ("residual_x_um", "residual_y_um"):  # the true residual, within 1 nm
+        assert abs(on_c[axis] - python[axis]) < 1e-3
+    assert abs(on_c["residual_phi_urad"] - python["residual_phi_urad"]) < 1e-2
+    station.close()
+
+
 def test_abort_before_the_first_move_skips_the_lanes():
     """An abort while the set-up is built ends the run aborted, the stage never driven."""
     station = Station()

@@ -18,13 +18,13 @@ from typing import Any
 
 from ..control.controllers.redundant_qp import RedundantQPController
 from ..exceptions import ParameterError
-from ..setup.recipes import CONTROLLERS, ControllerRecipe, recipe
+from ..setup.recipes import CONTROLLERS, ON_C, ControllerRecipe, recipe
 from .compiled import CompiledController
 
 #: the two ways a recipe's controller step can run
 BACKENDS = ("python", "c")
 #: what a recipe's name ends in on the C step
-SUFFIX = "-c"
+SUFFIX = ON_C
 
 
 class OnC:

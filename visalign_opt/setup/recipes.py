@@ -120,14 +120,27 @@ CONTROLLERS: dict[str, ControllerRecipe] = {r.name: r for r in (
 )}
 
 
+#: what a QP recipe's name ends in when its controller step runs compiled to C
+ON_C = "-c"
+
+
 def recipe(name: str | ControllerRecipe) -> ControllerRecipe:
-    """The recipe called ``name`` (a recipe as it is); a :class:`ParameterError` otherwise."""
+    """The recipe called ``name`` (a recipe as it is); a :class:`ParameterError` otherwise.
+
+    ``<name>-c`` is a QP recipe with its controller step compiled to C
+    (:func:`visalign_opt.export.recipes.compiled_recipe`: ``qp4-c``, ``qp3-c``).
+    """
     if isinstance(name, ControllerRecipe):
         return name
+    if isinstance(name, str) and name.endswith(ON_C) and name[:-len(ON_C)] in CONTROLLERS:
+        from ..export.recipes import compiled_recipe  # (it builds on this module)
+
+        return compiled_recipe(name[:-len(ON_C)])
     try:
         return CONTROLLERS[name]
     except (KeyError, TypeError):
-        raise ParameterError(f"controller must be one of {sorted(CONTROLLERS)}, got {name!r}",
+        raise ParameterError(f"controller must be one of {sorted(CONTROLLERS)} (a QP one "
+                             f"with {ON_C!r}: its step in C), got {name!r}",
                              name="controller", value=name) from None
 
 
