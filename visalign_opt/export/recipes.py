@@ -13,57 +13,15 @@ commissioned worlds pays no build per world.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from typing import Any
 
-from ..control.controllers.redundant_qp import RedundantQPController
 from ..exceptions import ParameterError
-from ..setup.recipes import CONTROLLERS, ON_C, ControllerRecipe, recipe
-from .compiled import CompiledController
+from ..setup.recipes import ON_C, ControllerRecipe, OnC, compiled_recipe
 
 #: the two ways a recipe's controller step can run
 BACKENDS = ("python", "c")
 #: what a recipe's name ends in on the C step
 SUFFIX = ON_C
-
-
-class OnC:
-    """A recipe's controller factory whose controller runs its step in C (picklable).
-
-    Args:
-        factory: the recipe's ``controller(stage, params, dt, preload, **options)``.
-    """
-
-    def __init__(self, factory: Any) -> None:
-        self.factory = factory
-
-    def __call__(self, *args: Any, **kwargs: Any) -> CompiledController:
-        """The recipe's controller, compiled (built on first use of its set-up)."""
-        controller = self.factory(*args, **kwargs)
-        if not isinstance(controller, RedundantQPController):
-            raise ParameterError(f"only the QP recipes have a C step, not one that builds a "
-                                 f"{type(controller).__name__}", name="controller")
-        return CompiledController(controller)
-
-
-def compiled_recipe(name: str | ControllerRecipe) -> ControllerRecipe:
-    """The recipe ``name`` with its controller step compiled to C (``<name>-c``).
-
-    Raises:
-        ParameterError: an unknown recipe, or one whose controller is not the QP controller
-            (the joint PIDs have no C step).
-    """
-    chosen = recipe(name)
-    if isinstance(chosen.controller, OnC):
-        return chosen
-    factory = getattr(chosen.controller, "func", chosen.controller)  # a partial's function
-    if factory is not CONTROLLERS["qp4"].controller:
-        raise ParameterError(f"recipe {chosen.name!r} has no C step: only the QP recipes "
-                             "(qp4, qp3 and their failed-drive variants)", name="controller",
-                             value=chosen.name)
-    return replace(chosen, name=f"{chosen.name}{SUFFIX}",
-                   description=f"{chosen.description}; the step compiled to C",
-                   controller=OnC(chosen.controller))
 
 
 def sweep_task_on(item: tuple[dict[str, Any], str]) -> dict[str, Any]:

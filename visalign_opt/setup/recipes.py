@@ -8,7 +8,7 @@ powered axes, the controller, the planner and the pose estimate; :func:`make_con
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Any
 
@@ -124,6 +124,48 @@ CONTROLLERS: dict[str, ControllerRecipe] = {r.name: r for r in (
 ON_C = "-c"
 
 
+class OnC:
+    """A recipe's controller factory whose controller runs its step in C (picklable).
+
+    Args:
+        factory: the recipe's ``controller(stage, params, dt, preload, **options)``.
+    """
+
+    def __init__(self, factory: Any) -> None:
+        self.factory = factory
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        """The recipe's controller, compiled (a ``CompiledController``: built on first use)."""
+        from ..control.controllers.redundant_qp import RedundantQPController
+        from ..export.compiled import CompiledController  # (ctypes and the build: on use)
+
+        controller = self.factory(*args, **kwargs)
+        if not isinstance(controller, RedundantQPController):
+            raise ParameterError(f"only the QP recipes have a C step, not one that builds a "
+                                 f"{type(controller).__name__}", name="controller")
+        return CompiledController(controller)
+
+
+def compiled_recipe(name: str | ControllerRecipe) -> ControllerRecipe:
+    """The recipe ``name`` with its controller step compiled to C (``<name>-c``).
+
+    Raises:
+        ParameterError: an unknown recipe, or one whose controller is not the QP controller
+            (the joint PIDs have no C step).
+    """
+    chosen = recipe(name)
+    if isinstance(chosen.controller, OnC):
+        return chosen
+    factory = getattr(chosen.controller, "func", chosen.controller)  # a partial's function
+    if factory is not CONTROLLERS["qp4"].controller:
+        raise ParameterError(f"recipe {chosen.name!r} has no C step: only the QP recipes "
+                             "(qp4, qp3 and their failed-drive variants)", name="controller",
+                             value=chosen.name)
+    return replace(chosen, name=f"{chosen.name}{ON_C}",
+                   description=f"{chosen.description}; the step compiled to C",
+                   controller=OnC(chosen.controller))
+
+
 def recipe(name: str | ControllerRecipe) -> ControllerRecipe:
     """The recipe called ``name`` (a recipe as it is); a :class:`ParameterError` otherwise.
 
@@ -133,8 +175,6 @@ def recipe(name: str | ControllerRecipe) -> ControllerRecipe:
     if isinstance(name, ControllerRecipe):
         return name
     if isinstance(name, str) and name.endswith(ON_C) and name[:-len(ON_C)] in CONTROLLERS:
-        from ..export.recipes import compiled_recipe  # (it builds on this module)
-
         return compiled_recipe(name[:-len(ON_C)])
     try:
         return CONTROLLERS[name]
@@ -225,4 +265,5 @@ def _period(dt: Any) -> float:
     return in_range(dt, "dt", 0.0, 10e-3, lo_open=True)
 
 
-__all__ = ["CONTROLLERS", "ControllerRecipe", "make_controller", "make_plan", "recipe"]
+__all__ = ["CONTROLLERS", "ON_C", "ControllerRecipe", "OnC", "compiled_recipe", "make_controller",
+           "make_plan", "recipe"]
