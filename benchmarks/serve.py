@@ -41,15 +41,30 @@ DEFAULT_JSON = "results/serve_benchmark.json"
 
 
 def start_server(env: dict[str, str]) -> tuple[subprocess.Popen, str, float]:
-    """(process, base URL, its start time on perf_counter) of ``visalign serve --port 0``."""
+    """(process, base URL, its start time on perf_counter) of ``visalign serve --port 0``.
+
+    The server's stderr goes to a temporary file (:func:`server_said` reads it).
+    """
     t0 = time.perf_counter()
+    log = tempfile.TemporaryFile(mode="w+")  # the server's stderr, read if a run fails
     proc = subprocess.Popen([sys.executable, "-m", "visalign_opt.cli", "serve", "--port", "0"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-                            env=env)
+                            stdout=subprocess.PIPE, stderr=log, text=True, env=env)
+    _LOGS[proc.pid] = log
     assert proc.stdout is not None
     line = proc.stdout.readline()
     url = line.split(" at ", 1)[1].split(" ", 1)[0].rstrip("/")
     return proc, url, t0
+
+
+#: the stderr file of each server started, by process id
+_LOGS: dict[int, Any] = {}
+
+
+def server_said(proc: subprocess.Popen) -> str:
+    """The last 2000 characters the server ``proc`` wrote to stderr."""
+    log = _LOGS[proc.pid]
+    log.seek(0)
+    return log.read()[-2000:]
 
 
 def stop_server(proc: subprocess.Popen) -> None:
@@ -61,6 +76,9 @@ def stop_server(proc: subprocess.Popen) -> None:
         proc.wait()
     if proc.stdout is not None:
         proc.stdout.close()
+    log = _LOGS.pop(proc.pid, None)
+    if log is not None:
+        log.close()
 
 
 def follow(client: Any, url: str) -> list[tuple[float, str, dict]]:
@@ -95,8 +113,13 @@ def first_frames(cold: bool) -> dict[str, Any]:
                 run = client.post("/api/runs", json={"world": "paper", "controller": "qp4"}
                                   ).json()
                 events = follow(client, url + run["links"]["events"])
-                t_run = next(t for t, _, d in events if d.get("frames")) - t0
-                status = events[-1][2]["status"]
+                framed = [t for t, _, d in events if d.get("frames")]
+                status = events[-1][2].get("status") if events else None
+                if not framed:  # say what the run did instead of a bare StopIteration
+                    raise RuntimeError(f"the run streamed no frames: {len(events)} events, "
+                                       f"the last {events[-1] if events else None}; the "
+                                       f"server said: {server_said(proc)}")
+                t_run = framed[0] - t0
         finally:
             stop_server(proc)
     return {"kernel_cache": "empty" if cold else "warm", "listening_s": t_listen,
