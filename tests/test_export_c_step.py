@@ -10,17 +10,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from move_and_hold import move_and_hold
 
 from visalign_opt import Pose2D, paper_stage
 from visalign_opt.control import RedundantQPController
 from visalign_opt.control.controllers import redundant_qp
 from visalign_opt.control.reference import HoldReference
-from visalign_opt.control.trajectory import quintic_trajectory
 from visalign_opt.exceptions import CompilerNotFound, InputError, ParameterError
 from visalign_opt.export import TestVectors, VectorRecorder, build, compiler, export_controller
 from visalign_opt.export.build import CFLAGS, HARNESS, PARAMS_SOURCE
 from visalign_opt.export.writer import render, step_sources
-from visalign_opt.loop import track
 from visalign_opt.params import PlantParams
 from visalign_opt.scenarios import (
     STANDARD_SCENARIOS,
@@ -30,8 +29,6 @@ from visalign_opt.scenarios import (
     build_setup,
     random_scenarios,
 )
-from visalign_opt.sim.delay import CommandDelay
-from visalign_opt.sim.plant import StagePlant
 
 PHASES = {1, 2, 3, 4}  # move, settle, relief, done
 #: the standard worlds with the drawing's stage model (one set-up: one export serves all)
@@ -60,7 +57,7 @@ def _replay(folder: Path, vectors: TestVectors) -> dict:
 
 
 def _codes(vectors: TestVectors) -> set[int]:
-    return {int(line.split()[6]) for line in vectors.lines if line.startswith("S")}
+    return set(vectors.codes)
 
 
 @pytest.fixture(scope="module")
@@ -208,13 +205,7 @@ def test_other_delay_and_period_replay_exactly(delay: int, dt: float, tmp_path: 
     stage = paper_stage()
     controller = RedundantQPController(stage, PlantParams(), dt, delay=delay)
     rec = VectorRecorder(controller)
-    plant: object = StagePlant(stage, PlantParams())
-    if delay:
-        plant = CommandDelay(plant, delay)
-    goal = Pose2D(20e-6, -5e-6, 3e-5)
-    track(plant, rec, quintic_trajectory(stage, Pose2D(), goal, duration=0.02), dt=dt,
-          timeout=0.2)
-    track(plant, rec, HoldReference(stage, goal), dt=dt, timeout=0.15, relief=True)
+    move_and_hold(rec, delay, dt)
     assert _codes(rec.vectors) == PHASES
     folder = export_controller(controller, tmp_path, vectors=rec.vectors)
     assert f"    .delay = {delay}, " in (folder / PARAMS_SOURCE).read_text()

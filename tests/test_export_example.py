@@ -25,13 +25,13 @@ def test_cyclic_task_reproduces_the_python_hold(tmp_path: Path) -> None:
     pose = Pose2D(3e-6, -2e-6, 4e-6)
     rec.reset(HoldReference(setup.stage, pose), plant.state.encoders, plant.state.t,
               relief=True)
-    samples, forces, codes = [], [], []
+    samples, forces = [], []
     for _ in range(2000):  # 0.5 s: the move's settle and the start of the relief proper
         state = plant.state
         samples.append((state.t, *state.encoders))
         forces.append(rec.step(state.t, state.encoders))
-        codes.append(int(rec.vectors.lines[-1].split()[6]))
         plant.step(forces[-1], TUNING.dt)
+    codes = rec.vectors.codes  # one per step: the recorder saw only this hold
     assert {2, 3} <= set(codes)
     folder = export_controller(setup.controller, tmp_path / "qp4")
     binary = tmp_path / "cyclic_task"

@@ -11,12 +11,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+from move_and_hold import move_and_hold
 
-from visalign_opt import Pose2D, paper_stage
+from visalign_opt import paper_stage
 from visalign_opt.control import RedundantQPController
 from visalign_opt.control.controllers.relief import Phase
 from visalign_opt.control.reference import HoldReference
-from visalign_opt.control.trajectory import quintic_trajectory
 from visalign_opt.exceptions import ParameterError
 from visalign_opt.export import CompiledController, compiler, export_controller
 from visalign_opt.export.build import CFLAGS, PARAMS_SOURCE
@@ -29,11 +29,8 @@ from visalign_opt.export.params import (
     check_params,
     params_struct,
 )
-from visalign_opt.loop import track
 from visalign_opt.params import PlantParams
 from visalign_opt.scenarios import STANDARD_SCENARIOS, align_setup, build_setup
-from visalign_opt.sim.delay import CommandDelay
-from visalign_opt.sim.plant import StagePlant
 
 #: a commissioned model (an h error measured on the machine) and the drawing's
 MODELS = [(STANDARD_SCENARIOS[1], "qp4"),
@@ -111,13 +108,7 @@ def test_other_delay_and_period_run_on_the_same_build(delay: int, dt: float,
     assert on_c.library == CompiledController(build_setup(*MODELS[0]).controller,
                                               cache=cache).library
     shadow = Shadow(python, on_c)
-    plant: object = StagePlant(stage, PlantParams())
-    if delay:
-        plant = CommandDelay(plant, delay)
-    goal = Pose2D(20e-6, -5e-6, 3e-5)
-    track(plant, shadow, quintic_trajectory(stage, Pose2D(), goal, duration=0.02), dt=dt,
-          timeout=0.2)
-    track(plant, shadow, HoldReference(stage, goal), dt=dt, timeout=0.15, relief=True)
+    move_and_hold(shadow, delay, dt)
     assert shadow.phases == {Phase.MOVE, Phase.SETTLE, Phase.RELIEF, Phase.DONE}
     assert shadow.worst <= 1e-9 and shadow.phase_mismatches == 0
 

@@ -33,7 +33,7 @@ def _hold(trims: int) -> tuple[dict, list[int], object, object]:
     setup.controller.trims = trims
     recorder = VectorRecorder(setup.controller)
     result = align_setup(replace(setup, controller=recorder))
-    codes = [int(line.split()[6]) for line in recorder.vectors.lines if line.startswith("S")]
+    codes = recorder.vectors.codes
     changes = [c for i, c in enumerate(codes) if i == 0 or c != codes[i - 1]]
     return metrics(result, setup), changes, setup.controller, recorder.vectors
 

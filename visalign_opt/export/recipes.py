@@ -45,11 +45,7 @@ def sweep_task_on(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
         if scenario.commissioned:
             commission(scenario)
     t1 = time.perf_counter()
-    scenario_dict, name = item
-    if isinstance(name, str) and name.endswith(SUFFIX):
-        row = sweep_task((scenario_dict, compiled_recipe(name[:-len(SUFFIX)])))
-    else:
-        row = sweep_task(item)
+    row = sweep_task(item)  # (a name ending in -c is the recipe on C: setup.recipes.recipe)
     row["commission_s"] = t1 - t0
     row["task_s"] = time.perf_counter() - t1
     return row

@@ -92,6 +92,11 @@ class TestVectors:
         """Number of recorded steps."""
         return sum(1 for line in self.lines if line.startswith("S"))
 
+    @property
+    def codes(self) -> list[int]:
+        """The recorded steps' codes, in order (a phase, or a fault)."""
+        return [int(line.split()[6]) for line in self.lines if line.startswith("S")]
+
     def extend(self, other: TestVectors) -> None:
         """Append the recording of another controller (the harness starts it afresh)."""
         self.lines.append("I")
