@@ -67,6 +67,7 @@ def _controller(out: dict[str, Any], ctrl: RedundantQPController) -> None:
         integral_learn_error=rq.INTEGRAL_LEARN_ERROR, steady_force_min=rq.STEADY_FORCE_MIN,
         move_force_max=rq.MOVE_FORCE_MAX, relief_deadband=rq.RELIEF_DEADBAND,
         trim_error=rq.TRIM_ERROR, trims=int(ctrl.trims), trim_learn_error=rq.TRIM_LEARN_ERROR,
+        trim_settle_spread=rq.TRIM_SETTLE_SPREAD, trim_spread_periods=ctrl._settle_peak.n,
         integral=bool(ctrl.integral), relief=bool(ctrl.relief), preload=ctrl.preload,
         reading_limit=ctrl._reading_limit, closure_limit=ctrl.closure_limit,
         usable_stroke=ctrl.usable_stroke)

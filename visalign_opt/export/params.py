@@ -118,6 +118,8 @@ FIELDS: tuple[Field, ...] = (
     _d("trim_error", "a trim after the relief proper beyond this pose error [m]"),
     _int("trims", "most trims after a relief proper", hi=MAX_TRIMS),
     _d("trim_learn_error", "a trim's decay learns beyond this error [m]"),
+    _d("trim_settle_spread", "a trim only if the settle held its error within this [m]"),
+    _int("trim_spread_periods", "block of the settle's recent peak error [periods]", 1),
     _flag("integral", "the servo integrates"),
     _flag("relief", "moves end with the relief proper by default"),
     _d("preload", "internal-force setpoint [N]"),

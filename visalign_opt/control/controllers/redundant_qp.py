@@ -49,7 +49,7 @@ from ..reference import Reference
 from ..servo import DEFAULT_DT, ServoDesign, ServoTuning, design_servo, servo_step
 from ..servo.law import COEF_I_DEADBAND, COEF_KI, ST_INT
 from .base import ControllerBase, drive_delay
-from .relief import InternalForceRelief, PeriodMean, Phase, ReliefOptions
+from .relief import InternalForceRelief, PeriodMean, Phase, RecentPeak, ReliefOptions
 from .settle_rules import (
     INTEGRAL_BLEED,
     INTEGRAL_LEARN_AFTER,
@@ -59,6 +59,8 @@ from .settle_rules import (
     STEADY_FORCE_MIN,
     TRIM_ERROR,
     TRIM_LEARN_ERROR,
+    TRIM_SETTLE_SPREAD,
+    TRIM_SPREAD_BLOCK,
 )
 
 # -- kernel configuration vector (``cfg``) ---------------------------------------------------
@@ -185,8 +187,9 @@ class RedundantQPController(ControllerBase):
         failed_drive_dither: with a failed drive, end each move with the rotation dither
             (False: the stage settles on its P/D terms and stiction alone).
         trims: after the relief proper, settle again up to this many times while the
-            measured pose error exceeds ``TRIM_ERROR`` (0: the relief's last slips stay; the
-            pose first at the cost of some locked force, see ``TRIM_ERROR``).
+            measured pose error exceeds ``TRIM_ERROR`` and the settle before held it within
+            ``TRIM_SETTLE_SPREAD`` (0: the relief's last slips stay; the pose first at the
+            cost of some locked force, see ``TRIM_ERROR``).
         **allocator_options: passed to :class:`RedundantAllocator` (weights, stroke margin,
             brake_accel, velocity_limit, reserve, strict).
     """
@@ -234,6 +237,8 @@ class RedundantQPController(ControllerBase):
         self.trims = integer(trims, "trims", minimum=0, maximum=MAX_TRIMS)
         self._trims = 0  # trims in this move
         self._trim_t0 = 0.0  # when the latest trim started [s]
+        #: the settle's recent peak error, which a trim judges (TRIM_SETTLE_SPREAD)
+        self._settle_peak = RecentPeak(round(TRIM_SPREAD_BLOCK / self.dt))
         n0 = stage.internal_mode(Pose2D())
         self.slip_force = p.friction_static / float(np.min(np.abs(n0)))  # F_slip [N]
         options = ReliefOptions() if relief_options is None else relief_options
@@ -368,6 +373,7 @@ class RedundantQPController(ControllerBase):
         self._after_move = 0
         self._learned = False
         self._trims = 0
+        self._settle_peak.reset()
         # what the integrals carry into this move is the steady force learned before (the
         # friction part was released): the release after the move goes back to it
         self._int_base[:] = self._servo_state[:, ST_INT]
@@ -389,14 +395,19 @@ class RedundantQPController(ControllerBase):
             timed_out=(t - self._trim_t0 >= self.settle_max if self._relief.trimming
                        else tau >= self._duration + self.settle_max), relieve=self._relieve)
         if (phase == Phase.DONE and (self._relieve or self._relief.trimming)
-                and self._trims < self.trims and error > TRIM_ERROR):
-            # the relief proper (or the trim before) left the platform off: trim
+                and self._trims < self.trims and error > TRIM_ERROR
+                and self._settle_peak.value <= TRIM_SETTLE_SPREAD):
+            # the relief proper (or the trim before) left the platform off, and the settle
+            # before it could hold the platform closer: trim
             self._trims += 1
+            self._settle_peak.reset()
             self._relieve = False
             self._trim_t0 = t
             self._after_move = 0
             self._relief.settle_again(t)
             phase = Phase.SETTLE
+        if phase == Phase.SETTLE:
+            self._settle_peak.add(error)
         rp, r = ref.pose, self._ref
         r[0, 0], r[0, 1], r[0, 2] = rp.x, rp.y, rp.phi
         r[1] = ref.velocity

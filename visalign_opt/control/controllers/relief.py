@@ -276,4 +276,36 @@ class PeriodMean:
         return self._buf[(self._count - 1) % n]
 
 
-__all__ = ["InternalForceRelief", "Phase", "PeriodMean", "ReliefOptions"]
+class RecentPeak:
+    """The largest of the recent samples of a scalar, over the last one to two blocks.
+
+    Samples come in blocks of ``n``; :attr:`value` is the largest sample of the current block
+    and the one before it, so it covers at least the last ``n`` samples and at most 2n. What
+    a trim judges of the settle before it (``settle_rules.TRIM_SETTLE_SPREAD``).
+
+    Args:
+        n: samples per block (>= 1).
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = max(1, int(n))  # samples per block
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the samples (a new settle)."""
+        self._current, self._previous, self._count = 0.0, 0.0, 0
+
+    def add(self, sample: float) -> None:
+        """Store one sample."""
+        if self._count == self.n:
+            self._previous, self._current, self._count = self._current, 0.0, 0
+        self._current = max(self._current, sample)
+        self._count += 1
+
+    @property
+    def value(self) -> float:
+        """The largest sample of the last one to two blocks (0 before any)."""
+        return max(self._current, self._previous)
+
+
+__all__ = ["InternalForceRelief", "Phase", "PeriodMean", "RecentPeak", "ReliefOptions"]

@@ -62,5 +62,17 @@ TRIM_ERROR = 3e-7
 #: on the same worlds, 4.0 µrad at one count)
 TRIM_LEARN_ERROR = 1e-7
 
+#: a trim runs only if the settle before it held the measured error within this [m] over its
+#: last TRIM_SPREAD_BLOCK to twice that: a loop that cannot hold the platform closer while
+#: the carriages slide (a process ripple: 2 N at 50 Hz swings it ±1.25 µm through the
+#: settle) leaves it wherever the disturbance has it when they stick, up to the look's 1 µm
+#: tolerance and beyond. On 40 commissioned perturbed worlds of the friction family the
+#: settle's peak error over its last 20 ms was at most 0.55 µm; with the 2 N ripple, trims
+#: put 3 of 6 worlds out of tolerance (1.1-1.9 µm) that without them were in it
+TRIM_SETTLE_SPREAD = 1e-6
+#: the block of that peak [s] (see relief.RecentPeak)
+TRIM_SPREAD_BLOCK = 10e-3
+
 __all__ = ["INTEGRAL_BLEED", "INTEGRAL_LEARN_AFTER", "INTEGRAL_LEARN_ERROR", "MOVE_FORCE_MAX",
-           "RELIEF_DEADBAND", "STEADY_FORCE_MIN", "TRIM_ERROR", "TRIM_LEARN_ERROR"]
+           "RELIEF_DEADBAND", "STEADY_FORCE_MIN", "TRIM_ERROR", "TRIM_LEARN_ERROR",
+           "TRIM_SETTLE_SPREAD", "TRIM_SPREAD_BLOCK"]

@@ -849,6 +849,27 @@ int va_init(va_ctx *ctx, const va_params *params)
     return 0;
 }
 
+/* the settle's recent peak error: blocks of p.trim_spread_periods (relief.py RecentPeak) */
+static void peak_reset(va_ctx *c)
+{
+    c->peak_cur = 0.0;
+    c->peak_prev = 0.0;
+    c->peak_n = 0;
+}
+
+static void peak_add(va_ctx *c, double sample)
+{
+    if (c->peak_n == c->p.trim_spread_periods) {
+        c->peak_prev = c->peak_cur;
+        c->peak_cur = 0.0;
+        c->peak_n = 0;
+    }
+    c->peak_cur = dmax(c->peak_cur, sample);
+    c->peak_n += 1;
+}
+
+static double peak_value(const va_ctx *c) { return dmax(c->peak_cur, c->peak_prev); }
+
 static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4],
                  double settle_tolerance, int relief)
 {
@@ -866,6 +887,7 @@ static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4]
     c->dither_t0 = t;
     c->trims = 0;
     c->trimming = 0;
+    peak_reset(c);
     c->at_rest = 0;
     for (i = 0; i < 4; i++) c->u[i] = 0.0;
     c->fault = 0;
@@ -1069,8 +1091,10 @@ int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
                                         : tau >= ctx->ref_duration + P->settle_max,
                           ctx->relieve);
     if (phase == VA_PHASE_DONE && (ctx->relieve || ctx->trimming) && ctx->trims < P->trims
-        && error > P->trim_error) { /* the relief proper (or a trim) left the pose off */
+        && error > P->trim_error && peak_value(ctx) <= P->trim_settle_spread) {
+        /* the relief proper (or a trim) left the pose off, and the settle held it closer */
         ctx->trims += 1;
+        peak_reset(ctx);
         ctx->relieve = 0;
         ctx->trim_t0 = t;
         ctx->after_move = 0;
@@ -1080,6 +1104,7 @@ int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
         ctx->trimming = 1;
         phase = VA_PHASE_SETTLE;
     }
+    if (phase == VA_PHASE_SETTLE) peak_add(ctx, error);
     /* (counted only as far as the comparison needs: no overflow in a hold of days) */
     if (phase != VA_PHASE_MOVE && ctx->after_move <= P->learn_periods) ctx->after_move += 1;
     hold_only = phase == VA_PHASE_RELIEF && ctx->relieve && error <= P->relief_deadband;

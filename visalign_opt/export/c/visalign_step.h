@@ -118,6 +118,8 @@ typedef struct {
     int phase, within_set, relief_enabled;
     int trims, trimming;      /* trims in this move; a trim's settle or decay runs */
     double dither_t0, trim_t0; /* the settling dither's phase origin [s]; the trim's start [s] */
+    double peak_cur, peak_prev; /* the settle's peak error in this block and the last [m] */
+    int peak_n;                 /* samples in this block (of p.trim_spread_periods) */
     int pose_count, pose_next; /* poses stored (at most p.dither_period), next slot */
     double pose_buf[VA_MAX_DITHER_PERIOD][3];
     double within_since, decay_t0, decay, decay_f, decay_from, decay_sign;
