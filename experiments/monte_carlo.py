@@ -88,11 +88,12 @@ def _table(summary: list[dict]) -> str:
     return markdown_table(summary, ["controller", "runs", "success_rate", "true_success_rate",
                                     "tact_p50_s", "tact_p90_s", "tact_p99_s", "moves_mean",
                                     "one_move_rate", "hold_internal_abs_p90_N",
-                                    "hold_internal_abs_p99_N", "hold_drift_p99_um"],
+                                    "hold_internal_abs_p99_N", "hold_drift_p99_um",
+                                    "hold_drift_p99_urad"],
                           ["controller", "runs", "success", "true residual in tol",
                            "tact p50 [s]", "tact p90 [s]", "tact p99 [s]", "moves (mean)",
                            "one move", "|nᵀf| after hold p90 [N]", "|nᵀf| p99 [N]",
-                           "hold drift p99 [µm]"])
+                           "hold drift p99 [µm]", "[µrad]"])
 
 
 @cli_main("monte_carlo.py")

@@ -73,6 +73,9 @@ def test_relief_hold_leaves_little_internal_force():
     assert result.hold is not None
     assert abs(m["hold_final_internal_N"]) <= 1.0
     assert m["hold_drift_um"] < 0.5  # the relief moves no platform
+    drift = result.hold.pose[-1] - result.hold.pose[0]  # the plant's true poses
+    assert m["hold_drift_urad"] == pytest.approx(abs(drift[2]) * 1e6)
+    assert m["hold_drift_urad"] < 2.0
 
 
 def test_lost_marks_reported_and_strict_raises():

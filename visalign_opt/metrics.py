@@ -69,6 +69,7 @@ def metrics(result: AlignmentResult, setup: Setup) -> dict[str, Any]:
         out["hold_peak_internal_N"] = float(np.max(np.abs(f_hold)))
         drift = result.hold.pose[-1] - result.hold.pose[0]
         out["hold_drift_um"] = float(math.hypot(drift[0], drift[1]) * 1e6)
+        out["hold_drift_urad"] = float(abs(drift[2]) * 1e6)
         # the worst true misalignment during the hold (a process force acts on)
         goal = setup.scene.target_pose
         off = result.hold.pose - np.array([goal.x, goal.y, goal.phi])
@@ -90,8 +91,8 @@ def summarise(rows: list[dict[str, Any]], *,
     Per controller: success rate, the share whose true residual after the hold is within the
     tolerance, the share aligned in one move, tact-time percentiles of the successful runs,
     the 90th and 99th percentiles of ``|nᵀf|`` after the post-alignment hold and the 99th of the
-    platform's drift during it (aligned runs only). A figure with no run to take it from (no
-    successful run, no hold) is None, not NaN.
+    platform's drift during it, in x-y and in rotation (aligned runs only). A figure with no
+    run to take it from (no successful run, no hold) is None, not NaN.
 
     Args:
         rows: metric rows, each with its ``controller``.
@@ -128,6 +129,8 @@ def summarise(rows: list[dict[str, Any]], *,
             "hold_internal_abs_p99_N": _abs_percentile(
                 [r.get("hold_final_internal_N") for r in mine], 99),
             "hold_drift_p99_um": _abs_percentile([r.get("hold_drift_um") for r in mine], 99),
+            "hold_drift_p99_urad": _abs_percentile([r.get("hold_drift_urad") for r in mine],
+                                                   99),
         })
     return out
 
