@@ -23,9 +23,10 @@ drives would make pushing ``ReliefOptions.amplitude`` × F_static each along tha
 at ``ReliefOptions.frequency`` rounded to a whole number of control periods (330 Hz → 333 Hz
 at 0.25 ms), below the platform's rotation mode on its limbs (≈ 740 Hz), which a dragged
 carriage could not follow. The settle judges the pose averaged over one dither period (which
-cancels it); the decay starts at a zero crossing and lasts ``ReliefOptions.moving_decay``, so
-that the carriages stop sliding while the servo holds the mean pose; the hold after alignment
-runs without the dither (it would move the aligned platform), as the joint baselines' does.
+cancels it); the decay starts at a zero crossing and lasts ``ReliefOptions.moving_decay``,
+down to ``moving_floor``, so that the carriages stop sliding while the servo holds the mean
+pose; the hold after alignment runs without the dither (it would move the aligned platform),
+as the joint baselines' does.
 """
 
 from __future__ import annotations
@@ -256,7 +257,7 @@ class RedundantQPController(ControllerBase):
                     "half the sampling rate)", name="relief_options", value=options.frequency)
             self._relief = InternalForceRelief(
                 replace(options, frequency=1.0 / (period * self.dt),
-                        settle_decay=options.moving_decay),
+                        settle_decay=options.moving_decay, floor=options.moving_floor),
                 max(p.friction_static, 1e-12), continuous=True)
             self._pose_mean = PeriodMean(period, 3)
         else:

@@ -95,6 +95,15 @@ class ReliefOptions:
             failed drive) [s]: the carriages stop sliding one after another while the
             servo still holds the mean pose, so the platform stops where the servo put it;
             after 6 ms it stops a few µrad off.
+        moving_floor: ``floor`` of that dither, × F_static per carriage [-]: below the slip
+            level of the weakest carriage of the friction family (×0.5 with −30 %), so that
+            every carriage has stuck before the dither ends. At the former ×0.5 and 20 ms,
+            carriages of low-friction guides still slid when it ended, at full speed (the
+            dither ends at a zero crossing of its force), and the platform coasted on
+            5-13 µrad from where the servo held it, after every move: with a drive failed,
+            15 of 200 commissioned perturbed worlds of the friction family (U failed) ran out
+            of looks. At ×0.2 and 30 ms, 18 of 18 such worlds (the U and V failures) landed
+            and 24 of 24 others stayed in tolerance.
         trim_decay: decay time after a trim's settle [s]: slow, so that the carriages stop
             one after another at small amplitude (a 6 ms decay, as after a move, left
             9.8 N at p90 on Karnopp–Stribeck guides of the friction family; 0.12 s 2.2 N).
@@ -108,7 +117,8 @@ class ReliefOptions:
     relief_decay: float = 0.8
     relief_frequency: float = 5.0
     relief_amplitude: float = 1.6
-    moving_decay: float = 0.02
+    moving_decay: float = 0.03
+    moving_floor: float = 0.2
     trim_decay: float = 0.12
 
     def __post_init__(self) -> None:
@@ -116,9 +126,13 @@ class ReliefOptions:
                      "relief_frequency", "relief_amplitude", "moving_decay", "trim_decay"):
             positive(getattr(self, name), f"relief {name}")
         positive(self.floor, "relief floor")
+        positive(self.moving_floor, "relief moving_floor")
         if self.floor >= min(self.amplitude, self.relief_amplitude):
             raise ParameterError("relief floor must be below relief amplitude",
                                  name="relief_floor", value=self.floor)
+        if self.moving_floor >= self.amplitude:
+            raise ParameterError("relief moving_floor must be below relief amplitude",
+                                 name="relief_moving_floor", value=self.moving_floor)
 
 
 class InternalForceRelief:
