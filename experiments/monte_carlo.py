@@ -31,7 +31,7 @@ from visalign_opt.scenarios import CONTROLLERS, random_scenarios
 from visalign_opt.sweep import run_sweep, write_parquet
 
 #: the QP recipes on the C step (visalign_opt.export.recipes)
-ON_C = ("qp4" + SUFFIX, "qp3" + SUFFIX)
+ON_C = tuple(name + SUFFIX for name in ("qp4", "qp3", "pid4", "pid3"))
 #: what must agree between a recipe's row on Python and on the C step, world by world
 SAME_OUTCOME = ("success", "reason", "cycles", "true_within_tolerance")
 
@@ -104,8 +104,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=seed_int, default=0)
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS),
                         choices=[*CONTROLLERS, *ON_C],
-                        help="the recipes (default all); qp4-c and qp3-c run the QP "
-                             "controller's step compiled to C (visalign_opt.export)")
+                        help="the recipes (default all); a name ending in -c (qp4-c, "
+                             "pid3-c ...) runs the recipe's controller step compiled to C "
+                             "(visalign_opt.export)")
     parser.add_argument("--n-jobs", type=n_jobs_int, default=-1,
                         help="joblib workers (-1: all cores; not 0)")
     parser.add_argument("--backend", type=joblib_backend, default=None,

@@ -10,10 +10,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from joint_pid import JointPID
 from move_and_hold import move_and_hold
 
 from visalign_opt import Pose2D, paper_stage
-from visalign_opt.control import RedundantQPController
+from visalign_opt.control import RedundantQPController, ThreeAxisPID
 from visalign_opt.control.controllers import redundant_qp
 from visalign_opt.control.reference import HoldReference
 from visalign_opt.exceptions import CompilerNotFound, InputError, ParameterError
@@ -299,10 +300,12 @@ def test_failed_drive_alignments_replay_exactly(tmp_path: Path) -> None:
 
 
 def test_controllers_the_step_does_not_cover_are_refused(tmp_path: Path) -> None:
-    """A joint PID (ParameterError), a folder that is a file (InputError): named."""
-    setup = build_setup(DRAWING[0], "pid4")
-    with pytest.raises(ParameterError, match="RedundantQPController"):
-        export_controller(setup.controller, tmp_path)
+    """Another controller, another stage geometry (ParameterError), a file (InputError)."""
+    with pytest.raises(ParameterError, match="RedundantQPController, ThreeAxisPID or "):
+        export_controller(JointPID(), tmp_path)
+    bent = paper_stage().perturbed(h_scale=1.001)  # a general stage: no closed-form FK
+    with pytest.raises(ParameterError, match="another geometry"):
+        export_controller(ThreeAxisPID(bent, PlantParams()), tmp_path)
     qp4 = build_setup(DRAWING[0], "qp4").controller
     (tmp_path / "file").write_text("")
     with pytest.raises(InputError, match="expected a folder"):

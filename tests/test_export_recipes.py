@@ -1,4 +1,4 @@
-"""The QP recipes on the C step: ``visalign align --backend c`` and ``monte_carlo.py qp4-c``.
+"""The recipes on the C step: ``visalign align --backend c`` and ``monte_carlo.py qp4-c``.
 
 The reference is the same world run on the Python controller: the same outcome and moves,
 the true residual within 1 nm, the internal force after the hold within 1 mN.
@@ -15,12 +15,22 @@ from visalign_opt.cli import main
 from visalign_opt.exceptions import ParameterError
 from visalign_opt.export.compiled import CompiledController
 from visalign_opt.export.recipes import compiled_recipe, sweep_task_on, with_backend
-from visalign_opt.scenarios import CONTROLLERS, Scenario, build_setup, sweep_task
+from visalign_opt.scenarios import (
+    CONTROLLERS,
+    ControllerRecipe,
+    Scenario,
+    build_setup,
+    sweep_task,
+)
 
 WORLD = Scenario("c-world", dx=200e-6, dy=-40e-6, dphi=1.5e-3, friction_scale=1.3, seed=5)
 
 
-def test_a_qp_recipe_on_c_is_the_recipe_with_its_step_compiled() -> None:
+def _no_c_step(*args: object) -> None:
+    """A recipe's controller factory that is none of the C step's."""
+
+
+def test_a_recipe_on_c_is_the_recipe_with_its_step_compiled() -> None:
     chosen = compiled_recipe("qp4")
     assert chosen.name == "qp4-c" and compiled_recipe(chosen) is chosen
     assert chosen.axes == 4 and chosen.unpowered == CONTROLLERS["qp4"].unpowered
@@ -28,9 +38,14 @@ def test_a_qp_recipe_on_c_is_the_recipe_with_its_step_compiled() -> None:
     assert pickle.loads(pickle.dumps(chosen)).name == "qp4-c"  # for the sweep's workers
     assert isinstance(build_setup(WORLD, chosen).controller, CompiledController)
     assert with_backend(["qp4", "pid4"], "python") == ["qp4", "pid4"]
-    for bad in ("pid4", "pid3", "nope"):
-        with pytest.raises(ParameterError):
-            compiled_recipe(bad)
+    assert [r.name for r in with_backend(["pid4", "pid3"], "c")] == ["pid4-c", "pid3-c"]
+    assert isinstance(build_setup(WORLD, "pid3-c").controller, CompiledController)
+    assert compiled_recipe("pid3").paper_quintic and compiled_recipe("pid3").unpowered == ("X",)
+    with pytest.raises(ParameterError):
+        compiled_recipe("nope")
+    foreign = ControllerRecipe("mine", "a controller without a C step", 4, _no_c_step)
+    with pytest.raises(ParameterError, match="no C step"):
+        compiled_recipe(foreign)
     with pytest.raises(ParameterError, match="backend"):
         with_backend(["qp4"], "fortran")
 
@@ -47,8 +62,10 @@ def test_the_sweep_task_on_c_gives_the_python_row() -> None:
     assert abs(on_c["hold_final_internal_N"] - python["hold_final_internal_N"]) < 1e-3
 
 
-def test_visalign_align_runs_on_the_c_step(tmp_path, capsys) -> None:
-    args = ["align", "--dx-um", "120", "--dphi-urad", "800", "--seed", "2"]
+@pytest.mark.parametrize("controller", ["qp4", "pid3"])
+def test_visalign_align_runs_on_the_c_step(controller: str, tmp_path, capsys) -> None:
+    args = ["align", "--dx-um", "120", "--dphi-urad", "800", "--seed", "2", "--controller",
+            controller]
     assert main([*args, "--json", str(tmp_path / "py.json")]) == 0
     assert main([*args, "--backend", "c", "--json", str(tmp_path / "c.json")]) == 0
     py = json.loads((tmp_path / "py.json").read_text())
@@ -57,6 +74,3 @@ def test_visalign_align_runs_on_the_c_step(tmp_path, capsys) -> None:
     for key in ("residual_x_um", "residual_y_um"):
         assert abs(on_c["metrics"][key] - py["metrics"][key]) < 1e-3, key
     assert on_c["metrics"]["cycles"] == py["metrics"]["cycles"]
-    capsys.readouterr()
-    assert main(["align", "--controller", "pid4", "--backend", "c"]) == 2
-    assert "no C step" in capsys.readouterr().err

@@ -44,7 +44,8 @@ def test_options_and_preview(server):
     """Options list the worlds and controllers; a preview returns both cameras' frames."""
     client, _ = server
     options = client.get("/api/options").json()
-    assert set(options["controllers"]) == {"qp4", "qp3", "pid3", "pid4", "qp4-c", "qp3-c"}
+    assert set(options["controllers"]) == {"qp4", "qp3", "pid3", "pid4", "qp4-c", "qp3-c",
+                                           "pid3-c", "pid4-c"}
     frames = client.post("/api/preview", json={"world": "paper"}).json()["frames"]
     assert [f["camera"] for f in frames] == [1, 2] and frames[0]["width"] == 640
 

@@ -29,7 +29,7 @@ COMMANDS: dict[str, str] = {
     "replay": "detect and measure again on a recorded run's frames; report any difference",
     "serve": "the operator station: a live web view of the alignment and its JSON API",
     "bench": "run a benchmark of a source checkout (visalign bench --help lists them)",
-    "export-controller": "write the QP controller's step as a self-contained C99 folder",
+    "export-controller": "write a controller's step as a self-contained C99 folder",
 }
 
 

@@ -28,8 +28,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="initial Δφ [µrad]")
     parser.add_argument("--controller", choices=sorted(CONTROLLERS), default="qp4")
     parser.add_argument("--backend", choices=("python", "c"), default="python",
-                        help="run the QP controller's step in Python (default) or compiled to "
-                             "C (visalign_opt.export; needs a C compiler)")
+                        help="run the controller's step in Python (default) or compiled to C "
+                             "(visalign_opt.export; needs a C compiler)")
     parser.add_argument("--base-offset-um", type=finite_float, default=0.0,
                         help="true base-point error of limb U along its axis [µm]")
     parser.add_argument("--friction-scale", type=positive_float, default=1.0,

@@ -1,7 +1,7 @@
-"""``visalign export-controller FOLDER``: the QP controller's step as a C99 folder.
+"""``visalign export-controller FOLDER``: a recipe's controller step as a C99 folder.
 
-The controller of a recipe (``--controller``: the four-drive ``qp4``, or ``qp3`` with X
-failed) for the default
+The controller of a recipe (``--controller``: the four-drive QP ``qp4``, ``qp3`` with X
+failed, the four joint PIDs ``pid4`` or the paper's three ``pid3``) for the default
 simulated machine, commissioned (the default) or with the drawing's stage model
 (``--uncommissioned``), is written by :func:`~visalign_opt.export.export_controller`, with
 test vectors recorded from a second, identical controller aligning the simulated paper world.
@@ -20,7 +20,7 @@ from dataclasses import replace
 def configure(parser: argparse.ArgumentParser) -> None:
     """Register the export arguments."""
     parser.add_argument("folder", help="the folder to write (created; files overwritten)")
-    parser.add_argument("--controller", choices=("qp4", "qp3"), default="qp4",
+    parser.add_argument("--controller", choices=("qp4", "qp3", "pid4", "pid3"), default="qp4",
                         help="the recipe whose controller is exported (default qp4)")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--commissioned", action="store_true",

@@ -1,4 +1,7 @@
-"""The controller off the desk: a generated, allocation-free C step of the QP controller.
+"""The controller off the desk: a generated, allocation-free C step of a controller set-up.
+
+The controllers it covers: the redundant QP controller and the joint-PID baselines (one step,
+``va_params.kind`` choosing which).
 
 * :func:`export_controller` writes a controller set-up as a self-contained C99 folder
   (:mod:`.writer`; the numbers come from the Python objects, :mod:`.config`, as a runtime

@@ -1,7 +1,9 @@
 """The loop on C: :class:`CompiledController` runs the exported step through ctypes.
 
 It implements the :class:`~visalign_opt.loop.protocols.Controller` protocol of the
-:class:`~visalign_opt.control.RedundantQPController` it is made from. The step's sources
+controller it is made from: a :class:`~visalign_opt.control.RedundantQPController`, or a
+joint-PID baseline (:class:`~visalign_opt.control.ThreeAxisPID`,
+:class:`~visalign_opt.control.FourAxisPID`). The step's sources
 (:func:`~visalign_opt.export.writer.step_sources`) are the same for every set-up: they are
 compiled once into a cache folder named by their hash (``$XDG_CACHE_HOME/visalign_opt/cstep``,
 by default under ``~/.cache``) and loaded once per process; the set-up's numbers
@@ -25,14 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from .._validate import as_array, flag, instant, output_path, positive, real
-from ..control.controllers.redundant_qp import RedundantQPController
 from ..control.controllers.relief import Phase
 from ..control.reference import HoldReference, Reference, as_reference
 from ..control.trajectory import Trajectory
 from ..control.trajectory.laws import JerkLaw, QuinticLaw
 from ..exceptions import ControlError, InputError, ParameterError, StrokeError, VisalignError
 from .build import LIBRARY, build
-from .config import controller_params
+from .config import Exportable, controller_params, dither_machine
 from .params import Params, params_struct
 from .vectors import LAW_JERK, LAW_QUINTIC
 from .writer import step_sources
@@ -121,9 +122,10 @@ def load_library(library: Path) -> ctypes.CDLL:
     lib.va_reset_line.argtypes = [ctx, ctypes.c_double, d4, ctypes.POINTER(_Line),
                                   ctypes.c_double, i]
     lib.va_step.argtypes = [ctx, ctypes.c_double, d4, d4]
-    lib.va_finished.argtypes = [ctx]
+    lib.va_finished_at.argtypes = [ctx, ctypes.c_double]
     lib.va_phase.argtypes = [ctx]
     lib.va_fault.argtypes = [ctx]
+    lib.va_dither_enabled.argtypes = [ctx]
     lib.va_last_allocation.argtypes = [ctx, ctypes.POINTER(i), ctypes.POINTER(i), d4]
     return lib
 
@@ -146,17 +148,19 @@ def init(lib: ctypes.CDLL, ctx: ctypes.c_void_p, params: Params) -> None:
 
 
 class CompiledController:
-    """A :class:`RedundantQPController`'s step compiled to C, behind the same protocol.
+    """A controller's step compiled to C, behind the same protocol.
 
     Args:
-        controller: the set-up to run (on the paper stage, four drives or three; its state
-            is not used, only its numbers, read by
-            :func:`~visalign_opt.export.config.controller_params` and handed to the step).
+        controller: the set-up to run: a :class:`RedundantQPController` (four drives or
+            three) or a :class:`ThreeAxisPID` / :class:`FourAxisPID`, on the paper stage;
+            its state is not used, only its numbers, read by
+            :func:`~visalign_opt.export.config.controller_params` and handed to the step.
         cache: the folder for the compiled step (default :func:`cache_root`); the step is
             built there on first use, once for every set-up.
 
     ``last_allocation`` is None (the C step reports its allocation by
-    :attr:`allocation_found` and :attr:`allocation_limited`); ``raise_on_fault`` as on the
+    :attr:`allocation_found` and :attr:`allocation_limited`; a joint PID has none: False,
+    False); ``raise_on_fault`` as on the
     Python controller; ``library`` is the path of the shared library it runs on (the same
     for every set-up).
 
@@ -169,7 +173,7 @@ class CompiledController:
     #: raise :class:`ControlError` on a fault instead of commanding the safe stop
     raise_on_fault: bool = False
 
-    def __init__(self, controller: RedundantQPController, *,
+    def __init__(self, controller: Exportable, *,
                  cache: str | os.PathLike[str] | None = None) -> None:
         values = controller_params(controller)
         folder = None if cache is None else output_path(cache, "cache", kind="dir")
@@ -182,10 +186,9 @@ class CompiledController:
         self.params = controller.params
         self.dt = controller.dt
         self.settle_tolerance = controller.settle_tolerance
-        # the budget depends on whether the dither runs: with a failed drive it is off after
-        # a reset with relief (the Python controller's relief.enabled); both, from Python
-        self._failed_dither = controller._pose_mean is not None
-        relief = controller._relief
+        # the budget depends on whether the dither runs (the step says: it is off in a hold
+        # with relief where it would move the platform); both budgets, from Python
+        relief = dither_machine(controller)
         enabled = relief.enabled
         try:
             relief.enabled = True
@@ -195,8 +198,6 @@ class CompiledController:
         finally:
             relief.enabled = enabled
         self._budgets = {True: on, False: off}
-        self._dither_on = enabled
-        self._default_relief = bool(controller.relief)
         self._usable_stroke = float(controller.usable_stroke)
         self.reference: Reference | None = None
         self.fault: str | None = None
@@ -210,11 +211,11 @@ class CompiledController:
     @property
     def settle_budget(self) -> float:
         """Longest time from the reference's end until :meth:`finished` can be True [s]."""
-        return self._budgets[self._dither_on]
+        return self._budgets[bool(self._lib.va_dither_enabled(self._ctx))]
 
     @property
     def usable_stroke(self) -> float:
-        """±(stroke − the allocator's braking margin) [m]."""
+        """The joint stroke the controller can reach, ±[m] (the QP's: less its braking margin)."""
         return self._usable_stroke
 
     @property
@@ -278,8 +279,6 @@ class CompiledController:
                                  f"{enc} or the reference are not usable", name="reference")
         self.reference = reference
         self.fault = None
-        if self._failed_dither:  # the failed-drive dither is off in a hold with relief
-            self._dither_on = not (self._default_relief if relief is None else bool(relief))
 
     def step(self, t: float, encoders: object) -> np.ndarray:
         """Motor forces [N], shape (4,), for the readings ``encoders`` [m] at ``t`` [s]."""
@@ -300,10 +299,13 @@ class CompiledController:
         return self._u.copy()
 
     def finished(self, t: float) -> bool:
-        """Move over, settled, dither decayed and the encoders at rest (``t`` [s] finite)."""
+        """Move over, settled, dither decayed and the encoders at rest (``t`` [s] finite).
+
+        A joint PID's move also counts finished once its settle budget has run out.
+        """
         if type(t) is not float or not math.isfinite(t):
-            instant(t, "t")
-        return bool(self._lib.va_finished(self._ctx))
+            t = instant(t, "t")
+        return bool(self._lib.va_finished_at(self._ctx, t))
 
 
 def _line(reference: Reference) -> tuple[_Line, tuple[np.ndarray, ...]]:

@@ -3,47 +3,68 @@
 :func:`controller_params` collects every number the C step needs from a
 :class:`~visalign_opt.control.RedundantQPController` (its stage coefficients, servo design,
 allocator weights, rows and limits, relief options and the module constants the step reads)
-as the values of :data:`~visalign_opt.export.params.FIELDS` (``va_params``); nothing is
-retyped: a change in the Python controller changes them. :func:`structural_header` writes
-``visalign_config.h``: the compile-time constants that shape the code (the servo law's state
-and coefficient layouts, the IK columns, the dither buffer's size), the same for every set-up.
+or from a joint-PID baseline, :class:`~visalign_opt.control.ThreeAxisPID` or
+:class:`~visalign_opt.control.FourAxisPID` (its joint servo design and masses, dither, rest
+detector, settle judgement, encoder checks), as the values of
+:data:`~visalign_opt.export.params.FIELDS` (``va_params``; ``kind`` says which, the other
+kind's members are zero); nothing is retyped: a change in the Python controller changes them.
+:func:`structural_header` writes ``visalign_config.h``: the compile-time constants that shape
+the code (the servo law's state and coefficient layouts, the IK columns, the dither buffer's
+size, the kinds' codes), the same for every set-up.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from ..control.allocation import _kernels as alloc_kernels
 from ..control.allocation import _safe_kernel as safe
 from ..control.allocation.active_set import ActiveSetBackend
 from ..control.allocation.problem import BIG
 from ..control.controllers import redundant_qp
+from ..control.controllers.joint_pid import FourAxisPID, ThreeAxisPID
 from ..control.controllers.redundant_qp import RedundantQPController
+from ..control.controllers.relief import InternalForceRelief
 from ..control.servo import law
 from ..exceptions import ParameterError
 from ..stage import _kernels as stage_kernels
-from .params import MAX_DITHER_PERIOD, check_params
+from .params import KIND_JOINT_PID, KIND_QP, MAX_DITHER_PERIOD, blank_params, check_params
+
+#: the controllers the C step runs
+Exportable = RedundantQPController | ThreeAxisPID | FourAxisPID
 
 
-def controller_params(controller: RedundantQPController) -> dict[str, Any]:
+def controller_params(controller: Exportable) -> dict[str, Any]:
     """Every number of ``controller``'s step: ``va_params`` field name → value (checked).
 
     Raises:
-        ParameterError: not a :class:`RedundantQPController`, or a stage without the paper's
-            closed-form geometry.
+        ParameterError: not a :class:`RedundantQPController`, :class:`ThreeAxisPID` or
+            :class:`FourAxisPID`, or a stage without the paper's closed-form geometry.
     """
-    if not isinstance(controller, RedundantQPController):
-        raise ParameterError(f"export_controller needs a RedundantQPController, got "
-                             f"{type(controller).__name__}", name="controller")
-    stage = controller.stage
-    if stage.paper_h is None:
-        raise ParameterError("the C step has the paper stage's closed-form FK only; this "
-                             "stage has another geometry", name="controller")
-    out: dict[str, Any] = {}
-    _controller(out, controller)
-    _relief_numbers(out, controller._relief)
-    _allocator(out, controller)
+    if not isinstance(controller, RedundantQPController | ThreeAxisPID | FourAxisPID):
+        raise ParameterError(f"export_controller needs a RedundantQPController, ThreeAxisPID "
+                             f"or FourAxisPID, got {type(controller).__name__}",
+                             name="controller")
+    if controller.stage.paper_h is None:
+        raise ParameterError("the C step has the paper stage's closed-form kinematics only; "
+                             "this stage has another geometry", name="controller")
+    out = blank_params()
+    if isinstance(controller, RedundantQPController):
+        _controller(out, controller)
+        _relief_numbers(out, controller._relief)
+        _allocator(out, controller)
+    else:
+        _joint_pid(out, controller)
     return check_params(out)
+
+
+def dither_machine(controller: Exportable) -> InternalForceRelief:
+    """The controller's dither phase machine (whose ``enabled`` its settle budget reads)."""
+    if isinstance(controller, RedundantQPController):
+        return controller._relief
+    return controller._stiction
 
 
 def _controller(out: dict[str, Any], ctrl: RedundantQPController) -> None:
@@ -52,7 +73,7 @@ def _controller(out: dict[str, Any], ctrl: RedundantQPController) -> None:
     rq = redundant_qp
     mean = ctrl._pose_mean
     out.update(
-        dt=ctrl.dt, delay=int(ctrl.delay), paper_h=float(ctrl.stage.paper_h or 0.0),
+        kind=KIND_QP, dt=ctrl.dt, delay=int(ctrl.delay), paper_h=float(ctrl.stage.paper_h or 0.0),
         ik_coef=ctrl._coef, null0=ctrl._null0, closure_mode=ctrl._closure_mode,
         failed=bool(ctrl.allocator.failed), pose_mean=mean is not None,
         dither_period=int(mean._buf.shape[0]) if mean is not None else 1,
@@ -71,6 +92,29 @@ def _controller(out: dict[str, Any], ctrl: RedundantQPController) -> None:
         integral=bool(ctrl.integral), relief=bool(ctrl.relief), preload=ctrl.preload,
         reading_limit=ctrl._reading_limit, closure_limit=ctrl.closure_limit,
         usable_stroke=ctrl.usable_stroke)
+
+
+def _joint_pid(out: dict[str, Any], ctrl: ThreeAxisPID | FourAxisPID) -> None:
+    """A joint PID's numbers: period, delay, joint servos, dither, settle, rest, fault checks."""
+    n = len(ctrl.axes)
+    if tuple(ctrl.axes) != tuple(range(n)):
+        raise ParameterError(f"the C step runs joint PIDs on the first joints (U, V, W[, X]), "
+                             f"not on {ctrl.axes}", name="controller")
+    coef, mass = np.zeros((4, law.N_COEF)), np.zeros(4)
+    coef[:n], mass[:n] = ctrl._coef, ctrl._mass
+    limit = ctrl.params.force_limit  # [N], the clip of every drive's command
+    out.update(
+        kind=KIND_JOINT_PID, dt=ctrl.dt, delay=int(ctrl.delay),
+        paper_h=float(ctrl.stage.paper_h or 0.0), ik_coef=ctrl.stage.ik_coefficients,
+        closure_mode=ctrl._closure_mode, joint_axes=n, joint_coef=coef, joint_mass=mass,
+        integral=bool(ctrl.integral), pose_mean=True,
+        dither_period=int(ctrl._errors._buf.shape[0]), settle_tolerance=ctrl.settle_tolerance,
+        settle_max=ctrl.settle_max, rest_window=ctrl._rest.window, rest_tol=ctrl._rest._tol,
+        reading_limit=ctrl._reading_limit, closure_limit=ctrl.closure_limit,
+        usable_stroke=ctrl.usable_stroke, force_lo=np.full(4, -limit),
+        force_hi=np.full(4, limit))
+    _relief_numbers(out, ctrl._stiction)
+    out["relief_enabled"] = bool(ctrl.dither)  # a move's; the hold after alignment has none
 
 
 def _relief_numbers(out: dict[str, Any], relief: Any) -> None:
@@ -105,7 +149,7 @@ def _allocator(out: dict[str, Any], ctrl: RedundantQPController) -> None:
 
 
 def layout_constants() -> dict[str, int]:
-    """The structural constants: layouts of the servo state and coefficients, IK columns."""
+    """The structural constants: servo state and coefficient layouts, IK columns, kinds."""
     out = {}
     for name in ("ST_POS", "ST_VEL", "ST_INT", "ST_CMD", "ST_F1", "ST_F2", "N_STATE",
                  "COEF_KP", "COEF_KD", "COEF_KI", "COEF_L_POS", "COEF_L_VEL", "COEF_DT",
@@ -115,6 +159,7 @@ def layout_constants() -> dict[str, int]:
     for name in ("AX", "AY", "ALPHA", "BETA", "K"):
         out[f"IK_{name}"] = int(getattr(stage_kernels, f"COEF_{name}"))
     out["MAX_DITHER_PERIOD"] = MAX_DITHER_PERIOD
+    out["KIND_QP"], out["KIND_JOINT_PID"] = KIND_QP, KIND_JOINT_PID
     return out
 
 
@@ -131,4 +176,5 @@ def structural_header() -> str:
     return "\n".join(lines)
 
 
-__all__ = ["controller_params", "layout_constants", "structural_header"]
+__all__ = ["Exportable", "controller_params", "dither_machine", "layout_constants",
+           "structural_header"]

@@ -2,8 +2,10 @@
 
 :data:`FIELDS` is the one list of the numbers a controller set-up hands to the C step at
 ``va_init`` (stage coefficients, servo design, task kernel, allocator weights, rows and limits,
-relief options, tolerances and the controller's module constants), each with its C type,
-shape and unit. From it come
+relief options, tolerances and the controller's module constants; for the joint PIDs their
+servo coefficients and masses), each with its C type, shape and unit; ``kind`` says which
+controller the block is for, and the members the other kind reads are zero
+(:func:`blank_params`). From it come
 
 * the C declaration of ``va_params`` (:func:`struct_declaration`, written into
   ``visalign_step.h``),
@@ -38,6 +40,8 @@ from ..exceptions import InputError, ParameterError
 MAX_DITHER_PERIOD = 256
 #: columns of the IK coefficients (a_x, a_y, alpha, beta, k)
 N_IK = 5
+#: ``kind``: the redundant QP controller, or the joint PIDs (``VA_KIND_*`` in visalign_config.h)
+KIND_QP, KIND_JOINT_PID = 0, 1
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,9 @@ def _int(name: str, doc: str, lo: int = 0, hi: int | None = None) -> Field:
 
 #: the members of ``va_params``, in order, grouped by where their numbers come from
 FIELDS: tuple[Field, ...] = (
+    # which controller (the members the other kind reads are zero)
+    _int("kind", "the controller: VA_KIND_QP (redundant QP) or VA_KIND_JOINT_PID", 0,
+         KIND_JOINT_PID),
     # the period, the delay, the stage
     _d("dt", "control period [s]"),
     _int("delay", "computation delay of the drive [periods]", 0, 1),
@@ -85,7 +92,8 @@ FIELDS: tuple[Field, ...] = (
     _d("closure_mode", "closure check mode: n'q is the closure residual [-]", (4,)),
     # the failed drive
     _flag("failed", "a drive has failed (its force bounds are [0, 0])"),
-    _flag("pose_mean", "the settle judges the pose averaged over one dither period"),
+    _flag("pose_mean", "the settle judges the pose (a joint PID: the joint errors) averaged "
+          "over one dither period"),
     _int("dither_period", "the failed-drive dither's period [control periods]", 1,
          MAX_DITHER_PERIOD),
     _d("dither_wrench", "wrench per newton of failed-drive dither [N/N, N/N, N m/N]", (3,)),
@@ -103,6 +111,12 @@ FIELDS: tuple[Field, ...] = (
     _d("task_veps", "task kernel: friction smoothing velocity [m/s]"),
     _d("task_fs", "task kernel: static friction feed-forward [N]"),
     _d("task_vs", "task kernel: Stribeck velocity [m/s]"),
+    # the joint PIDs (kind VA_KIND_JOINT_PID)
+    _int("joint_axes", "joint PID: the servos run on the first joint_axes joints (U, V, W, X)",
+         0, 4),
+    _d("joint_coef", "joint PID: servo law coefficients per joint (servo/law.py layout)",
+       (4, law.N_COEF)),
+    _d("joint_mass", "joint PID: nominal mass per joint, u = m a [kg]", (4,)),
     # phases, settle, rest, the integrator's management
     _d("phi_arm", "rotation error to corner displacement [m/rad]"),
     _d("settle_tolerance", "finest settle tolerance [m]"),
@@ -198,6 +212,12 @@ def _value(f: Field, value: object) -> Any:
         return as_array(value, name, f.shape)
     except InputError as err:
         raise ParameterError(str(err), name=f.name, value=value) from err
+
+
+def blank_params() -> dict[str, Any]:
+    """Every field at zero (an ``"int"`` at its smallest value): what a kind does not read."""
+    return {f.name: (np.zeros(f.shape) if f.shape else 0.0 if f.kind == "double"
+                     else False if f.kind == "flag" else f.lo) for f in FIELDS}
 
 
 def check_params(values: Mapping[str, object]) -> dict[str, Any]:
@@ -298,5 +318,6 @@ def params_source(values: Mapping[str, object], title: str) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["FIELDS", "MAX_DITHER_PERIOD", "Field", "Params", "check_params", "params_source",
-           "params_struct", "struct_declaration"]
+__all__ = ["FIELDS", "KIND_JOINT_PID", "KIND_QP", "MAX_DITHER_PERIOD", "Field", "Params",
+           "blank_params", "check_params", "params_source", "params_struct",
+           "struct_declaration"]

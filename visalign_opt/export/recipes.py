@@ -1,13 +1,13 @@
-"""The QP recipes on the C step: the same set-up, its controller step compiled.
+"""The recipes on the C step: the same set-up, its controller step compiled.
 
 :func:`compiled_recipe` turns a QP recipe (``qp4``, ``qp3``, or one of its variants with
-other failed drives) into one whose controller is the :class:`CompiledController` of the
-Python controller the recipe builds, named ``<name>-c``; everything else (axes, planner,
-estimator, cameras) is the recipe's. ``visalign align --backend c`` and
-``monte_carlo.py --controllers qp4-c`` run on it. The step is built once (about 1 s with
-gcc -O2) into the cache folder and serves every set-up: each machine's numbers (a
-commissioned model, a failed drive) are handed to it at ``va_init``, so a Monte Carlo of
-commissioned worlds pays no build per world.
+other failed drives) or a joint-PID recipe (``pid4``, ``pid3``) into one whose controller is
+the :class:`CompiledController` of the Python controller the recipe builds, named
+``<name>-c``; everything else (axes, planner, estimator, cameras) is the recipe's.
+``visalign align --backend c`` and ``monte_carlo.py --controllers qp4-c`` run on it. The
+step is built once (about 1 s with gcc -O2) into the cache folder and serves every set-up:
+each machine's numbers (a commissioned model, a failed drive) are handed to it at
+``va_init``, so a Monte Carlo of commissioned worlds pays no build per world.
 """
 
 from __future__ import annotations

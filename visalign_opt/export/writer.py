@@ -63,8 +63,10 @@ def export_controller(controller: object, folder: str | os.PathLike[str], *,
     """Write ``controller``'s step as C99 into ``folder`` (created; files overwritten).
 
     Args:
-        controller: a :class:`~visalign_opt.control.RedundantQPController` on the paper
-            stage (four drives, or three with one failed).
+        controller: a :class:`~visalign_opt.control.RedundantQPController` (four drives, or
+            three with one failed) or a joint-PID baseline
+            (:class:`~visalign_opt.control.ThreeAxisPID`,
+            :class:`~visalign_opt.control.FourAxisPID`), on the paper stage.
         folder: the output folder.
         vectors: recorded test vectors (:class:`~visalign_opt.export.VectorRecorder`) to
             write as ``vectors.txt`` (``make test`` replays them); none by default.

@@ -120,8 +120,10 @@ CONTROLLERS: dict[str, ControllerRecipe] = {r.name: r for r in (
 )}
 
 
-#: what a QP recipe's name ends in when its controller step runs compiled to C
+#: what a recipe's name ends in when its controller step runs compiled to C
 ON_C = "-c"
+#: the controller factories whose controllers have a C step: the QP, the joint PIDs
+_ON_C_FACTORIES = (_qp, _pid4, _pid3)
 
 
 class OnC:
@@ -135,32 +137,31 @@ class OnC:
         self.factory = factory
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        """The recipe's controller, compiled (a ``CompiledController``: built on first use)."""
-        from ..control.controllers.redundant_qp import RedundantQPController
+        """The recipe's controller, compiled (a ``CompiledController``: built on first use).
+
+        Raises:
+            ParameterError: a controller the C step does not cover.
+        """
         from ..export.compiled import CompiledController  # (ctypes and the build: on use)
 
-        controller = self.factory(*args, **kwargs)
-        if not isinstance(controller, RedundantQPController):
-            raise ParameterError(f"only the QP recipes have a C step, not one that builds a "
-                                 f"{type(controller).__name__}", name="controller")
-        return CompiledController(controller)
+        return CompiledController(self.factory(*args, **kwargs))
 
 
 def compiled_recipe(name: str | ControllerRecipe) -> ControllerRecipe:
     """The recipe ``name`` with its controller step compiled to C (``<name>-c``).
 
     Raises:
-        ParameterError: an unknown recipe, or one whose controller is not the QP controller
-            (the joint PIDs have no C step).
+        ParameterError: an unknown recipe, or one whose controller has no C step (only the
+            QP controller and the joint PIDs have one).
     """
     chosen = recipe(name)
     if isinstance(chosen.controller, OnC):
         return chosen
     factory = getattr(chosen.controller, "func", chosen.controller)  # a partial's function
-    if factory is not CONTROLLERS["qp4"].controller:
+    if factory not in _ON_C_FACTORIES:
         raise ParameterError(f"recipe {chosen.name!r} has no C step: only the QP recipes "
-                             "(qp4, qp3 and their failed-drive variants)", name="controller",
-                             value=chosen.name)
+                             "(qp4, qp3 and their failed-drive variants) and the joint PIDs "
+                             "(pid4, pid3)", name="controller", value=chosen.name)
     return replace(chosen, name=f"{chosen.name}{ON_C}",
                    description=f"{chosen.description}; the step compiled to C",
                    controller=OnC(chosen.controller))
@@ -169,8 +170,9 @@ def compiled_recipe(name: str | ControllerRecipe) -> ControllerRecipe:
 def recipe(name: str | ControllerRecipe) -> ControllerRecipe:
     """The recipe called ``name`` (a recipe as it is); a :class:`ParameterError` otherwise.
 
-    ``<name>-c`` is a QP recipe with its controller step compiled to C
-    (:func:`visalign_opt.export.recipes.compiled_recipe`: ``qp4-c``, ``qp3-c``).
+    ``<name>-c`` is a recipe with its controller step compiled to C
+    (:func:`visalign_opt.export.recipes.compiled_recipe`: ``qp4-c``, ``qp3-c``, ``pid4-c``,
+    ``pid3-c``).
     """
     if isinstance(name, ControllerRecipe):
         return name
@@ -179,8 +181,8 @@ def recipe(name: str | ControllerRecipe) -> ControllerRecipe:
     try:
         return CONTROLLERS[name]
     except (KeyError, TypeError):
-        raise ParameterError(f"controller must be one of {sorted(CONTROLLERS)} (a QP one "
-                             f"with {ON_C!r}: its step in C), got {name!r}",
+        raise ParameterError(f"controller must be one of {sorted(CONTROLLERS)} (with "
+                             f"{ON_C!r}: its step in C), got {name!r}",
                              name="controller", value=name) from None
 
 

@@ -26,7 +26,9 @@ WORLDS: dict[str, str] = {
 CONTROLLER_LABELS: dict[str, str] = {
     "qp4": "4-axis QP", "qp3": "3-axis QP", "pid3": "the paper's recipe (3-axis joint PID)",
     "pid4": "naive 4-axis PID", "qp4-c": "4-axis QP, its step compiled to C",
-    "qp3-c": "3-axis QP, its step compiled to C"}
+    "qp3-c": "3-axis QP, its step compiled to C",
+    "pid3-c": "the paper's recipe, its step compiled to C",
+    "pid4-c": "naive 4-axis PID, its step compiled to C"}
 
 
 @dataclass(frozen=True)

@@ -40,9 +40,18 @@ static double dmax(double a, double b) { return a > b ? a : b; }
 static int finite_(double x) { return fabs(x) < VA_INF; }
 static double learned_force(const va_ctx *c);
 
+/* x ** 2 as the Python reference computes it: the C library's pow, which may differ from
+ * x * x in the last bit (a compiler rewrites pow(x, 2.0) with a constant 2.0 as x * x, hence
+ * the exponent read through a volatile). */
+static double py_square(double x)
+{
+    static volatile const double two = 2.0;
+    return pow(x, two);
+}
+
 /* ---- reference ----------------------------------------------------------------------- */
 typedef struct {
-    double pose[3], vel[3], acc[3], qd[4];
+    double pose[3], vel[3], acc[3], q[4], qd[4], qdd[4];
 } ref_sample;
 
 static void law_eval(const va_ctx *c, double t, double *s, double *sd, double *sdd)
@@ -57,8 +66,8 @@ static void law_eval(const va_ctx *c, double t, double *s, double *sd, double *s
         }
         tau = dmin(dmax(t / T, 0.0), 1.0);
         *s = pow(tau, 3.0) * (10.0 + tau * (-15.0 + 6.0 * tau));
-        *sd = 30.0 * pow(tau, 2.0) * pow(1.0 - tau, 2.0) / T;
-        *sdd = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / pow(T, 2.0);
+        *sd = 30.0 * py_square(tau) * py_square(1.0 - tau) / T;
+        *sdd = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / py_square(T);
     } else {
         int n = c->ref_n, k;
         double tau, h, s0, s1, s2, j;
@@ -81,7 +90,7 @@ static void law_eval(const va_ctx *c, double t, double *s, double *sd, double *s
         j = c->ref_jerk[k];
         *s = s0 + h * (s1 + h * (s2 / 2.0 + h * j / 6.0));
         *sd = (s1 + h * (s2 + h * j / 2.0)) / T;
-        *sdd = (s2 + h * j) / pow(T, 2.0);
+        *sdd = (s2 + h * j) / py_square(T);
     }
 }
 
@@ -91,13 +100,15 @@ static void ref_at(const va_ctx *c, double t, ref_sample *r)
     int i;
     double s, sd, sdd, cc, phi, a, phid, h = P->paper_h;
     for (i = 0; i < 3; i++) r->vel[i] = r->acc[i] = 0.0;
-    for (i = 0; i < 4; i++) r->qd[i] = 0.0;
+    for (i = 0; i < 4; i++) r->qd[i] = r->qdd[i] = 0.0;
     if (c->ref_kind == 0 || t >= c->ref_duration) {
         for (i = 0; i < 3; i++) r->pose[i] = c->ref_goal[i];
+        for (i = 0; i < 4; i++) r->q[i] = c->ref_q1[i];
         return;
     }
     if (t <= 0.0) {
         for (i = 0; i < 3; i++) r->pose[i] = c->ref_start[i];
+        for (i = 0; i < 4; i++) r->q[i] = c->ref_q0[i];
         return;
     }
     law_eval(c, t, &s, &sd, &sdd);
@@ -113,8 +124,12 @@ static void ref_at(const va_ctx *c, double t, ref_sample *r)
     r->vel[2] = phid;
     r->acc[0] = sdd * c->ref_dz[0];
     r->acc[1] = sdd * c->ref_dz[1];
-    r->acc[2] = (sdd * c->ref_dz[2] + 0.5 * h * (sin(phi) + cos(phi)) * pow(phid, 2.0)) / a;
-    for (i = 0; i < 4; i++) r->qd[i] = sd * c->ref_dq[i];
+    r->acc[2] = (sdd * c->ref_dz[2] + 0.5 * h * (sin(phi) + cos(phi)) * py_square(phid)) / a;
+    for (i = 0; i < 4; i++) {
+        r->q[i] = c->ref_q0[i] + s * c->ref_dq[i];
+        r->qd[i] = sd * c->ref_dq[i];
+        r->qdd[i] = sdd * c->ref_dq[i];
+    }
 }
 
 /* ---- stage kinematics (stage/_kernels.py) -------------------------------------------- */
@@ -195,14 +210,15 @@ static void task_inertia(const va_params *P, double jac[4][3], double out[3][3])
     out[1][2] = out[2][1] = m12;
 }
 
-/* ---- servo law (servo/law.py servo_step) --------------------------------------------- */
-static void servo_step(const va_params *P, double state[3][VA_N_STATE], const double y[3],
-                       const double r[3], const double rd[3], const double rdd[3], int integrate,
-                       double out[3])
+/* ---- servo law (servo/law.py servo_step, servo_applied) ------------------------------ */
+/* n independent axes: the three task axes of the QP controller, or a joint PID's joints. */
+static void servo_step(const double (*coef)[VA_N_COEF], double (*state)[VA_N_STATE], int n,
+                       const double *y, const double *r, const double *rd, const double *rdd,
+                       int integrate, double *out)
 {
     int i;
-    for (i = 0; i < 3; i++) {
-        const double *k = P->servo_coef[i];
+    for (i = 0; i < n; i++) {
+        const double *k = coef[i];
         double *s = state[i];
         double dt = k[VA_COEF_DT], delay = k[VA_COEF_DELAY];
         double innov = y[i] - s[VA_ST_POS];
@@ -235,17 +251,40 @@ static void servo_step(const va_params *P, double state[3][VA_N_STATE], const do
     }
 }
 
+/* The accelerations the drive really applies for the last command (a saturated one). */
+static void servo_applied(const double (*coef)[VA_N_COEF], double (*state)[VA_N_STATE], int n,
+                          const double *applied)
+{
+    int i;
+    for (i = 0; i < n; i++) {
+        double dt = coef[i][VA_COEF_DT], delta = applied[i] - state[i][VA_ST_CMD];
+        if (coef[i][VA_COEF_DELAY] < 0.5) { /* the prediction already used the command */
+            state[i][VA_ST_POS] += 0.5 * dt * dt * delta;
+            state[i][VA_ST_VEL] += dt * delta;
+        }
+        state[i][VA_ST_CMD] = applied[i];
+    }
+}
+
+/* The rest detector (controllers/base.py RestDetector): an encoder moved more than
+ * p.rest_tol from the anchor (1), which then moves to the readings; or not (0). */
+static int rest_moved(va_ctx *c, const double enc[4])
+{
+    int i, moved = 0;
+    for (i = 0; i < 4; i++)
+        if (fabs(enc[i] - c->rest_anchor[i]) > c->p.rest_tol) moved = 1;
+    if (moved)
+        for (i = 0; i < 4; i++) c->rest_anchor[i] = enc[i];
+    return moved;
+}
+
 /* ---- the task kernel (redundant_qp.py _task_kernel) ---------------------------------- */
 static double task_kernel(va_ctx *c, const double enc[4], const ref_sample *ref, int integrate,
                           double bleed, int hold_only, int *moved_out)
 {
     const va_params *P = &c->p;
-    int i, j, k, moved = 0;
+    int i, j, k, moved = rest_moved(c, enc);
     double acc[3], jac[4][3], fric[4], mp[3], cs, sn, internal = 0.0;
-    for (i = 0; i < 4; i++)
-        if (fabs(enc[i] - c->rest_anchor[i]) > P->rest_tol) moved = 1;
-    if (moved)
-        for (i = 0; i < 4; i++) c->rest_anchor[i] = enc[i];
     for (i = 0; i < 4; i++) {
         double vel = (enc[i] - c->enc_prev[i]) / P->task_dt;
         c->vel_filt[i] += P->task_alpha * (vel - c->vel_filt[i]);
@@ -255,7 +294,8 @@ static double task_kernel(va_ctx *c, const double enc[4], const ref_sample *ref,
     for (k = 0; k < 3; k++)
         c->servo[k][VA_ST_INT] = c->int_base[k] + (c->servo[k][VA_ST_INT] - c->int_base[k])
                                  * bleed;
-    servo_step(P, c->servo, c->pose, ref->pose, ref->vel, ref->acc, integrate, acc);
+    servo_step(P->servo_coef, c->servo, 3, c->pose, ref->pose, ref->vel, ref->acc, integrate,
+               acc);
     if (hold_only)
         for (k = 0; k < 3; k++) acc[k] = P->servo_coef[k][VA_COEF_KI] * c->servo[k][VA_ST_INT];
     cs = cos(c->pose[2]);
@@ -805,9 +845,12 @@ static void allocate(va_ctx *c, double phi, const double wrench[3], double targe
 /* The params that size a buffer or choose a branch, within what the code was built for. */
 static int params_usable(const va_params *P)
 {
-    return P->delay >= 0 && P->dither_period >= 1 && P->dither_period <= VA_MAX_DITHER_PERIOD
-           && P->learn_periods >= 0 && P->dt > 0.0 && P->paper_h > 0.0
-           && (P->failed == 0 || P->failed == 1) && (P->pose_mean == 0 || P->pose_mean == 1);
+    int kind_ok = P->kind == VA_KIND_QP
+                  || (P->kind == VA_KIND_JOINT_PID && P->joint_axes >= 1 && P->joint_axes <= 4);
+    return kind_ok && P->delay >= 0 && P->dither_period >= 1
+           && P->dither_period <= VA_MAX_DITHER_PERIOD && P->learn_periods >= 0 && P->dt > 0.0
+           && P->paper_h > 0.0 && (P->failed == 0 || P->failed == 1)
+           && (P->pose_mean == 0 || P->pose_mean == 1);
 }
 
 int va_init(va_ctx *ctx, const va_params *params)
@@ -828,6 +871,9 @@ int va_init(va_ctx *ctx, const va_params *params)
     ctx->decay_sign = 1.0;
     ctx->decay_f = P->relief_frequency;
     ctx->decay_from = P->relief_amplitude_n;
+    ctx->t_last = 0.0;
+    ctx->err_max = VA_INF;
+    if (P->kind != VA_KIND_QP) return 0; /* a joint PID: no allocation */
     for (i = 0; i < 4; i++) {
         ctx->bl[i] = P->force_lo[i];
         ctx->bu[i] = P->force_hi[i];
@@ -874,16 +920,21 @@ static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4]
                  double settle_tolerance, int relief)
 {
     const va_params *P = &c->p;
-    int i, k;
+    int i, k, qp = P->kind == VA_KIND_QP, n = qp ? 3 : P->joint_axes, hold;
     double pose[3];
     if (!finite_(t) || relief < -1 || relief > 1) return VA_ERROR_ARGUMENT;
     for (i = 0; i < 4; i++)
         if (!finite_(enc[i]) || !finite_(q_end[i])) return VA_ERROR_ARGUMENT;
     for (i = 0; i < 4; i++)
         if (fabs(q_end[i]) - P->usable_stroke > 0.0) return VA_ERROR_STROKE;
-    if (paper_forward(P, enc, pose) != 0) return VA_ERROR_ARGUMENT;
-    for (k = 0; k < 3; k++) c->pose[k] = pose[k];
+    if (qp) { /* the QP positions by the FK; a joint PID by the joints themselves */
+        if (paper_forward(P, enc, pose) != 0) return VA_ERROR_ARGUMENT;
+        for (k = 0; k < 3; k++) c->pose[k] = pose[k];
+    }
+    hold = relief < 0 ? P->relief : relief; /* the hold after alignment */
     c->t0 = t;
+    c->t_last = t;
+    c->err_max = VA_INF;
     c->dither_t0 = t;
     c->trims = 0;
     c->trimming = 0;
@@ -893,20 +944,21 @@ static int begin(va_ctx *c, double t, const double enc[4], const double q_end[4]
     c->fault = 0;
     c->tolerance = (settle_tolerance >= 0.0) ? dmax(P->settle_tolerance, settle_tolerance)
                                              : P->settle_tolerance;
-    c->relieve = (relief < 0 ? P->relief : relief) && !P->failed;
-    if (P->pose_mean) { /* the failed-drive dither: off in a hold with relief */
-        c->relief_enabled = !(relief < 0 ? P->relief : relief);
-        c->pose_count = 0;
-        c->pose_next = 0;
-    }
+    c->relieve = qp && hold && !P->failed;
+    if (!qp) /* a joint PID's dither would move the aligned platform: off in the hold */
+        c->relief_enabled = P->relief_enabled && !hold;
+    else if (P->pose_mean) /* the failed-drive dither: off in a hold with relief */
+        c->relief_enabled = !hold;
+    c->mean_count = 0;
+    c->mean_next = 0;
     /* a learned force below P->move_force_max lasted for its move (MOVE_FORCE_MAX) */
     if (c->started && c->learned && learned_force(c) < P->move_force_max)
         for (k = 0; k < 3; k++) c->servo[k][VA_ST_INT] = c->int_base[k];
-    for (k = 0; k < 3; k++) {
+    for (k = 0; k < n; k++) { /* at rest at the measured pose (QP) or joints */
         if (!c->started) {
             for (i = 0; i < VA_N_STATE; i++) c->servo[k][i] = 0.0;
         }
-        c->servo[k][VA_ST_POS] = c->pose[k];
+        c->servo[k][VA_ST_POS] = qp ? c->pose[k] : enc[k];
         c->servo[k][VA_ST_VEL] = 0.0;
     }
     c->started = 1;
@@ -937,12 +989,15 @@ int va_reset_hold(va_ctx *ctx, double t, const double enc[4], const double pose[
         if (!finite_(pose[i])) return VA_ERROR_ARGUMENT;
     cs = cos(pose[2]);
     sn = sin(pose[2]);
+    /* summed in the order of the Python IK's matrix product (Stage.inverse), so that a hold's
+       joint targets (a joint PID's) are Python's to the bit */
     for (i = 0; i < 4; i++)
-        q[i] = (P->ik_coef[i][VA_IK_AX] * pose[0] + P->ik_coef[i][VA_IK_AY] * pose[1]
-                + P->ik_coef[i][VA_IK_ALPHA] * cs + P->ik_coef[i][VA_IK_BETA] * sn)
+        q[i] = ((P->ik_coef[i][VA_IK_AX] * pose[0] + P->ik_coef[i][VA_IK_ALPHA] * cs)
+                + (P->ik_coef[i][VA_IK_AY] * pose[1] + P->ik_coef[i][VA_IK_BETA] * sn))
                - P->ik_coef[i][VA_IK_K];
     code = begin(ctx, t, enc, q, settle_tolerance, relief);
     if (code) return code;
+    for (i = 0; i < 4; i++) ctx->ref_q1[i] = q[i];
     ctx->ref_kind = 0;
     ctx->ref_duration = 0.0;
     for (i = 0; i < 3; i++) ctx->ref_goal[i] = ctx->ref_start[i] = ctx->goal[i] = pose[i];
@@ -991,6 +1046,7 @@ int va_reset_line(va_ctx *ctx, double t, const double enc[4], const va_line *lin
     }
     for (i = 0; i < 4; i++) {
         ctx->ref_q0[i] = line->q0[i];
+        ctx->ref_q1[i] = line->q1[i];
         ctx->ref_dq[i] = line->q1[i] - line->q0[i];
     }
     for (i = 0; i < 3; i++) {
@@ -1039,50 +1095,36 @@ static double learned_force(const va_ctx *c)
     return worst;
 }
 
-/* The mean of the last P->dither_period poses (relief.py PeriodMean.add): a dither of that
- * period cancels; until the buffer is full, the latest pose. */
-static void pose_mean(va_ctx *c, const double pose[3], double out[3])
+/* The mean of the last P->dither_period samples of size (<= 4) values (relief.py
+ * PeriodMean.add): a dither of that period cancels; until the buffer is full, the latest. */
+static void period_mean(va_ctx *c, const double *sample, int size, double *out)
 {
     const va_params *P = &c->p;
-    int n = P->dither_period, slot = c->pose_next, i, k;
-    for (k = 0; k < 3; k++) c->pose_buf[slot][k] = pose[k];
-    c->pose_next = (slot + 1) % n;
-    if (c->pose_count < n) c->pose_count += 1;
-    for (k = 0; k < 3; k++) out[k] = pose[k];
-    if (c->pose_count < n) return;
-    for (k = 0; k < 3; k++) {
+    int n = P->dither_period, slot = c->mean_next, i, k;
+    for (k = 0; k < size; k++) c->mean_buf[slot][k] = sample[k];
+    c->mean_next = (slot + 1) % n;
+    if (c->mean_count < n) c->mean_count += 1;
+    for (k = 0; k < size; k++) out[k] = sample[k];
+    if (c->mean_count < n) return;
+    for (k = 0; k < size; k++) {
         double sum = 0.0;
-        for (i = 0; i < n; i++) sum += c->pose_buf[i][k];
+        for (i = 0; i < n; i++) sum += c->mean_buf[i][k];
         out[k] = sum / n;
     }
 }
 
-int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
+/* One step of the redundant QP controller (redundant_qp.py step), the pose measured: the
+ * phases, the integrator's management, the task kernel, the dither, the allocation. */
+static int qp_step(va_ctx *ctx, double t, const double enc[4])
 {
     const va_params *P = &ctx->p;
-    int i, fault, phase, hold_only, learning, integrate, releasing, unsaturated, moved;
+    int i, phase, hold_only, learning, integrate, releasing, unsaturated, moved;
     double tau, error, target, fric_internal, judged[3];
     ref_sample ref;
-    if (!ctx->have_reference) {
-        for (i = 0; i < 4; i++) forces_out[i] = 0.0;
-        return VA_ERROR_NOT_RESET;
-    }
-    if (!ctx->fault) {
-        fault = check_encoders(ctx, t, enc);
-        if (!fault && paper_forward(P, enc, ctx->pose) != 0) fault = VA_FAULT_KINEMATICS;
-        if (fault) {
-            ctx->fault = fault;
-            for (i = 0; i < 4; i++) ctx->u[i] = 0.0;
-        }
-    }
-    if (ctx->fault) {
-        for (i = 0; i < 4; i++) forces_out[i] = ctx->u[i];
-        return ctx->fault;
-    }
     tau = t - ctx->t0;
     ref_at(ctx, tau + P->delay * P->dt, &ref);
     if (P->pose_mean)
-        pose_mean(ctx, ctx->pose, judged);
+        period_mean(ctx, ctx->pose, 3, judged);
     else
         for (i = 0; i < 3; i++) judged[i] = ctx->pose[i];
     error = pose_error(ctx, judged);
@@ -1130,14 +1172,86 @@ int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
     }
     ctx->internal_command = target;
     allocate(ctx, ctx->pose[2], ctx->wrench, target, enc, ctx->qd);
+    return phase;
+}
+
+/* One step of the joint PIDs (joint_pid.py _JointPID.step) on the first p.joint_axes joints:
+ * the settle judges the joint errors averaged over one dither period, the servo tracks the
+ * reference's joints, the dither is in phase on every powered joint, the forces are clipped
+ * to the drives' limits (and the observers told). */
+static int joint_pid_step(va_ctx *ctx, double t, const double enc[4])
+{
+    const va_params *P = &ctx->p;
+    int i, n = P->joint_axes, phase, clipped = 0;
+    double tau = t - ctx->t0, error[4], judged[4], accel[4], applied[4], dither;
+    ref_sample now, ahead;
+    ref_at(ctx, tau, &now);
+    for (i = 0; i < 4; i++) error[i] = i < n ? now.q[i] - enc[i] : 0.0;
+    period_mean(ctx, error, n, judged);
+    ctx->err_max = 0.0;
+    for (i = 0; i < n; i++) ctx->err_max = dmax(ctx->err_max, fabs(judged[i]));
+    phase = relief_update(ctx, t, tau >= ctx->ref_duration, ctx->err_max <= ctx->tolerance,
+                          tau >= ctx->ref_duration + P->settle_max, 0);
+    ref_at(ctx, tau + P->delay * P->dt, &ahead); /* when the command acts */
+    servo_step(P->joint_coef, ctx->servo, n, enc, ahead.q, ahead.qd, ahead.qdd, P->integral,
+               accel);
+    dither = relief_dither(ctx, t);
+    for (i = 0; i < 4; i++) {
+        double u = i < n ? P->joint_mass[i] * accel[i] + dither : 0.0;
+        ctx->u[i] = dmin(dmax(u, P->force_lo[i]), P->force_hi[i]);
+        clipped = clipped || ctx->u[i] != u;
+    }
+    if (clipped) { /* tell the observers what the drive will apply */
+        for (i = 0; i < n; i++) applied[i] = ctx->u[i] / P->joint_mass[i];
+        servo_applied(P->joint_coef, ctx->servo, n, applied);
+    }
+    if (rest_moved(ctx, enc)) ctx->rest_since = t;
+    ctx->at_rest = t - ctx->rest_since >= P->rest_window;
+    return phase;
+}
+
+int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4])
+{
+    const va_params *P = &ctx->p;
+    int i, fault, phase;
+    if (!ctx->have_reference) {
+        for (i = 0; i < 4; i++) forces_out[i] = 0.0;
+        return VA_ERROR_NOT_RESET;
+    }
+    if (!ctx->fault) {
+        fault = check_encoders(ctx, t, enc);
+        if (!fault && P->kind == VA_KIND_QP && paper_forward(P, enc, ctx->pose) != 0)
+            fault = VA_FAULT_KINEMATICS;
+        if (fault) {
+            ctx->fault = fault;
+            for (i = 0; i < 4; i++) ctx->u[i] = 0.0;
+        }
+    }
+    if (ctx->fault) {
+        for (i = 0; i < 4; i++) forces_out[i] = ctx->u[i];
+        return ctx->fault;
+    }
+    ctx->t_last = t;
+    phase = P->kind == VA_KIND_QP ? qp_step(ctx, t, enc) : joint_pid_step(ctx, t, enc);
     for (i = 0; i < 4; i++) forces_out[i] = ctx->u[i];
     return phase;
 }
 
-int va_finished(const va_ctx *ctx)
+int va_finished_at(const va_ctx *ctx, double t)
 {
-    return ctx->phase == VA_PHASE_DONE && ctx->at_rest;
+    const va_params *P = &ctx->p;
+    double since = t - ctx->t0;
+    if (P->kind == VA_KIND_QP) return ctx->phase == VA_PHASE_DONE && ctx->at_rest;
+    /* a joint PID (joint_pid.py finished): after the reference, and at the latest once its
+       settle budget has passed */
+    if (!ctx->have_reference || !(since >= ctx->ref_duration)) return 0;
+    if (since >= ctx->ref_duration + (P->settle_max + decay_time(ctx, 0, 0) + P->rest_window))
+        return 1;
+    if (ctx->relief_enabled) return ctx->phase == VA_PHASE_DONE && ctx->at_rest;
+    return ctx->at_rest && ctx->err_max <= ctx->tolerance;
 }
+
+int va_finished(const va_ctx *ctx) { return va_finished_at(ctx, ctx->t_last); }
 
 unsigned long va_ctx_size(void) { return (unsigned long)sizeof(va_ctx); }
 
@@ -1146,6 +1260,8 @@ unsigned long va_params_size(void) { return (unsigned long)sizeof(va_params); }
 int va_phase(const va_ctx *ctx) { return ctx->phase; }
 
 int va_fault(const va_ctx *ctx) { return ctx->fault; }
+
+int va_dither_enabled(const va_ctx *ctx) { return ctx->relief_enabled; }
 
 void va_last_allocation(const va_ctx *ctx, int *found, int *limited, double *internal_target)
 {

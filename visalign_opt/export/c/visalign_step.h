@@ -1,7 +1,14 @@
 /*
  * visalign_step.h -- one control step of the redundant-actuation stage controller, in C99.
  *
- * The controller: least-squares FK of the four encoders, the task-space servo law (observer
+ * Two kinds of controller (params.kind): the redundant QP controller (VA_KIND_QP, below) and
+ * the joint-PID baselines (VA_KIND_JOINT_PID: the paper's three joint PIDs on U, V, W, or four
+ * on every joint): designed joint servos (the same law as the QP's task servo) tracking the
+ * reference's joints, the same dither phase machine with the dither in phase on every
+ * powered joint and the settle judging the joint errors averaged over one dither period, the
+ * forces clipped to the drives' limits; no FK, no allocation.
+ *
+ * The QP controller: least-squares FK of the four encoders, the task-space servo law (observer
  * with the computation delay, PID with a managed integrator, filter at the limb mode), the
  * wrench through the task inertia with friction feed-forward, the internal-force dither and
  * relief phase machine, and the per-step allocation QP (4 motor forces; force bounds, stroke
@@ -28,7 +35,8 @@
  *     va_reset_line(&ctx, t, enc, &line, -1.0, -1);   -- at the start of each move
  *     code = va_step(&ctx, t, enc, forces);  -- every period: forces act from the next
  *                                               period on (params.delay periods of delay)
- *     va_finished(&ctx)                      -- move over, settled, at rest
+ *     va_finished_at(&ctx, t)                -- move over, settled, at rest (t: the period
+ *                                               about to start)
  */
 #ifndef VISALIGN_STEP_H
 #define VISALIGN_STEP_H
@@ -54,7 +62,8 @@ extern "C" {
 #define VA_FAULT_ENCODER_RANGE 18     /* a reading beyond the stroke and its end stops */
 #define VA_FAULT_ENCODER_CLOSURE 19   /* closure residual |n'q| beyond closure_limit
                                          (a slipped or broken encoder) */
-#define VA_FAULT_KINEMATICS 20        /* readings that imply no real platform rotation */
+#define VA_FAULT_KINEMATICS 20        /* readings that imply no real platform rotation
+                                         (the QP, which positions by the FK) */
 /* usage errors (nothing computed; forces_out is zero) */
 #define VA_ERROR_NOT_RESET 32  /* va_step before any reset */
 #define VA_ERROR_ARGUMENT 33   /* a reset with a NaN, a bad law, too many segments or
@@ -66,7 +75,8 @@ extern "C" {
 /* SI units as marked; flags are 0 or 1.  Filled by the exporter (va_default_params of an
  * export's visalign_params.c) or, from Python, by visalign_opt.export.CompiledController,
  * both from the one field list of visalign_opt/export/params.py.  va_init refuses a block
- * whose delay, dither_period (1..VA_MAX_DITHER_PERIOD), dt, paper_h or flags are out of range. */
+ * whose kind, joint_axes (a joint PID: 1..4), delay, dither_period (1..VA_MAX_DITHER_PERIOD),
+ * dt, paper_h or flags are out of range.  The members a kind does not read are zero. */
 /* @VA_PARAMS@ */
 
 /* the set-up an export was written for (its visalign_params.c) */
@@ -99,29 +109,31 @@ typedef struct {
     va_params p; /* the set-up's numbers (a copy of va_init's) */
     /* reference */
     int have_reference, ref_kind; /* ref_kind 0: hold, 1: line */
-    double ref_start[3], ref_goal[3], ref_q0[4], ref_dq[4], ref_z0[3], ref_dz[3];
+    double ref_start[3], ref_goal[3], ref_q0[4], ref_q1[4], ref_dq[4], ref_z0[3], ref_dz[3];
     int ref_law, ref_n;
     double ref_duration;
     double ref_nodes[3 * (VA_MAX_SEGMENTS + 1)], ref_jerk[VA_MAX_SEGMENTS];
     /* move bookkeeping */
-    double t0, tolerance, rest_since;
+    double t0, t_last, tolerance, rest_since; /* the move's start, the last step's time [s] */
     int relieve, at_rest, started, after_move, learned;
     int fault; /* 0 or a VA_FAULT_* code */
     double goal[3];
     /* estimation and servo */
     double pose[3], wrench[3], qd[4];
     double enc_prev[4], vel_filt[4], rest_anchor[4];
-    double servo[3][VA_N_STATE];
+    double servo[4][VA_N_STATE]; /* per servo axis: x, y, phi (QP) or the joints (PID) */
     double int_base[3];
     double internal_command; /* the internal-force target of the last step [N] */
-    /* relief phase machine; with a failed drive, the poses of one dither period */
+    double err_max; /* a joint PID: the largest judged joint error of the last step [m] */
+    /* relief phase machine; the samples the settle judges over one dither period (the QP
+       with a failed drive: the poses; a joint PID: its joint errors) */
     int phase, within_set, relief_enabled;
     int trims, trimming;      /* trims in this move; a trim's settle or decay runs */
     double dither_t0, trim_t0; /* the settling dither's phase origin [s]; the trim's start [s] */
     double peak_cur, peak_prev; /* the settle's peak error in this block and the last [m] */
     int peak_n;                 /* samples in this block (of p.trim_spread_periods) */
-    int pose_count, pose_next; /* poses stored (at most p.dither_period), next slot */
-    double pose_buf[VA_MAX_DITHER_PERIOD][3];
+    int mean_count, mean_next; /* samples stored (at most p.dither_period), next slot */
+    double mean_buf[VA_MAX_DITHER_PERIOD][4];
     double within_since, decay_t0, decay, decay_f, decay_from, decay_sign;
     /* allocation */
     double H[4][4], c[4], G[4][4], bl[8], bu[8], jac[4][3], n[4], hinv[4][4];
@@ -150,7 +162,11 @@ int va_reset_line(va_ctx *ctx, double t, const double enc[4], const va_line *lin
  * reset) or VA_ERROR_NOT_RESET. */
 int va_step(va_ctx *ctx, double t, const double enc[4], double forces_out[4]);
 
-/* The move is over, settled, the dither decayed and the encoders at rest (1) or not (0). */
+/* The move is over, settled, the dither decayed and the encoders at rest (1) or not (0), at
+ * the time t [s] of the period about to start (before its va_step).  A joint PID's move also
+ * counts finished once its settle budget past the reference's end has run out (the QP's does
+ * not depend on t).  va_finished: the same at the last step's time. */
+int va_finished_at(const va_ctx *ctx, double t);
 int va_finished(const va_ctx *ctx);
 
 /* For bindings from other languages (the fields above, read through functions). */
@@ -158,8 +174,12 @@ unsigned long va_ctx_size(void);          /* sizeof(va_ctx) [bytes] */
 unsigned long va_params_size(void);       /* sizeof(va_params) [bytes] */
 int va_phase(const va_ctx *ctx);          /* VA_PHASE_* */
 int va_fault(const va_ctx *ctx);          /* 0 or VA_FAULT_* */
+int va_dither_enabled(const va_ctx *ctx); /* the dither runs in this move (1; off in a
+                                             hold with relief where it would move the
+                                             platform) or not (0) */
 /* The last step's allocation: found (1: a verified QP solution, 0: the safe command was
- * applied), limited (a bound or row active), the internal-force target [N]. */
+ * applied), limited (a bound or row active), the internal-force target [N]; a joint PID has
+ * none (0, 0, 0). */
 void va_last_allocation(const va_ctx *ctx, int *found, int *limited, double *internal_target);
 
 #ifdef __cplusplus
