@@ -1,17 +1,19 @@
 """Is the compiled C step the Python controller? Replayed vectors and the loop on C, per world.
 
 For the paper world and ``--n`` random worlds (commissioned, as every world is by default),
-for the four-drive QP recipe ``qp4`` and the three-drive one with X (``qp3``) or U failed
-(``qp3-U``): the Python controller's alignment is recorded step by step
-(:class:`~visalign_opt.export.VectorRecorder`), its set-up exported and built with the system
-compiler, and the harness replays every step through the C step (same phase and fault codes,
-forces within 1e-9 N + 1e-9 relative); then the same world is aligned again with
-:class:`~visalign_opt.export.CompiledController` (the loop on C), and its outcome, moves and
-true residual are compared with Python's. As a yardstick of the closed loop's own
-sensitivity, the world also runs on the Python controller with the ``active-set`` QP backend
-(the algorithm the C step ports) instead of the recipe's DAQP: the two Python runs' QP
+for the four-drive QP recipe ``qp4``, the three-drive one with X (``qp3``) or U failed
+(``qp3-U``) and the joint PIDs (``pid4``, the paper's recipe ``pid3``): the Python
+controller's alignment is recorded step by step (:class:`~visalign_opt.export.VectorRecorder`),
+its set-up exported and built with the system compiler, and the harness replays every step
+through the C step (same phase and fault codes, forces within 1e-9 N + 1e-9 relative); then
+the same world is aligned again with :class:`~visalign_opt.export.CompiledController` (the
+loop on C), and its outcome, moves and true residual are compared with Python's. As a
+yardstick of the closed loop's own sensitivity, the world also runs on the Python controller
+with the ``active-set`` QP backend (the algorithm the C step ports) instead of the recipe's
+DAQP: the two Python runs' QP
 answers differ by ~1e-13 N per step, and where a carriage's stick or slip hinges on that, the
-runs end nanometres apart.
+runs end nanometres apart (the QP recipes only: the joint PIDs have no QP; their rows leave
+those columns empty).
 
 Prints one row per recipe and writes ``--json`` (default ``results/c_equivalence.json``);
 ``--recipes`` picks some of them.
@@ -45,10 +47,13 @@ from visalign_opt.scenarios import (
 from visalign_opt.worlds import paper_world
 
 DEFAULT_JSON = "results/c_equivalence.json"
-#: the recipes compared: four drives, X failed, U failed
+#: the recipes compared: four drives, X failed, U failed; the joint PIDs
 RECIPES = (CONTROLLERS["qp4"], CONTROLLERS["qp3"],
            ControllerRecipe("qp3-U", "RedundantQPController with U failed", 3,
-                            CONTROLLERS["qp3"].controller, unpowered=("U",)))
+                            CONTROLLERS["qp3"].controller, unpowered=("U",)),
+           CONTROLLERS["pid4"], CONTROLLERS["pid3"])
+#: the recipes whose controller is the QP one (the active-set yardstick applies)
+QP_RECIPES = ("qp4", "qp3", "qp3-U")
 
 
 def _replay(controller: object, vectors: object) -> dict:
@@ -81,20 +86,20 @@ def compare(scenario: Scenario, recipe: ControllerRecipe, cache: Path) -> dict:
     setup = build_setup(scenario, recipe)
     on_c = align_setup(replace(setup, controller=CompiledController(setup.controller,
                                                                     cache=cache)))
-    setup = build_setup(scenario, recipe)
-    twin = recipe.controller(setup.stage, setup.params, TUNING.dt, scenario.qp_preload,
-                             backend="active-set")
-    active_set = align_setup(replace(setup, controller=twin))
     arm = 0.5 * float(setup.stage.paper_h or 0.0)  # a rotation as a corner's displacement
-    return {"steps": report["steps"], "mismatches": report["mismatches"],
-            "code_mismatches": report["code_mismatches"],
-            "max_abs_error_N": report["max_abs_error"],
-            "same_outcome": bool(on_c.reason == python.reason
-                                 and on_c.n_moves == python.n_moves),
-            "residual_diff_nm": _residual_nm(on_c, python, arm),
-            "c_vs_active_set_nm": _residual_nm(on_c, active_set, arm),
-            "active_set_vs_daqp_nm": _residual_nm(active_set, python, arm),
-            "python": str(python.reason)}
+    row = {"steps": report["steps"], "mismatches": report["mismatches"],
+           "code_mismatches": report["code_mismatches"],
+           "max_abs_error_N": report["max_abs_error"],
+           "same_outcome": bool(on_c.reason == python.reason and on_c.n_moves == python.n_moves),
+           "residual_diff_nm": _residual_nm(on_c, python, arm), "python": str(python.reason)}
+    if recipe.name in QP_RECIPES:
+        setup = build_setup(scenario, recipe)
+        twin = recipe.controller(setup.stage, setup.params, TUNING.dt, scenario.qp_preload,
+                                 backend="active-set")
+        active_set = align_setup(replace(setup, controller=twin))
+        row["c_vs_active_set_nm"] = _residual_nm(on_c, active_set, arm)
+        row["active_set_vs_daqp_nm"] = _residual_nm(active_set, python, arm)
+    return row
 
 
 def run(n: int, seed: int, recipes: Sequence[str] = tuple(r.name for r in RECIPES)) -> dict:
@@ -115,9 +120,10 @@ def run(n: int, seed: int, recipes: Sequence[str] = tuple(r.name for r in RECIPE
                 "same_outcome": sum(c["same_outcome"] for c in per),
                 "max_residual_diff_nm": max(c["residual_diff_nm"] for c in per),
                 "within_1nm": sum(c["residual_diff_nm"] <= 1.0 for c in per),
-                "max_c_vs_active_set_nm": max(c["c_vs_active_set_nm"] for c in per),
-                "max_active_set_vs_daqp_nm": max(c["active_set_vs_daqp_nm"] for c in per),
-                "python_aligned": sum(c["python"] == "aligned" for c in per)})
+                "python_aligned": sum(c["python"] == "aligned" for c in per),
+                **({"max_c_vs_active_set_nm": max(c["c_vs_active_set_nm"] for c in per),
+                    "max_active_set_vs_daqp_nm": max(c["active_set_vs_daqp_nm"] for c in per)}
+                   if recipe.name in QP_RECIPES else {})})
     return {"rows": rows, "cases": cases, "n": n, "seed": seed, "recipes": list(recipes)}
 
 

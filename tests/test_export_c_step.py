@@ -113,12 +113,12 @@ def test_commissioned_setup_replays_exactly(tmp_path: Path) -> None:
     assert report["mismatches"] == 0 and report["steps"] == vectors.steps
 
 
-def _fault_session() -> TestVectors:
+def _fault_session(recipe: str = "qp4") -> TestVectors:
     """A move with faults injected, each followed by the safe stop and a reset that clears it.
 
     The faults: a NaN encoder, a slipped encoder (1 mm on U), one beyond the stops, a NaN time.
     """
-    setup = build_setup(DRAWING[0], "qp4")
+    setup = build_setup(DRAWING[0], recipe)
     rec = VectorRecorder(setup.controller)
     plant, stage = setup.plant, setup.stage
     goal = Pose2D(20e-6, -10e-6, 5e-5)

@@ -38,3 +38,12 @@ def test_a_bad_folder_is_refused_in_one_line(tmp_path: Path, capsys) -> None:
     assert main(["export-controller", str(tmp_path / "taken"), "--uncommissioned"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "expected a folder" in err
+
+
+def test_joint_pid_recipe_exports_and_replays(tmp_path: Path, capsys) -> None:
+    """pid3 (the paper's recipe) exports the joint-PID kind; its vectors replay exactly."""
+    folder = tmp_path / "pid3"
+    assert main(["export-controller", str(folder), "--controller", "pid3", "--check"]) == 0
+    assert "0 mismatches" in capsys.readouterr().out
+    numbers = (folder / PARAMS_SOURCE).read_text()
+    assert "    .kind = 1, " in numbers and "    .joint_axes = 3, " in numbers
