@@ -1,7 +1,9 @@
 /*
  * visalign_step.c -- the controller step (see visalign_step.h).  A line-by-line port of the
  * Python reference: control/controllers/redundant_qp.py (the step and its task kernel),
- * controllers/relief.py (the phase machine), controllers/base.py (the encoder checks),
+ * controllers/joint_pid.py (the joint PIDs' step, kind VA_KIND_JOINT_PID),
+ * controllers/relief.py (the phase machine), controllers/base.py (the encoder checks, the rest
+ * detector),
  * servo/law.py (servo_step), allocation/_kernels.py (fill, row check, verification),
  * allocation/active_set.py (gi_kernel), allocation/_safe_kernel.py (the safe command),
  * stage/_kernels.py (paper FK, Jacobian, internal mode, task inertia), trajectory/laws.py
