@@ -20,6 +20,7 @@ from test_export_c_step import DRAWING, PHASES, _fault_session, _record_alignmen
 from visalign_opt import Pose2D, paper_stage
 from visalign_opt.control import FourAxisPID, ThreeAxisPID
 from visalign_opt.control.reference import HoldReference
+from visalign_opt.exceptions import ParameterError
 from visalign_opt.export import (
     CompiledController,
     TestVectors,
@@ -28,6 +29,9 @@ from visalign_opt.export import (
     export_controller,
 )
 from visalign_opt.export.build import PARAMS_SOURCE
+from visalign_opt.export.compiled import init, load_library
+from visalign_opt.export.config import controller_params
+from visalign_opt.export.params import params_struct
 from visalign_opt.export.writer import render
 from visalign_opt.params import PlantParams
 from visalign_opt.scenarios import Scenario, build_setup, random_scenarios, run_scenario
@@ -187,3 +191,29 @@ def test_four_joint_pids_on_c_end_where_python_ends() -> None:
     on_c, _ = run_scenario(scenario, "pid4-c")
     assert on_c.reason == python.reason and on_c.n_moves == python.n_moves
     assert np.max(np.abs(on_c.final_true.as_array() - python.final_true.as_array())) < 1e-9
+
+
+def test_the_numbers_come_from_the_python_controller(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The joint dither's module constant and the design's knobs reach the export."""
+    from visalign_opt.control.controllers import joint_pid
+
+    base = controller_params(ThreeAxisPID(paper_stage(), PlantParams()))
+    monkeypatch.setattr(joint_pid, "JOINT_DITHER_AMPLITUDE", 2.5)
+    changed = controller_params(ThreeAxisPID(paper_stage(), PlantParams()))
+    assert changed["relief_amplitude_n"] == 2.5 * PlantParams().friction_static
+    assert base["relief_amplitude_n"] != changed["relief_amplitude_n"]
+    pd = controller_params(FourAxisPID(paper_stage(), PlantParams(), integral=False))
+    assert pd["joint_axes"] == 4 and not pd["integral"] and pd["dither_period"] == 4
+    assert base["joint_axes"] == 3 and base["dither_period"] == 1
+    assert np.all(base["joint_coef"][3] == 0.0) and base["joint_mass"][3] == 0.0
+    assert base["alloc_rho"] == 0.0 and base["servo_coef"].sum() == 0.0  # the QP's: unread
+
+
+def test_the_step_refuses_a_joint_pid_without_joints() -> None:
+    """va_init's own range check: the joint-PID kind with no joints is refused by name."""
+    python = ThreeAxisPID(paper_stage(), PlantParams())
+    on_c = CompiledController(python)
+    raw = params_struct(controller_params(python))
+    raw.joint_axes = 0
+    with pytest.raises(ParameterError, match="refused the set-up's numbers"):
+        init(load_library(on_c.library), on_c._ctx, raw)
