@@ -9,6 +9,8 @@ end where the Python runs end.
 
 from __future__ import annotations
 
+import json
+import subprocess
 from dataclasses import replace
 from pathlib import Path
 
@@ -26,9 +28,10 @@ from visalign_opt.export import (
     TestVectors,
     VectorRecorder,
     build,
+    compiler,
     export_controller,
 )
-from visalign_opt.export.build import PARAMS_SOURCE
+from visalign_opt.export.build import CFLAGS, PARAMS_SOURCE
 from visalign_opt.export.compiled import init, load_library
 from visalign_opt.export.config import controller_params
 from visalign_opt.export.params import params_struct
@@ -111,6 +114,23 @@ def test_saturated_commands_replay_exactly(exported: tuple) -> None:
     vectors, worst = _clip_session(recipe)
     assert worst == controller.params.force_limit  # the clip was hit
     _exact(_replay(folder, vectors), vectors)
+
+
+def test_no_undefined_behaviour_or_bad_access(exported: tuple) -> None:
+    """The joint-PID branch under AddressSanitizer and UBSan: alignment, faults, the clip."""
+    recipe, _, vectors, folder = exported
+    combined = TestVectors(list(vectors.lines))
+    combined.extend(_fault_session(recipe))
+    combined.extend(_clip_session(recipe)[0])
+    combined.write(folder / "sanitized.txt")
+    subprocess.run([*compiler(), *CFLAGS, "-g", "-fsanitize=address,undefined",
+                    "-fno-sanitize-recover=all", "-o", "va_sanitized", "va_replay.c",
+                    "visalign_step.c", PARAMS_SOURCE, "-lm"], cwd=folder, check=True,
+                   capture_output=True)
+    proc = subprocess.run(["./va_sanitized", "sanitized.txt"], cwd=folder, capture_output=True,
+                          text=True, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert json.loads(proc.stdout)["mismatches"] == 0
 
 
 def test_another_recording_differs(exported: tuple) -> None:
