@@ -57,6 +57,19 @@ def _replay(folder: Path, vectors: TestVectors) -> dict:
     return report
 
 
+def _sanitized_replay(folder: Path, vectors: TestVectors) -> None:
+    """Build the harness with AddressSanitizer and UBSan; ``vectors`` replay clean and equal."""
+    vectors.write(folder / "sanitized.txt")
+    subprocess.run([*compiler(), *CFLAGS, "-g", "-fsanitize=address,undefined",
+                    "-fno-sanitize-recover=all", "-o", "va_sanitized", "va_replay.c",
+                    "visalign_step.c", PARAMS_SOURCE, "-lm"], cwd=folder, check=True,
+                   capture_output=True)
+    proc = subprocess.run(["./va_sanitized", "sanitized.txt"], cwd=folder, capture_output=True,
+                          text=True, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert json.loads(proc.stdout)["mismatches"] == 0
+
+
 def _codes(vectors: TestVectors) -> set[int]:
     return set(vectors.codes)
 
@@ -189,15 +202,7 @@ def test_no_undefined_behaviour_or_bad_access(paper: tuple) -> None:
     combined = TestVectors(list(vectors.lines))
     combined.extend(_fault_session())
     combined.extend(_stop_session()[0])
-    combined.write(folder / "sanitized.txt")
-    subprocess.run([*compiler(), *CFLAGS, "-g", "-fsanitize=address,undefined",
-                    "-fno-sanitize-recover=all", "-o", "va_sanitized", "va_replay.c",
-                    "visalign_step.c", PARAMS_SOURCE, "-lm"], cwd=folder, check=True,
-                   capture_output=True)
-    proc = subprocess.run(["./va_sanitized", "sanitized.txt"], cwd=folder, capture_output=True,
-                          text=True, check=False)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert json.loads(proc.stdout)["mismatches"] == 0
+    _sanitized_replay(folder, combined)
 
 
 @pytest.mark.parametrize(("delay", "dt"), [(0, 2.5e-4), (1, 5e-4)])

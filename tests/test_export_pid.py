@@ -9,15 +9,20 @@ end where the Python runs end.
 
 from __future__ import annotations
 
-import json
-import subprocess
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 from move_and_hold import move_and_hold
-from test_export_c_step import DRAWING, PHASES, _fault_session, _record_alignment, _replay
+from test_export_c_step import (
+    DRAWING,
+    PHASES,
+    _fault_session,
+    _record_alignment,
+    _replay,
+    _sanitized_replay,
+)
 
 from visalign_opt import Pose2D, paper_stage
 from visalign_opt.control import FourAxisPID, ThreeAxisPID
@@ -28,10 +33,9 @@ from visalign_opt.export import (
     TestVectors,
     VectorRecorder,
     build,
-    compiler,
     export_controller,
 )
-from visalign_opt.export.build import CFLAGS, PARAMS_SOURCE
+from visalign_opt.export.build import PARAMS_SOURCE
 from visalign_opt.export.compiled import init, load_library
 from visalign_opt.export.config import controller_params
 from visalign_opt.export.params import params_struct
@@ -122,15 +126,7 @@ def test_no_undefined_behaviour_or_bad_access(exported: tuple) -> None:
     combined = TestVectors(list(vectors.lines))
     combined.extend(_fault_session(recipe))
     combined.extend(_clip_session(recipe)[0])
-    combined.write(folder / "sanitized.txt")
-    subprocess.run([*compiler(), *CFLAGS, "-g", "-fsanitize=address,undefined",
-                    "-fno-sanitize-recover=all", "-o", "va_sanitized", "va_replay.c",
-                    "visalign_step.c", PARAMS_SOURCE, "-lm"], cwd=folder, check=True,
-                   capture_output=True)
-    proc = subprocess.run(["./va_sanitized", "sanitized.txt"], cwd=folder, capture_output=True,
-                          text=True, check=False)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert json.loads(proc.stdout)["mismatches"] == 0
+    _sanitized_replay(folder, combined)
 
 
 def test_another_recording_differs(exported: tuple) -> None:

@@ -9,20 +9,18 @@ would leave it wherever the ripple had it: the trim is not taken (the control fo
 
 from __future__ import annotations
 
-import json
-import subprocess
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from test_export_c_step import _replay
 
 from visalign_opt.control import RedundantQPController
 from visalign_opt.control.controllers import redundant_qp
 from visalign_opt.control.controllers.relief import RecentPeak, ReliefOptions
 from visalign_opt.exceptions import ParameterError
-from visalign_opt.export import VectorRecorder, build, export_controller
-from visalign_opt.export.build import HARNESS
+from visalign_opt.export import TestVectors, VectorRecorder, build, export_controller
 from visalign_opt.metrics import metrics
 from visalign_opt.scenarios import align_setup, build_setup, random_scenarios
 from visalign_opt.worlds import FAMILIES, family_worlds
@@ -46,6 +44,16 @@ def _hold(trims: int, world=WORLD) -> tuple[dict, list[int], object, object]:
     codes = recorder.vectors.codes
     changes = [c for i, c in enumerate(codes) if i == 0 or c != codes[i - 1]]
     return metrics(result, setup), changes, setup.controller, recorder.vectors
+
+
+def _replays_exactly(controller: object, vectors: TestVectors, folder: Path) -> None:
+    """Export ``controller``, build it, replay ``vectors``: every step and phase the same."""
+    build(export_controller(controller, folder))
+    report = _replay(folder, vectors)
+    assert report["status"] == 0, report["stderr"]
+    assert report["steps"] == vectors.steps
+    assert report["mismatches"] == report["code_mismatches"] == 0
+    assert report["max_abs_error"] < 1e-9
 
 
 @pytest.fixture(scope="module")
@@ -74,15 +82,7 @@ def test_the_trim_lands_the_true_pose(runs: dict) -> None:
 def test_the_trim_replays_exactly_on_the_c_step(runs: dict, tmp_path: Path) -> None:
     """The recorded alignment with its trim: the C step gives the same phases and forces."""
     _, _, controller, vectors = runs[1]
-    folder = export_controller(controller, tmp_path, vectors=vectors)
-    build(folder)
-    proc = subprocess.run([f"./{HARNESS}", "vectors.txt"], cwd=folder, capture_output=True,
-                          text=True, check=False)
-    report = json.loads(proc.stdout)
-    assert proc.returncode == 0, proc.stderr
-    assert report["steps"] == vectors.steps
-    assert report["mismatches"] == report["code_mismatches"] == 0
-    assert report["max_abs_error"] < 1e-9
+    _replays_exactly(controller, vectors, tmp_path)
 
 
 @pytest.fixture(scope="module")
@@ -112,14 +112,7 @@ def test_a_forced_trim_under_the_ripple_ends_out_of_tolerance(ripple: dict) -> N
 def test_the_refused_trim_replays_exactly_on_the_c_step(ripple: dict, tmp_path: Path) -> None:
     """The C step judges the settle's spread the same way: same phases, same forces."""
     _, _, controller, vectors = ripple["judged"]
-    folder = export_controller(controller, tmp_path, vectors=vectors)
-    build(folder)
-    proc = subprocess.run([f"./{HARNESS}", "vectors.txt"], cwd=folder, capture_output=True,
-                          text=True, check=False)
-    report = json.loads(proc.stdout)
-    assert proc.returncode == 0, proc.stderr
-    assert report["mismatches"] == report["code_mismatches"] == 0
-    assert report["max_abs_error"] < 1e-9
+    _replays_exactly(controller, vectors, tmp_path)
 
 
 @pytest.mark.parametrize("n", [1, 3, 8])
