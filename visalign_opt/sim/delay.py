@@ -8,6 +8,7 @@ motors keep the commands already in flight (zero force after a reset).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import Any
 
@@ -43,10 +44,20 @@ class CommandDelay:
         return self.plant.state
 
     def step(self, u: object, dt: float = 1e-3, **options: Any) -> Any:
-        """Queue ``u`` [N], shape (4,); apply the command of ``periods`` periods ago for ``dt``."""
+        """Queue ``u`` [N], shape (4,); apply the command of ``periods`` periods ago for ``dt``.
+
+        Raises:
+            InputError: ``u`` not finite numbers of shape (4,); refused when given, so
+                nothing is queued.
+        """
         if self.periods == 0:
             return self.plant.step(u, dt, **options)
-        self._pending.append(np.array(as_array(u, "u", (4,))))
+        if (isinstance(u, np.ndarray) and u.shape == (4,) and u.dtype == np.float64
+                and all(map(math.isfinite, u.tolist()))):
+            command = u.copy()  # fast path: finite forces as the controllers return them
+        else:  # anything else is checked (and refused with the library's InputError)
+            command = np.array(as_array(u, "u", (4,)))
+        self._pending.append(command)  # a copy: the caller may reuse its array
         return self.plant.step(self._pending.popleft(), dt, **options)
 
     def reset(self, *args: Any, **kwargs: Any) -> Any:
