@@ -64,6 +64,22 @@ def test_rejects_non_finite(bad):
         Pose2D(bad, 0.0, 0.0)
 
 
+@pytest.mark.parametrize("field", ["x", "y", "phi"])
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf"), np.float64("nan"),
+                                 True, "0.5", 1j])
+def test_rejects_bad_value_in_any_field(field, bad):
+    """A non-finite or non-real value is refused in x, y and phi alike, naming the field."""
+    with pytest.raises(InputError, match=f"Pose2D.{field}"):
+        Pose2D(**{field: bad})
+
+
+def test_real_numbers_become_python_floats():
+    """Integers and numpy floats are kept as Python floats of the same value."""
+    p = Pose2D(1, np.float64(2.5), np.float32(0.25))
+    assert [type(v) for v in (p.x, p.y, p.phi)] == [float] * 3
+    assert (p.x, p.y, p.phi) == (1.0, 2.5, 0.25)
+
+
 def test_apply_rejects_wrong_shape():
     """Points must be (N, 2)."""
     with pytest.raises(InputError, match="shape"):

@@ -56,6 +56,10 @@ class Pose2D:
     phi: float = 0.0
 
     def __post_init__(self) -> None:
+        x, y, phi = self.x, self.y, self.phi
+        if (type(x) is float and type(y) is float and type(phi) is float
+                and math.isfinite(x) and math.isfinite(y) and math.isfinite(phi)):
+            return  # the hot path: three finite Python floats are kept as they are
         for name in ("x", "y", "phi"):
             value = getattr(self, name)
             if isinstance(value, float) and math.isfinite(value):  # the hot path

@@ -314,9 +314,11 @@ class StagePlant:
         return self._make_state(out)
 
     def _make_state(self, out: np.ndarray) -> PlantState:
+        """The state now, from the kernel's readings ``out`` (13,) and the integrator's arrays."""
         x, v = self._x, self._v
+        px, py, phi = x[:3].tolist()  # Python floats: Pose2D keeps them without converting
         return PlantState(
-            t=self._t, pose=Pose2D(x[0], x[1], x[2]), velocity=v[:3].copy(),
+            t=self._t, pose=Pose2D(px, py, phi), velocity=v[:3].copy(),
             carriage=x[3:].copy(), carriage_velocity=v[3:].copy(), encoders=out[5:9],
             limb_forces=out[:4], internal_force=float(out[4]), at_stop=out[9:13] > 0.5,
             stop_hit=self._stop_hit.copy(), u_applied=self._u.copy(),
