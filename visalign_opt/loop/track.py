@@ -62,7 +62,7 @@ def track(plant: Plant, controller: Controller, reference: Reference, *, dt: flo
     controller.reset(reference, state.encoders, t=t_start, settle_tolerance=settle_tolerance,
                      relief=relief)
     n_max = int(np.ceil((reference.duration + timeout) / dt)) + 1
-    rec: dict[str, list] = {k: [] for k in Traces.__dataclass_fields__}
+    rows: list[tuple] = []  # one per period, in the order of _ROW
     settled, finished_at = False, None
     clock = time.perf_counter
     for k in range(n_max):
@@ -75,25 +75,33 @@ def track(plant: Plant, controller: Controller, reference: Reference, *, dt: flo
                 break
         t0 = clock()
         u = controller.step(t, state.encoders)
-        rec["step_time"].append(clock() - t0)
+        step_time = clock() - t0
         if on_step is not None:
             on_step(k)
         state = plant.step(u, dt)
-        rec["t"].append(state.t)
-        rec["q_ref"].append(reference.sample(state.t - t_start).q)
-        rec["pose"].append((state.pose.x, state.pose.y, state.pose.phi))
-        rec["encoders"].append(state.encoders)
-        rec["u"].append(state.u_applied)
-        rec["limb_forces"].append(state.limb_forces)
-        rec["internal_force"].append(state.internal_force)
-        allocation = controller.last_allocation
-        rec["qp_time"].append(0.0 if allocation is None else allocation.solve_time)
+        pose, allocation = state.pose, controller.last_allocation
+        rows.append((state.t, (pose.x, pose.y, pose.phi), state.encoders,
+                     reference.sample(state.t - t_start).q, state.u_applied, state.limb_forces,
+                     state.internal_force, 0.0 if allocation is None else allocation.solve_time,
+                     step_time))
         if controller.fault is not None:  # the controller has put the stage in its safe stop
             break
-    traces = Traces(**{k: np.asarray(v, dtype=float) for k, v in rec.items()})
+    traces = _traces(rows)
     elapsed = plant.state.t - t_start
     motion = min(reference.duration, elapsed)
     return TrackResult(settled, traces, motion, elapsed - motion, finished_at)
+
+
+#: the fields of :class:`Traces` in the order of a period's row in :func:`track`
+_ROW = ("t", "pose", "encoders", "q_ref", "u", "limb_forces", "internal_force", "qp_time",
+        "step_time")
+
+
+def _traces(rows: list[tuple]) -> Traces:
+    """The :class:`Traces` of :func:`track`'s per-period rows (each in the order of _ROW)."""
+    columns = list(zip(*rows, strict=True)) or [()] * len(_ROW)
+    return Traces(**{name: np.asarray(column, dtype=float)
+                     for name, column in zip(_ROW, columns, strict=True)})
 
 
 def run_from_rest(plant: Any, controller: Controller, reference: Reference, t_end: float, *,
