@@ -40,8 +40,9 @@ def _compute(rows: list[dict], controllers: list[str]) -> list[dict]:
     """Per controller: its runs' summed wall time in their workers [s].
 
     ``compute_s``: the runs after the machine's commissioning (``task_s``);
-    ``commission_s``: the commissionings (a Python QP run, the same for every recipe, paid by
-    a world's first run in a process). Rows resumed from a results file written before these
+    ``commission_s``: the commissionings (a QP run on the recipe's backend: Python for the
+    Python recipes, the C step for ``qp4-c`` and ``qp3-c``; paid by a world's first run on
+    that backend in a process). Rows resumed from a results file written before these
     existed are not counted.
     """
     out = []

@@ -1,7 +1,8 @@
 """Where a Monte-Carlo world's time goes: the recipes' runs under cProfile, by subsystem.
 
 ``--n`` random worlds (commissioned, as ``monte_carlo.py`` runs them) are first commissioned
-(a Python QP run, whatever the recipe; profiled on its own), then run with each recipe
+(a QP run on each recipe's backend, Python or the C step; profiled on its own, one column
+per backend), then run with each recipe
 (``--controllers``, default ``qp4`` and ``qp4-c``: the QP controller in Python and its step
 compiled to C) after one warm-up world (kernels loaded, the C step built and loaded); the
 profile's own time per function is summed by subsystem: the plant simulation, the camera
@@ -27,7 +28,7 @@ from dataclasses import replace
 from visalign_opt._cli_errors import ArgumentParser, cli_main, output_file, positive_int, seed_int
 from visalign_opt.export.recipes import sweep_task_on
 from visalign_opt.reporting import is_fast, markdown_table, write_json
-from visalign_opt.scenarios import CONTROLLERS, commission, random_scenarios
+from visalign_opt.scenarios import CONTROLLERS, commission, random_scenarios, recipe
 
 DEFAULT_JSON = "results/profile_world.json"
 #: subsystem → path fragments of its modules, first match wins (checked in this order)
@@ -48,8 +49,8 @@ SUBSYSTEMS = (
     ("input checks and poses", ("visalign_opt/_validate", "visalign_opt/pose")),
 )
 OTHER = "other (numpy and Python internals)"
-#: the column of the worlds' commissioning
-COMMISSIONING = "commissioning"
+#: the column of the worlds' commissioning on a backend ("python" or "c")
+COMMISSIONING = "commissioning ({})"
 
 
 def _subsystem(filename: str) -> str | None:
@@ -101,6 +102,11 @@ def breakdown(stats: pstats.Stats) -> dict[str, float]:
     return out
 
 
+def _commission(worlds: list, backend: str) -> None:
+    for world in worlds:
+        commission(world, backend=backend)
+
+
 def _runs(items: list[tuple[dict, str]]) -> None:
     for item in items:
         sweep_task_on(item)
@@ -121,15 +127,17 @@ def run(n: int, seed: int, controllers: Sequence[str]) -> dict:
     """Profile ``n`` commissioned worlds: their commissioning, then each controller's runs.
 
     After a warm-up world per controller (kernels, the C step), the worlds' commissioning
-    (:func:`~visalign_opt.scenarios.commission`, a Python QP run whatever the recipe) is
-    profiled on its own; the controllers' runs then find it cached, as a world's second run
-    in a Monte-Carlo worker does.
+    (:func:`~visalign_opt.scenarios.commission`, a QP run on each recipe's backend) is
+    profiled on its own, per backend; the controllers' runs then find it cached, as a world's
+    second run in a Monte-Carlo worker does.
     """
     worlds = [replace(s, name=f"{s.name}c", commissioned=True)
               for s in random_scenarios(n + 1, seed)]
     for c in controllers:
         sweep_task_on((worlds[0].to_dict(), c))
-    per = {COMMISSIONING: _profiled(lambda: [commission(w) for w in worlds[1:]])}
+    backends = dict.fromkeys(recipe(c).backend for c in controllers)  # in order, once each
+    per = {COMMISSIONING.format(b): _profiled(functools.partial(_commission, worlds[1:], b))
+           for b in backends}
     for c in controllers:
         items = [(w.to_dict(), c) for w in worlds[1:]]
         per[c] = _profiled(functools.partial(_runs, items))

@@ -8,14 +8,18 @@ from __future__ import annotations
 
 import json
 import pickle
+from dataclasses import replace
 
 import pytest
 
+from visalign_opt import paper_stage
 from visalign_opt.cli import main
+from visalign_opt.control.controllers import RedundantQPController
 from visalign_opt.exceptions import ParameterError
 from visalign_opt.export.compiled import CompiledController
 from visalign_opt.export.recipes import compiled_recipe, sweep_task_on, with_backend
-from visalign_opt.scenarios import CONTROLLERS, Scenario, build_setup, sweep_task
+from visalign_opt.loop.commissioning import calibrate_stage_size
+from visalign_opt.scenarios import CONTROLLERS, Scenario, build_setup, commission, sweep_task
 
 WORLD = Scenario("c-world", dx=200e-6, dy=-40e-6, dphi=1.5e-3, friction_scale=1.3, seed=5)
 
@@ -45,6 +49,33 @@ def test_the_sweep_task_on_c_gives_the_python_row() -> None:
     assert abs(on_c["residual_x_um"] - python["residual_x_um"]) < 1e-3
     assert abs(on_c["residual_y_um"] - python["residual_y_um"]) < 1e-3
     assert abs(on_c["hold_final_internal_N"] - python["hold_final_internal_N"]) < 1e-3
+
+
+def test_a_machine_on_the_c_step_is_commissioned_with_it(monkeypatch) -> None:
+    """A -c recipe's machine is commissioned by the C step: the stage size Python's measures."""
+    import visalign_opt.setup.build as build
+
+    built: list[type] = []
+
+    def spy(plant, rig, controller, plan, **options):
+        built.append(type(controller))
+        return calibrate_stage_size(plant, rig, controller, plan, **options)
+
+    monkeypatch.setattr(build, "calibrate_stage_size", spy)
+    # a world of its own (nothing cached): 0.2 % larger than its drawing
+    machine = replace(WORLD, name="c-commissioning", h_scale=1.002, seed=11)
+    on_c = commission(machine, backend="c")
+    assert built == [CompiledController]
+    python = commission(machine)
+    assert built == [CompiledController, RedundantQPController]
+    assert on_c == pytest.approx(python, abs=1e-7)  # the same looks, steps within ~1e-11 N
+    assert on_c == pytest.approx(machine.h_scale, abs=1e-4)
+    # cached per backend; the -c recipe's model is the C commissioning's
+    assert commission(machine, backend="c") == on_c and len(built) == 2
+    assert build_setup(machine, "qp4-c").stage.paper_h == \
+        pytest.approx(paper_stage().paper_h * on_c, rel=1e-12)
+    with pytest.raises(ParameterError, match="backend"):
+        commission(machine, backend="fortran")
 
 
 def test_visalign_align_runs_on_the_c_step(tmp_path, capsys) -> None:

@@ -16,10 +16,8 @@ import time
 from typing import Any
 
 from ..exceptions import ParameterError
-from ..setup.recipes import ON_C, ControllerRecipe, OnC, compiled_recipe
+from ..setup.recipes import BACKENDS, ON_C, ControllerRecipe, OnC, compiled_recipe, recipe
 
-#: the two ways a recipe's controller step can run
-BACKENDS = ("python", "c")
 #: what a recipe's name ends in on the C step
 SUFFIX = ON_C
 
@@ -30,10 +28,11 @@ def sweep_task_on(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
     ``item``: ``(scenario.to_dict(), controller name)``; a name ending in ``-c`` runs the
     recipe before it on the C step (:func:`compiled_recipe`). Returns the metrics row, with
     the run's wall time in its worker, in two parts [s]: ``commission_s``, the machine's
-    commissioning (:func:`~visalign_opt.scenarios.commission`: a Python QP run, the same for
-    every recipe, cached per world in a process, so 0 when this process commissioned the world
-    already or the world is not commissioned) and ``task_s``, the rest (set-up, alignment,
-    hold): what the controllers' costs are compared by.
+    commissioning (:func:`~visalign_opt.scenarios.commission`: a QP run on the recipe's
+    backend, Python or the C step, cached per world and backend in a process, so 0 when this
+    process commissioned the world on that backend already or the world is not commissioned)
+    and ``task_s``, the rest (set-up, alignment, hold): what the controllers' costs are
+    compared by.
     """
     from ..setup.build import commission
     from ..setup.runs import sweep_task
@@ -43,7 +42,7 @@ def sweep_task_on(item: tuple[dict[str, Any], str]) -> dict[str, Any]:
     if isinstance(item, tuple | list) and len(item) == 2 and isinstance(item[0], dict):
         scenario = Scenario.from_dict(item[0])
         if scenario.commissioned:
-            commission(scenario)
+            commission(scenario, backend=recipe(item[1]).backend)
     t1 = time.perf_counter()
     row = sweep_task(item)  # (a name ending in -c is the recipe on C: setup.recipes.recipe)
     row["commission_s"] = t1 - t0

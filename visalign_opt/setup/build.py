@@ -15,11 +15,12 @@ from typing import Any
 
 import numpy as np
 
+from ..exceptions import ParameterError
 from ..loop.commissioning import calibrate_stage_size, scaled_stage
 from ..params import PlantParams
 from ..pose import Pose2D
 from ..stage import Stage, paper_stage
-from .recipes import ControllerRecipe, _period, make_plan, recipe
+from .recipes import BACKENDS, ON_C, ControllerRecipe, _period, make_plan, recipe
 from .scenario import Scenario, _scenario
 from .tuning import TUNING
 
@@ -86,7 +87,8 @@ def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
     drawing = paper_stage()
     # the model the controller positions by: this machine's calibration, or the drawing's
     calibrated = scenario.commissioned and not chosen.datasheet_model
-    stage = scaled_stage(drawing, commission(scenario)) if calibrated else drawing
+    stage = (scaled_stage(drawing, commission(scenario, backend=chosen.backend)) if calibrated
+             else drawing)
     nominal, true = plant_params(scenario, controller)
     true_stage = drawing.perturbed(axis_offsets=[scenario.base_offset_u, 0.0, 0.0, 0.0],
                                    h_scale=scenario.h_scale)
@@ -111,25 +113,31 @@ def build_setup(scenario: Scenario, controller: str | ControllerRecipe, *,
                  "paper" if chosen.paper_misalignment else "rigid")
 
 
-def commission(scenario: Scenario) -> float:
+def commission(scenario: Scenario, *, backend: str = "python") -> float:
     """The stage size a known rotation measures on ``scenario``'s machine, over the drawing's.
 
     The commissioning runs on its own copy of the machine (same stage, drives, friction and
     cameras; the marks of a panel at home; no process force; camera noise of its own seed)
     with the 4-axis QP servo, by :func:`~visalign_opt.loop.commissioning.calibrate_stage_size`
-    with its defaults (±20 mrad, six looks at each end). Cached per scenario.
+    with its defaults (±20 mrad, six looks at each end). ``backend``: the servo's step in
+    Python (``"python"``, ``qp4``) or compiled to C (``"c"``, ``qp4-c``), the one a machine
+    whose recipes run on the C step has. Cached per scenario and backend.
 
     Raises:
+        ParameterError: ``backend`` neither ``"python"`` nor ``"c"``.
         CalibrationError: the marks were lost during the commissioning.
     """
-    return _commission(_scenario(scenario))
+    if backend not in BACKENDS:
+        raise ParameterError(f"backend must be one of {BACKENDS}, got {backend!r}",
+                             name="backend", value=backend)
+    return _commission(_scenario(scenario), backend)
 
 
 @lru_cache(maxsize=256)
-def _commission(scenario: Scenario) -> float:
+def _commission(scenario: Scenario, backend: str) -> float:
     plate = replace(scenario, dx=0.0, dy=0.0, dphi=0.0, process_force=(0.0, 0.0, 0.0),
                     commissioned=False, seed=(scenario.seed + 1) % (2**31))
-    setup = build_setup(plate, "qp4")
+    setup = build_setup(plate, "qp4" if backend == "python" else "qp4" + ON_C)
     result = calibrate_stage_size(setup.plant, setup.scene, setup.controller, setup.plan)
     return result.h_scale
 

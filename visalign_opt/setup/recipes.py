@@ -67,6 +67,11 @@ class ControllerRecipe:
         object.__setattr__(self, "unpowered", unpowered)
 
     @property
+    def backend(self) -> str:
+        """Where the controller's step runs: ``"c"`` (a ``<name>-c`` recipe) or ``"python"``."""
+        return "c" if isinstance(self.controller, OnC) else "python"
+
+    @property
     def powered(self) -> tuple[bool, bool, bool, bool]:
         """Which of U, V, W, X have a working drive."""
         from ..stage.geometry import JOINT_NAMES
@@ -122,6 +127,8 @@ CONTROLLERS: dict[str, ControllerRecipe] = {r.name: r for r in (
 
 #: what a QP recipe's name ends in when its controller step runs compiled to C
 ON_C = "-c"
+#: the two ways a recipe's controller step can run (:attr:`ControllerRecipe.backend`)
+BACKENDS = ("python", "c")
 
 
 class OnC:
@@ -265,5 +272,5 @@ def _period(dt: Any) -> float:
     return in_range(dt, "dt", 0.0, 10e-3, lo_open=True)
 
 
-__all__ = ["CONTROLLERS", "ON_C", "ControllerRecipe", "OnC", "compiled_recipe", "make_controller",
-           "make_plan", "recipe"]
+__all__ = ["BACKENDS", "CONTROLLERS", "ON_C", "ControllerRecipe", "OnC", "compiled_recipe",
+           "make_controller", "make_plan", "recipe"]
