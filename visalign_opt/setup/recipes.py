@@ -67,6 +67,11 @@ class ControllerRecipe:
         object.__setattr__(self, "unpowered", unpowered)
 
     @property
+    def backend(self) -> str:
+        """Where the controller's step runs: ``"c"`` (a ``<name>-c`` recipe) or ``"python"``."""
+        return "c" if isinstance(self.controller, OnC) else "python"
+
+    @property
     def powered(self) -> tuple[bool, bool, bool, bool]:
         """Which of U, V, W, X have a working drive."""
         from ..stage.geometry import JOINT_NAMES
@@ -124,6 +129,8 @@ CONTROLLERS: dict[str, ControllerRecipe] = {r.name: r for r in (
 ON_C = "-c"
 #: the controller factories whose controllers have a C step: the QP, the joint PIDs
 _ON_C_FACTORIES = (_qp, _pid4, _pid3)
+#: the two ways a recipe's controller step can run (:attr:`ControllerRecipe.backend`)
+BACKENDS = ("python", "c")
 
 
 class OnC:
@@ -267,5 +274,5 @@ def _period(dt: Any) -> float:
     return in_range(dt, "dt", 0.0, 10e-3, lo_open=True)
 
 
-__all__ = ["CONTROLLERS", "ON_C", "ControllerRecipe", "OnC", "compiled_recipe", "make_controller",
-           "make_plan", "recipe"]
+__all__ = ["BACKENDS", "CONTROLLERS", "ON_C", "ControllerRecipe", "OnC", "compiled_recipe",
+           "make_controller", "make_plan", "recipe"]
