@@ -113,3 +113,17 @@ def test_a_dither_period_outside_2_to_1000_control_periods_is_refused(frequency)
     with pytest.raises(ParameterError, match="failed-drive dither"):
         RedundantQPController(STAGE, failed=("X",),
                               relief_options=ReliefOptions(frequency=frequency))
+
+
+def test_a_moving_floor_above_the_dither_is_refused_where_it_is_used() -> None:
+    """The failed-drive dither decays to ``moving_floor``: at or above its amplitude, refused.
+
+    A 4-axis controller has no such dither, and takes the same weak options.
+    """
+    weak = ReliefOptions(amplitude=0.15, floor=0.1, relief_amplitude=1.0)  # moving_floor 0.2
+    RedundantQPController(paper_stage(), relief_options=weak)
+    with pytest.raises(ParameterError, match="moving_floor"):
+        RedundantQPController(paper_stage(), failed=[0], relief_options=weak)
+    for bad in (0.0, -0.1, float("nan")):
+        with pytest.raises(ParameterError):
+            ReliefOptions(moving_floor=bad)

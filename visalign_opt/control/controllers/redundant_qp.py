@@ -255,6 +255,11 @@ class RedundantQPController(ControllerBase):
                     f"relief frequency {options.frequency:g} Hz gives a failed-drive dither of "
                     f"{period} control periods; it must be 2 to {MAX_DITHER_PERIOD} (at most "
                     "half the sampling rate)", name="relief_options", value=options.frequency)
+            if options.moving_floor >= min(options.amplitude, options.relief_amplitude):
+                raise ParameterError(
+                    "relief moving_floor must be below the relief amplitudes: a failed "
+                    "drive's dither decays to it", name="relief_options",
+                    value=options.moving_floor)
             self._relief = InternalForceRelief(
                 replace(options, frequency=1.0 / (period * self.dt),
                         settle_decay=options.moving_decay, floor=options.moving_floor),

@@ -130,9 +130,6 @@ class ReliefOptions:
         if self.floor >= min(self.amplitude, self.relief_amplitude):
             raise ParameterError("relief floor must be below relief amplitude",
                                  name="relief_floor", value=self.floor)
-        if self.moving_floor >= self.amplitude:
-            raise ParameterError("relief moving_floor must be below relief amplitude",
-                                 name="relief_moving_floor", value=self.moving_floor)
 
 
 class InternalForceRelief:
