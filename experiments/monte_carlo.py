@@ -30,8 +30,8 @@ from visalign_opt.reporting import is_fast, markdown_table, write_json
 from visalign_opt.scenarios import CONTROLLERS, random_scenarios
 from visalign_opt.sweep import run_sweep, write_parquet
 
-#: the QP recipes on the C step (visalign_opt.export.recipes)
-ON_C = tuple(name + SUFFIX for name in ("qp4", "qp3", "pid4", "pid3"))
+#: the recipes on the C step (visalign_opt.export.recipes): every recipe has one
+ON_C = tuple(name + SUFFIX for name in CONTROLLERS)
 #: what must agree between a recipe's row on Python and on the C step, world by world
 SAME_OUTCOME = ("success", "reason", "cycles", "true_within_tolerance")
 
@@ -41,7 +41,7 @@ def _compute(rows: list[dict], controllers: list[str]) -> list[dict]:
 
     ``compute_s``: the runs after the machine's commissioning (``task_s``);
     ``commission_s``: the commissionings (a QP run on the recipe's backend: Python for the
-    Python recipes, the C step for ``qp4-c`` and ``qp3-c``; paid by a world's first run on
+    Python recipes, the C step for the ``-c`` ones; paid by a world's first run on
     that backend in a process). Rows resumed from a results file written before these
     existed are not counted.
     """

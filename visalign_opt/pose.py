@@ -62,7 +62,7 @@ class Pose2D:
             return  # the hot path: three finite Python floats are kept as they are
         for name in ("x", "y", "phi"):
             value = getattr(self, name)
-            if isinstance(value, float) and math.isfinite(value):  # the hot path
+            if isinstance(value, float) and math.isfinite(value):  # e.g. a numpy float
                 f = float(value)
             else:  # refuses bools, strings, complex, None, NaN and inf with the field's name
                 f = _angle(value, f"Pose2D.{name}")
