@@ -1,8 +1,8 @@
 """Commissioning: a known rotation measures the stage size; its model aligns in one move.
 
 The calibrated model aligns a large rotation in one move where the drawing's needs a second.
-The reference is the simulator's true stage (``Scenario.h_scale``), which the calibration
-never reads.
+The references are the simulator's true stage (``Scenario.h_scale``) and the true platform's
+rotation between the two ends, which the calibration never reads.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import pytest
 
 from visalign_opt import paper_stage
 from visalign_opt.exceptions import CalibrationError, ParameterError
+from visalign_opt.loop import commissioning
 from visalign_opt.loop.commissioning import StageSizeCalibration, calibrate_stage_size
 from visalign_opt.scenarios import Scenario, build_setup, commission, run_scenario
 
@@ -24,14 +25,26 @@ MACHINE = Scenario("big", dx=300e-6, dy=-200e-6, dphi=8.5e-3, h_scale=1.002,
                    base_offset_u=20e-6, friction_scale=1.2, seed=3, commissioned=False)
 
 
-def test_a_known_rotation_measures_the_true_stage_size():
+def test_a_known_rotation_measures_the_true_stage_size(monkeypatch):
     plate = replace(MACHINE, dx=0.0, dy=0.0, dphi=0.0)
     setup = build_setup(plate, "qp4")
     start = setup.plant.state.encoders.copy()
+    ends = []  # the simulator's true rotation where each move ended (the looks see it)
+    track = commissioning.track
+
+    def spied(plant, *args, **kwargs):
+        run = track(plant, *args, **kwargs)
+        ends.append(plant.state.pose.phi)
+        return run
+
+    monkeypatch.setattr(commissioning, "track", spied)
     cal = calibrate_stage_size(setup.plant, setup.scene, setup.controller, setup.plan,
                                rotation=20e-3, looks=6)
     assert cal.h_scale == pytest.approx(MACHINE.h_scale, abs=1e-4)  # 0.2 % seen to 0.01 %
-    assert abs(cal.h_scale - MACHINE.h_scale) < 5 * cal.uncertainty + 3e-5
+    # the ratio the cameras measure is the true platform's: with the base-point error it is
+    # 1.00193, not the stage's 1.002; the cameras' noise is all that stands between
+    true_ratio = cal.rotation_model / (ends[0] - ends[1])
+    assert abs(cal.h_scale - true_ratio) < 5 * cal.uncertainty + 1e-5
     assert cal.rotation_model == pytest.approx(40e-3, rel=1e-3)
     assert abs(setup.plant.state.encoders - start).max() < 1e-6  # left where it started
     model = cal.calibrated(setup.controller.stage)

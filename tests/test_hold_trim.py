@@ -32,7 +32,7 @@ MOVE, SETTLE, RELIEF, DONE = 1, 2, 3, 4
 
 #: a world of the 2 N, 50 Hz ripple in which a trim would end out of tolerance
 RIPPLE = next(w for w in family_worlds(FAMILIES["process force"], 5)
-              if w.name == "2 N ripple along x, 50 Hz / mc00004")
+              if w.name == "2 N ripple along x, 50 Hz / mc00001")
 
 
 def _hold(trims: int, world=WORLD) -> tuple[dict, list[int], object, object]:

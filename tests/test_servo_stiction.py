@@ -43,7 +43,7 @@ def _step(goal: Pose2D, friction: float, rest: float = 0.4, **controller_options
 @pytest.mark.parametrize(("goal", "friction"), [
     (Pose2D(10e-6, 0.0, 0.0), 0.5),
     (Pose2D(0.0, 1e-6, 0.0), 1.0),
-    (Pose2D(0.0, 0.0, 10e-6 / ARM), 2.0),
+    (Pose2D(0.0, 0.0, 1e-6 / ARM), 2.0),
 ])
 def test_small_steps_settle_to_one_count_and_stay_without_hunting(goal, friction):
     """Within ±1 count by 80 ms (true pose); then no encoder changes for 0.3 s, dither off."""
@@ -56,10 +56,25 @@ def test_small_steps_settle_to_one_count_and_stay_without_hunting(goal, friction
     assert ctrl.phase == Phase.DONE and ctrl.internal_command == 0.0  # the dither is off
 
 
+def test_a_10_um_rotation_step_at_twice_the_friction_ends_within_two_counts():
+    """The cost of the 12 ms settle decay: this step now rests 1.5 counts off (true pose).
+
+    With the former 6 ms decay it rested within one count; the longer decay lands the
+    friction family's alignments (``ReliefOptions.settle_decay``), and on guides of twice the
+    model's friction its last slips leave this rotation 0.15 µm short. Still no hunting.
+    """
+    ctrl, t, err, enc = _step(Pose2D(0.0, 0.0, 10e-6 / ARM), 2.0)
+    worst = np.max(np.abs(err), axis=1)
+    assert np.all(worst[t >= 0.08] <= 2 * COUNT), worst[t >= 0.08].max()
+    rest = t >= t[-1] - 0.3
+    assert np.all(enc[rest] == enc[rest][0])
+    assert ctrl.phase == Phase.DONE and ctrl.internal_command == 0.0
+
+
 def test_without_the_dither_the_same_step_sticks_short():
     """With the dither (almost) off, ×2 friction leaves the step more than a count short.
 
-    The dither is what lands the step, so the test above can fail.
+    The dither is what lands the step, so the tests above can fail.
     """
     weak = ReliefOptions(amplitude=1e-3, floor=1e-4, relief_amplitude=1e-3)
     _, _, err, _ = _step(Pose2D(0.0, 0.0, 10e-6 / ARM), 2.0, rest=0.1, relief_options=weak,

@@ -40,6 +40,9 @@ from .relief import InternalForceRelief, PeriodMean, Phase, ReliefOptions
 #: joints at 1 kHz 100 / 100 / 100 / 89 % at 1.5 / 2 / 3 / 6 ×; the paper's recipe at
 #: 330 Hz 90 / 99.5 / 92.5 % at 1.5 / 2 / 3 ×
 JOINT_DITHER_AMPLITUDE = 3.0
+#: decay of the joint dither after a move [s] (four half periods at 330 Hz; the baselines
+#: keep the decay they were measured with)
+JOINT_DITHER_DECAY = 0.006
 
 
 class _JointPID(ControllerBase):
@@ -84,7 +87,8 @@ class _JointPID(ControllerBase):
         dragged = len(axes) < 4
         frequency = ReliefOptions().frequency if dragged else 0.25 / self.dt
         self._stiction = InternalForceRelief(
-            ReliefOptions(amplitude=JOINT_DITHER_AMPLITUDE, frequency=frequency),
+            ReliefOptions(amplitude=JOINT_DITHER_AMPLITUDE, frequency=frequency,
+                          settle_decay=JOINT_DITHER_DECAY),
             max(p.friction_static, 1e-12), enabled=self.dither)
         self._errors = PeriodMean(1 if dragged else 4, len(axes))
         self._servo_state: np.ndarray | None = None

@@ -80,7 +80,19 @@ class ReliefOptions:
             friction ×0.5.
         frequency: dither frequency [Hz].
         window: the measured error must stay within tolerance this long to count settled [s].
-        settle_decay: decay time from ``amplitude`` to ``floor`` after a move [s].
+        settle_decay: decay time from ``amplitude`` to ``floor`` after a move [s]: eight
+            half periods at 330 Hz. Over the decay the carriages stop one after another
+            while the servo still holds the platform; the faster the amplitude falls per
+            half period near a carriage's slip level, the further from where the servo held
+            it the platform is left (on stick-slip guides the dither rocks it a few µrad)
+            and the more internal force the last slips lock. On 1000 commissioned perturbed
+            worlds of the friction family, 6 ms (four half periods, the former value) left
+            the true residual after the hold in tolerance in 98.6 % and one move in 88.9 %,
+            tact p90 0.430 s; 12 ms: 99.5 %, 90.8 %, 0.334 s; on the perturbed worlds the
+            tact rose 4-6 ms (p90 0.249 → 0.255 s). 24 ms was no better on 150 worlds and
+            16 ms longer. Steps from rest (``benchmarks/servo_steps.py``): the worst
+            internal force locked after the settle on Karnopp–Stribeck guides fell from
+            18.6 N to 9.7 N (36 ms would reach 3.0 N).
         relief_decay: decay time of the relief proper (the hold after alignment) [s]: eight
             half periods of the sweep (as 1 s at 4 Hz did), 0.4 s shorter, so that a trim
             fits in the 1.2 s hold after it.
@@ -113,7 +125,7 @@ class ReliefOptions:
     floor: float = 0.5
     frequency: float = 330.0
     window: float = 0.002
-    settle_decay: float = 0.006
+    settle_decay: float = 0.012
     relief_decay: float = 0.8
     relief_frequency: float = 5.0
     relief_amplitude: float = 1.6

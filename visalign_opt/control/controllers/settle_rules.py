@@ -23,7 +23,7 @@ INTEGRAL_BLEED = 5e-4
 #: step: 150 nm over). Steps settle within 13-24 ms at friction ×0.5-×1
 #: (benchmarks/servo_steps.py)
 INTEGRAL_LEARN_AFTER = 20e-3
-#: the error beyond which the settle learns a steady force [m]: 3 counts. Besides process
+#: the error beyond which the settle learns a steady force [m]: 1.5 counts. Besides process
 #: forces, a steady force arises from the dither itself on guides whose friction differs
 #: between directions (±10 %): a symmetric dither then pushes each carriage more one way, and
 #: the four pushes leave a twist (5-8 µrad) that the position loop alone holds several counts
@@ -31,8 +31,12 @@ INTEGRAL_LEARN_AFTER = 20e-3
 #: commissioned perturbed worlds of the friction family the true residual after the hold was
 #: in tolerance in 68.5 % (Karnopp-Stribeck 50 %, LuGre 88 %); at 3 counts with a learned
 #: force kept from 0.1 N and released for the hold (below), 89.3 % of 1000 (78.7 %, 99.2 %),
-#: and on the plain perturbed worlds 99.5 % of 1000 (99.4 % before)
-INTEGRAL_LEARN_ERROR = 3e-7
+#: and on the plain perturbed worlds 99.5 % of 1000 (99.4 % before). At 3 counts, a twist of
+#: two to three counts stayed unlearned and 71 % of the family's first settles ran to
+#: ``settle_max`` (100 ms); at 1.5 counts (with the 12 ms decay) 26 % do, and the settle's
+#: median fell from 117 to 70 ms (150 family worlds). On 1000: true residual in tolerance
+#: after the hold 99.5 → 99.8 %, one move 90.8 → 92.9 %, tact p50 0.310 → 0.276 s
+INTEGRAL_LEARN_ERROR = 1.5e-7
 #: a learned force smaller than this is released after the settle like the move's [N]: what a
 #: friction-slowed settle learns near the learning threshold is a few tens of mN; a dither's
 #: twist on asymmetric guides is 0.1-1 N and must be kept (released at 1 N, the former value,
