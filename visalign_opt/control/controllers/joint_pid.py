@@ -40,8 +40,9 @@ from .relief import InternalForceRelief, PeriodMean, Phase, ReliefOptions
 #: joints at 1 kHz 100 / 100 / 100 / 89 % at 1.5 / 2 / 3 / 6 ×; the paper's recipe at
 #: 330 Hz 90 / 99.5 / 92.5 % at 1.5 / 2 / 3 ×
 JOINT_DITHER_AMPLITUDE = 3.0
-#: decay of the joint dither after a move [s] (four half periods at 330 Hz; the baselines
-#: keep the decay they were measured with)
+#: decay of the joint dither after a move [s]: four half periods of the 330 Hz dither of a
+#: dragged carriage, twelve of the 1 kHz one (the baselines keep the decay they were
+#: measured with; the redundant controller's settle decays over 12 ms)
 JOINT_DITHER_DECAY = 0.006
 
 

@@ -92,7 +92,8 @@ class ReliefOptions:
             tact rose 4-6 ms (p90 0.249 → 0.255 s). 24 ms was no better on 150 worlds and
             16 ms longer. Steps from rest (``benchmarks/servo_steps.py``): the worst
             internal force locked after the settle on Karnopp–Stribeck guides fell from
-            18.6 N to 9.7 N (36 ms would reach 3.0 N).
+            18.6 N to 9.7 N (36 ms would reach 3.0 N); the cost, a 10 µm rotation step at
+            friction ×2 now rests 1.5 counts off (within one at 6 ms).
         relief_decay: decay time of the relief proper (the hold after alignment) [s]: eight
             half periods of the sweep (as 1 s at 4 Hz did), 0.4 s shorter, so that a trim
             fits in the 1.2 s hold after it.
