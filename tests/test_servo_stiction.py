@@ -40,35 +40,24 @@ def _step(goal: Pose2D, friction: float, rest: float = 0.4, **controller_options
     return ctrl, tr.t - tr.t[0], err, tr.encoders
 
 
-@pytest.mark.parametrize(("goal", "friction"), [
-    (Pose2D(10e-6, 0.0, 0.0), 0.5),
-    (Pose2D(0.0, 1e-6, 0.0), 1.0),
-    (Pose2D(0.0, 0.0, 1e-6 / ARM), 2.0),
+@pytest.mark.parametrize(("goal", "friction", "band"), [
+    (Pose2D(10e-6, 0.0, 0.0), 0.5, 1),
+    (Pose2D(0.0, 1e-6, 0.0), 1.0, 1),
+    (Pose2D(0.0, 0.0, 1e-6 / ARM), 2.0, 1),
+    # the cost of the 12 ms settle decay (ReliefOptions.settle_decay), which lands the
+    # friction family's alignments: on guides of twice the model's friction this rotation's
+    # last slips leave it 1.5 counts short (within one count with the former 6 ms)
+    (Pose2D(0.0, 0.0, 10e-6 / ARM), 2.0, 2),
 ])
-def test_small_steps_settle_to_one_count_and_stay_without_hunting(goal, friction):
-    """Within ±1 count by 80 ms (true pose); then no encoder changes for 0.3 s, dither off."""
+def test_small_steps_settle_into_their_band_and_stay_without_hunting(goal, friction, band):
+    """Within ±``band`` counts by 80 ms (true pose); no encoder changes for 0.3 s, dither off."""
     ctrl, t, err, enc = _step(goal, friction)
     worst = np.max(np.abs(err), axis=1)
     late = t >= 0.08
-    assert np.all(worst[late] <= COUNT), worst[late].max()
+    assert np.all(worst[late] <= band * COUNT), worst[late].max()
     rest = t >= t[-1] - 0.3
     assert np.all(enc[rest] == enc[rest][0])  # not one count of motion: no hunting
     assert ctrl.phase == Phase.DONE and ctrl.internal_command == 0.0  # the dither is off
-
-
-def test_a_10_um_rotation_step_at_twice_the_friction_ends_within_two_counts():
-    """The cost of the 12 ms settle decay: this step now rests 1.5 counts off (true pose).
-
-    With the former 6 ms decay it rested within one count; the longer decay lands the
-    friction family's alignments (``ReliefOptions.settle_decay``), and on guides of twice the
-    model's friction its last slips leave this rotation 0.15 µm short. Still no hunting.
-    """
-    ctrl, t, err, enc = _step(Pose2D(0.0, 0.0, 10e-6 / ARM), 2.0)
-    worst = np.max(np.abs(err), axis=1)
-    assert np.all(worst[t >= 0.08] <= 2 * COUNT), worst[t >= 0.08].max()
-    rest = t >= t[-1] - 0.3
-    assert np.all(enc[rest] == enc[rest][0])
-    assert ctrl.phase == Phase.DONE and ctrl.internal_command == 0.0
 
 
 def test_without_the_dither_the_same_step_sticks_short():

@@ -16,7 +16,13 @@ import pytest
 
 from visalign_opt.control.controllers.relief import ReliefOptions
 from visalign_opt.metrics import metrics
-from visalign_opt.scenarios import TUNING, align_setup, build_setup, random_scenarios, recipe
+from visalign_opt.scenarios import (
+    TUNING,
+    align_setup,
+    build_setup,
+    make_controller,
+    random_scenarios,
+)
 
 #: a commissioned perturbed world of the friction family (Karnopp–Stribeck guides ×1.95,
 #: limbs ×1.4) whose corrections a 6 ms decay leaves off
@@ -27,9 +33,9 @@ def _align(settle_decay: float | None) -> dict:
     """Align ``WORLD`` with the qp4 recipe; its metrics (``None``: the default decay)."""
     setup = build_setup(WORLD, "qp4")
     if settle_decay is not None:
-        controller = recipe("qp4").controller(
-            setup.stage, setup.params, TUNING.dt, WORLD.qp_preload,
-            relief_options=ReliefOptions(settle_decay=settle_decay))
+        controller = make_controller("qp4", setup.stage, setup.params, TUNING.dt,
+                                     preload=WORLD.qp_preload,
+                                     relief_options=ReliefOptions(settle_decay=settle_decay))
         setup = replace(setup, controller=controller)
     return metrics(align_setup(setup), setup)
 

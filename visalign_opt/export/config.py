@@ -43,7 +43,7 @@ def controller_params(controller: Exportable) -> dict[str, Any]:
         ParameterError: not a :class:`RedundantQPController`, :class:`ThreeAxisPID` or
             :class:`FourAxisPID`, or a stage without the paper's closed-form geometry.
     """
-    if not isinstance(controller, RedundantQPController | ThreeAxisPID | FourAxisPID):
+    if not isinstance(controller, Exportable):
         raise ParameterError(f"export_controller needs a RedundantQPController, ThreeAxisPID "
                              f"or FourAxisPID, got {type(controller).__name__}",
                              name="controller")
