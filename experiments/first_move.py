@@ -75,12 +75,12 @@ def first_move(scenario_dict: dict[str, Any]) -> dict[str, Any]:
                 "second_look_measured": None, "second_look_true": None, "failed_by": None,
                 "settling_ms": None}
     first, second = result.cycles[0], result.cycles[1]
-    assert first.measured is not None and first.true is not None and second.measured is not None
-    assert second.true is not None  # the simulated rig knows the truth
-    tol = TUNING.tolerance
-    d = second.measured
-    xy_fails = max(abs(d.x), abs(d.y)) > tol.xy - tol.uncertainty_xy
-    phi_fails = abs(d.phi) > tol.phi - tol.uncertainty_phi
+    # a look that moved has a measurement and a target; the simulated rig knows the truth
+    assert first.measured is not None and first.true is not None and first.target is not None
+    assert second.measured is not None and second.true is not None
+    d = second.measured  # the loop's own rule (guard bands included), one axis at a time
+    xy_fails = not TUNING.tolerance.met(Pose2D(d.x, d.y, 0.0))
+    phi_fails = not TUNING.tolerance.met(Pose2D(0.0, 0.0, d.phi))
     return {**row,
             "vision_error": _minus(first.measured, first.true),
             "positioning_error": _minus(second.pose_estimate, first.target),
@@ -91,6 +91,7 @@ def first_move(scenario_dict: dict[str, Any]) -> dict[str, Any]:
 
 
 def _p(values: list[float], q: float) -> float | None:
+    """The ``q``-th percentile of ``|values|`` (None for none)."""
     return float(np.percentile(np.abs(values), q)) if values else None
 
 
