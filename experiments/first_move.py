@@ -40,20 +40,17 @@ from visalign_opt._cli_errors import (
     positive_int,
     seed_int,
 )
+from visalign_opt.metrics import _abs_percentile
 from visalign_opt.reporting import is_fast, markdown_table, write_json
 from visalign_opt.scenarios import TUNING, Scenario, align_setup, build_setup, random_scenarios
 
 DEFAULT_JSON = "results/first_move.json"
 
 
-def _um_urad(p: Pose2D) -> list[float]:
-    """A pose as [x µm, y µm, φ µrad]."""
-    return [float(p.x) * 1e6, float(p.y) * 1e6, float(p.phi) * 1e6]
-
-
-def _minus(a: Pose2D, b: Pose2D) -> list[float]:
-    """``a − b`` as [x µm, y µm, φ µrad]."""
-    return [u - v for u, v in zip(_um_urad(a), _um_urad(b), strict=True)]
+def _um_urad(p: Pose2D, minus: Pose2D | None = None) -> list[float]:
+    """``p`` (less ``minus``) as [x µm, y µm, φ µrad]."""
+    d = p.as_array() if minus is None else p.as_array() - minus.as_array()
+    return (d * 1e6).tolist()
 
 
 def first_move(scenario_dict: dict[str, Any]) -> dict[str, Any]:
@@ -82,17 +79,12 @@ def first_move(scenario_dict: dict[str, Any]) -> dict[str, Any]:
     xy_fails = not TUNING.tolerance.met(Pose2D(d.x, d.y, 0.0))
     phi_fails = not TUNING.tolerance.met(Pose2D(0.0, 0.0, d.phi))
     return {**row,
-            "vision_error": _minus(first.measured, first.true),
-            "positioning_error": _minus(second.pose_estimate, first.target),
+            "vision_error": _um_urad(first.measured, first.true),
+            "positioning_error": _um_urad(second.pose_estimate, first.target),
             "second_look_measured": _um_urad(d), "second_look_true": _um_urad(second.true),
             "failed_by": ("both" if xy_fails and phi_fails else "phi" if phi_fails
                           else "xy" if xy_fails else None),
             "settling_ms": first.timing.get("settling", 0.0) * 1e3}
-
-
-def _p(values: list[float], q: float) -> float | None:
-    """The ``q``-th percentile of ``|values|`` (None for none)."""
-    return float(np.percentile(np.abs(values), q)) if values else None
 
 
 def summarise_first_moves(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -110,12 +102,12 @@ def summarise_first_moves(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "failed_by_phi": sum(f in ("phi", "both") for f in failed),
             "failed_by_xy": sum(f in ("xy", "both") for f in failed),
             "true_phi_beyond_guard": sum(abs(r["second_look_true"][2]) > guard for r in group),
-            "vision_xy_p90_um": _p([max(abs(v[0]), abs(v[1])) for v in vis], 90),
-            "vision_phi_p50_urad": _p([v[2] for v in vis], 50),
-            "vision_phi_p90_urad": _p([v[2] for v in vis], 90),
-            "positioning_xy_p90_um": _p([max(abs(v[0]), abs(v[1])) for v in pos], 90),
-            "positioning_phi_p50_urad": _p([v[2] for v in pos], 50),
-            "positioning_phi_p90_urad": _p([v[2] for v in pos], 90),
+            "vision_xy_p90_um": _abs_percentile([max(abs(v[0]), abs(v[1])) for v in vis], 90),
+            "vision_phi_p50_urad": _abs_percentile([v[2] for v in vis], 50),
+            "vision_phi_p90_urad": _abs_percentile([v[2] for v in vis], 90),
+            "positioning_xy_p90_um": _abs_percentile([max(abs(v[0]), abs(v[1])) for v in pos], 90),
+            "positioning_phi_p50_urad": _abs_percentile([v[2] for v in pos], 50),
+            "positioning_phi_p90_urad": _abs_percentile([v[2] for v in pos], 90),
             "settling_p50_ms": (float(np.median([r["settling_ms"] for r in group]))
                                 if group else None),
         })
