@@ -25,8 +25,9 @@ The treatment, per move (:class:`InternalForceRelief` is its phase machine):
   move, or the relief proper in the hold after alignment — a slow sweep from
   ``relief_amplitude`` (``relief_frequency``, ``relief_decay``) with the loop acting beyond a
   dead band (see the controller). The last slips leave the locked internal force near the
-  preload: over 1000 random worlds 0.6 N median, 1.9 N at p99 (a carriage's last slip is a
-  stick-slip jump of the order of F_s − F_c).
+  preload: over 1000 commissioned random worlds 0.57 N median, 2.68 N at p99
+  (``results/monte_carlo.json``; a carriage's last slip is a stick-slip jump of the order of
+  F_s − F_c).
 * a *trim* (:meth:`InternalForceRelief.settle_again`), when the relief proper has left the
   platform off: ``SETTLE`` once more, then a decay of ``trim_decay`` from the settling
   amplitude (see the controller's ``trims``).
