@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from visalign_opt import paper_stage
@@ -64,6 +65,25 @@ def test_the_commissioned_model_aligns_a_large_rotation_in_one_move():
         assert build_setup(replace(MACHINE, commissioned=True), name).stage.paper_h == \
             pytest.approx(PAPER_H * commission(MACHINE), rel=1e-12)
     assert build_setup(replace(MACHINE, commissioned=True), "pid3").stage.paper_h == PAPER_H
+
+
+def test_a_commissioned_machine_builds_its_planner_before_the_first_panel():
+    from visalign_opt.pose import Pose2D
+    from visalign_opt.setup import recipes
+
+    machine = replace(MACHINE, commissioned=True, h_scale=1.0013)  # a size no test built
+    setup = build_setup(machine, "qp4")
+    built = recipes._planner.cache_info().misses
+    move = setup.plan(setup.stage, Pose2D(), Pose2D(20e-6, -10e-6, 30e-6))
+    # the first panel's plan found this machine's planner built (no new build) ...
+    assert recipes._planner.cache_info().misses == built
+    # ... and is the plan of a planner built for it there and then (planning is history-free)
+    dynamics = setup.params if machine.plan_to_force_limits else None
+    fresh = recipes._planner.__wrapped__(dynamics, (setup.stage.paper_h, setup.stage.stroke))
+    again = fresh.plan(Pose2D(), Pose2D(20e-6, -10e-6, 30e-6))
+    assert move.duration == again.duration
+    tau = np.linspace(0.0, move.duration, 7)
+    assert np.array_equal([move.sample(t).qd for t in tau], [again.sample(t).qd for t in tau])
 
 
 def test_a_machine_is_commissioned_unless_told_otherwise():

@@ -198,8 +198,10 @@ def _planner(dynamics: PlantParams | None = None,
              size: tuple[float, float] | None = None) -> Any:
     """The minimum-time planner for the paper stage of ``size`` (h, stroke) [m].
 
-    Default the drawing's. Built once per process, stage size and force model (about 40 ms):
-    every set-up on the drawing's model shares one, a commissioned machine adds its own.
+    Default the drawing's. Built once per process, stage size and force model, on its first
+    plan (which took 16 ms against 6 ms for later ones on 8 commissioned machines):
+    every set-up on the drawing's model shares one, a commissioned machine adds its own
+    (:func:`~.build.build_setup` warms it).
 
     Without ``dynamics`` it plans with kinematic limits only (``TUNING.fast_limits``): their
     8 m/s² is below what the drives can give with three axes as well as four (≈ 12.6 and
